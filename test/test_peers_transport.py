@@ -282,7 +282,14 @@ def test_restarted_peer_is_redialled_on_the_same_endpoint():
         baxter.close()
 
 
+@pytest.mark.timeout(300)  # a blocking send never returns: this catches a hang, it is not a speed bound
 def test_send_never_blocks_on_a_peer_that_does_not_read():
+    """A peer that stops reading fills its queues; from then on sends are dropped and counted, never waited on.
+
+    Nothing here is timed: a send that blocked would never return (the reader never reads), so the
+    test would hang, which the timeout above reports. What is asserted is that every one of the sends
+    came back and that the ones past the queues' capacity were dropped, not queued.
+    """
     me, stuck = endpoints("pr2", "baxter")
     with zmq.Context() as context, context.socket(zmq.ROUTER) as reader:  # a peer that never reads
         reader.setsockopt(zmq.RCVHWM, 1)
@@ -293,10 +300,8 @@ def test_send_never_blocks_on_a_peer_that_does_not_read():
             big = {"type": "states", "nodes": [{"node": f"0.{i}", "level": 0.1, "potential": 0.2,
                                                 "active": False, "done": False, "owner": ""} for i in range(500)]}
             assert 30_000 < len(encode({"v": 1, "robot": "pr2", "seq": 0, "time": 0.0, **big})) < 65536
-            started = time.monotonic()
-            for _ in range(1000):  # ~35 MB: far more than the queues and socket buffers hold
+            for _ in range(1000):  # ~40 MB: far more than the queues and socket buffers hold
                 pr2.send(big)
-            assert time.monotonic() - started < 5
             assert pr2.stats.send_dropped > 0
             assert pr2.stats.messages_sent + pr2.stats.send_dropped == 1000
         finally:

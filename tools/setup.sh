@@ -30,6 +30,8 @@ APT_PACKAGES=(
   libsensor-msgs-dev python3-sensor-msgs libactionlib-msgs-dev python3-actionlib-msgs
   ros-std-msgs ros-geometry-msgs ros-sensor-msgs ros-actionlib-msgs ros-rosgraph-msgs
   libros-rosgraph-msgs-dev python3-rosgraph-msgs librosbag-dev python3-actionlib-tools
+  rosbash graphviz ros-robot-state-publisher python3-tf2-ros python3-tf2-msgs python3-tf2-geometry-msgs
+  python3-visualization-msgs rviz xvfb
   iproute2 procps
 )
 # With ROS Noetic already under /opt/ros/noetic, only the non-ROS tools come from apt.

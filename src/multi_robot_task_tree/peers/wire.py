@@ -36,11 +36,24 @@ TREE_DIGEST = re.compile(r"[0-9a-f]{1,128}")
 
 
 class WireError(ValueError):
-    """A message that is not valid on the wire; ``str(err)`` says which field and why."""
+    """A message that is not valid on the wire; ``str(err)`` says which field and why.
+
+    Checks raise it with the reason alone; each level of the message adds its name on the way out
+    (:meth:`at`), so a valid message, the common case, never pays for building field paths.
+    """
+
+    def __init__(self, reason: str, path: str = ""):
+        self.reason, self.path = reason, path
+        super().__init__(f"{path}: {reason}" if path else reason)
+
+    def at(self, segment: str) -> WireError:
+        """The same error, located one level further out (``segment`` is a field name or ``[i]``)."""
+        joiner = "" if not self.path or self.path.startswith("[") else "."
+        return WireError(self.reason, f"{segment}{joiner}{self.path}")
 
 
-Check = Callable[[Any, str], Any]
-"""A field check: takes the raw value and the field's name (for the message), returns the clean value."""
+Check = Callable[[Any], Any]
+"""A field check: takes the raw value, returns the clean value or raises :class:`WireError`."""
 
 
 def _show(value: Any) -> str:
@@ -55,40 +68,47 @@ def _type_name(value: Any) -> str:
     )
 
 
-def count(value: Any, where: str) -> int:
+def count(value: Any) -> int:
     """A non-negative integer (sequence numbers, claim ids, incarnations)."""
     if type(value) is not int:
-        raise WireError(f"{where}: expected a non-negative int, got {_type_name(value)} {_show(value)}")
+        raise WireError(f"expected a non-negative int, got {_type_name(value)} {_show(value)}")
     if not 0 <= value <= MAX_INT:
-        raise WireError(f"{where}: expected an int in 0..2**53, got {_show(value)}")
+        raise WireError(f"expected an int in 0..2**53, got {_show(value)}")
     return value
 
 
-def number(value: Any, where: str) -> float:
+def number(value: Any) -> float:
     """A finite number; ints are accepted and returned as floats (JSON does not keep the difference)."""
-    if type(value) not in (int, float):
-        raise WireError(f"{where}: expected a number, got {_type_name(value)} {_show(value)}")
+    kind = type(value)
+    if kind is float:
+        if math.isfinite(value):
+            return value
+        raise WireError(f"expected a finite number, got {_show(value)}")
+    if kind is not int:
+        raise WireError(f"expected a number, got {_type_name(value)} {_show(value)}")
     try:
         as_float = float(value)
     except OverflowError:
-        raise WireError(f"{where}: number out of range") from None
+        raise WireError("number out of range") from None
     if not math.isfinite(as_float):
-        raise WireError(f"{where}: expected a finite number, got {_show(value)}")
+        raise WireError(f"expected a finite number, got {_show(value)}")
     return as_float
 
 
-def flag(value: Any, where: str) -> bool:
+def flag(value: Any) -> bool:
     if type(value) is not bool:
-        raise WireError(f"{where}: expected true or false, got {_type_name(value)} {_show(value)}")
+        raise WireError(f"expected true or false, got {_type_name(value)} {_show(value)}")
     return value
 
 
 def _pattern(regex: re.Pattern[str], what: str) -> Check:
-    def check(value: Any, where: str) -> str:
+    fullmatch = regex.fullmatch
+
+    def check(value: Any) -> str:
         if type(value) is not str:
-            raise WireError(f"{where}: expected {what}, got {_type_name(value)} {_show(value)}")
-        if not regex.fullmatch(value):
-            raise WireError(f"{where}: expected {what}, got {_show(value)}")
+            raise WireError(f"expected {what}, got {_type_name(value)} {_show(value)}")
+        if not fullmatch(value):
+            raise WireError(f"expected {what}, got {_show(value)}")
         return value
 
     check.__doc__ = what
@@ -100,56 +120,70 @@ node_id = _pattern(NODE_ID, "a node id of 1-64 characters [A-Za-z0-9_.-]")
 tree_digest = _pattern(TREE_DIGEST, "a lower-case hex digest of 1-128 characters")
 
 
-def owner(value: Any, where: str) -> str:
+def owner(value: Any) -> str:
     """The robot holding a node, or "" for nobody."""
     if value == "" and type(value) is str:
         return value
-    return robot_name(value, where)
+    return robot_name(value)
 
 
-def reason(value: Any, where: str) -> str:
+def reason(value: Any) -> str:
     """Free text for people (a deny's reason): bounded, and encodable as UTF-8."""
     if type(value) is not str:
-        raise WireError(f"{where}: expected a string, got {_type_name(value)} {_show(value)}")
+        raise WireError(f"expected a string, got {_type_name(value)} {_show(value)}")
     if len(value) > MAX_REASON_CHARS:
-        raise WireError(f"{where}: longer than {MAX_REASON_CHARS} characters ({len(value)})")
+        raise WireError(f"longer than {MAX_REASON_CHARS} characters ({len(value)})")
     try:
         value.encode("utf-8")
     except UnicodeEncodeError:
-        raise WireError(f"{where}: not encodable as UTF-8 (lone surrogate)") from None
+        raise WireError("not encodable as UTF-8 (lone surrogate)") from None
     return value
 
 
 def list_of(item: Check, what: str) -> Check:
-    def check(value: Any, where: str) -> list[Any]:
+    def check(value: Any) -> list[Any]:
         if type(value) is not list:
-            raise WireError(f"{where}: expected a list of {what}, got {_type_name(value)} {_show(value)}")
-        return [item(element, f"{where}[{i}]") for i, element in enumerate(value)]
+            raise WireError(f"expected a list of {what}, got {_type_name(value)} {_show(value)}")
+        clean: list[Any] = []
+        try:
+            for element in value:
+                clean.append(item(element))
+        except WireError as err:
+            raise err.at(f"[{len(clean)}]") from None  # the element that failed is the next one
+        return clean
 
     return check
 
 
-def held_claim(value: Any, where: str) -> list[Any]:
-    """A ``[node id, claim id]`` pair in a digest."""
-    if type(value) is not list or len(value) != 2:
-        raise WireError(f"{where}: expected a [node id, claim id] pair, got {_show(value)}")
-    return [node_id(value[0], f"{where}[0]"), count(value[1], f"{where}[1]")]
+def _pair(first: Check, second: Check, what: str) -> Check:
+    def check(value: Any) -> list[Any]:
+        if type(value) is not list or len(value) != 2:
+            raise WireError(f"expected a {what} pair, got {_show(value)}")
+        try:
+            a = first(value[0])
+        except WireError as err:
+            raise err.at("[0]") from None
+        try:
+            b = second(value[1])
+        except WireError as err:
+            raise err.at("[1]") from None
+        return [a, b]
+
+    check.__doc__ = f"A ``{what}`` pair."
+    return check
 
 
-def done_step(value: Any, where: str) -> list[Any]:
-    """A ``[node id, robot]`` pair in a digest: a finished leaf and who finished it."""
-    if type(value) is not list or len(value) != 2:
-        raise WireError(f"{where}: expected a [node id, robot] pair, got {_show(value)}")
-    return [node_id(value[0], f"{where}[0]"), robot_name(value[1], f"{where}[1]")]
+held_claim = _pair(node_id, count, "[node id, claim id]")  # in a digest: a claim the sender holds
+done_step = _pair(node_id, robot_name, "[node id, robot]")  # in a digest: a finished leaf and who did it
 
 
 def record(fields: Mapping[str, Check], what: str) -> Check:
     """An object with exactly these fields (no missing, no extra)."""
 
-    def check(value: Any, where: str) -> dict[str, Any]:
+    def check(value: Any) -> dict[str, Any]:
         if type(value) is not dict:
-            raise WireError(f"{where}: expected {what} object, got {_type_name(value)} {_show(value)}")
-        return _fields(value, fields, where)
+            raise WireError(f"expected {what} object, got {_type_name(value)} {_show(value)}")
+        return _fields(value, fields)
 
     return check
 
@@ -167,7 +201,7 @@ NODE_STATUS: dict[str, Check] = {
 # Fields every message carries, checked before the type's own fields.
 COMMON: dict[str, Check] = {
     "v": count,  # checked against WIRE_VERSION separately, for a clearer message
-    "type": lambda value, where: value,  # checked against SCHEMA separately
+    "type": lambda value: value,  # checked against SCHEMA separately
     "robot": robot_name,  # the sender
     "seq": count,  # per sender, increases with every message it sends
     "time": number,  # the sender's clock, seconds
@@ -190,17 +224,24 @@ SCHEMA: dict[str, dict[str, Check]] = {
 }
 
 MESSAGE_TYPES = tuple(SCHEMA)
+_WITH_COMMON = {kind: {**COMMON, **fields} for kind, fields in SCHEMA.items()}
 
 
-def _fields(value: dict[str, Any], fields: Mapping[str, Check], where: str) -> dict[str, Any]:
-    missing = [name for name in fields if name not in value]
-    if missing:
-        raise WireError(f"{where}: missing field{'s' if len(missing) > 1 else ''} {', '.join(missing)}")
-    extra = [name for name in value if name not in fields]
-    if extra:
+def _fields(value: dict[str, Any], fields: Mapping[str, Check]) -> dict[str, Any]:
+    if value.keys() != fields.keys():
+        missing = [name for name in fields if name not in value]
+        if missing:
+            raise WireError(f"missing field{'s' if len(missing) > 1 else ''} {', '.join(missing)}")
+        extra = [name for name in value if name not in fields]
         names = ", ".join(_show(name) for name in extra[:3])
-        raise WireError(f"{where}: unknown field{'s' if len(extra) > 1 else ''} {names}")
-    return {name: check(value[name], f"{where}.{name}") for name, check in fields.items()}
+        raise WireError(f"unknown field{'s' if len(extra) > 1 else ''} {names}")
+    clean, name = {}, ""
+    try:
+        for name, check in fields.items():
+            clean[name] = check(value[name])
+    except WireError as err:
+        raise err.at(name) from None
+    return clean
 
 
 def validate(msg: Any) -> dict[str, Any]:
@@ -220,7 +261,10 @@ def validate(msg: Any) -> dict[str, Any]:
         raise WireError("missing field type")
     if type(kind) is not str or kind not in SCHEMA:
         raise WireError(f"unknown message type {_show(kind)} (known: {', '.join(MESSAGE_TYPES)})")
-    return _fields(msg, {**COMMON, **SCHEMA[kind]}, kind)
+    try:
+        return _fields(msg, _WITH_COMMON[kind])
+    except WireError as err:
+        raise err.at(kind) from None
 
 
 def _no_constants(name: str) -> Any:
