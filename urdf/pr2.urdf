@@ -10,7 +10,7 @@
   reaches past the table centre with a top-down grasp.
   A head on a neck carries `head_camera` at 1.45 m, pitched 55 deg down at the table: the simulated
   Kinect of the vision node renders from that link (x along the optical axis, z up, as a ROS
-  camera_link; the optical frame is derived in sim/camera.py).
+  camera_link; its child `head_camera_optical_frame` is the optical frame of the camera topics).
   `r_gripper_tool_frame` is the grasp point: on the gripper axis, 2 cm up from the fingertips.
   Only the right arm exists: it is the arm that does the work in the paper.
 -->
@@ -61,6 +61,14 @@
   </joint>
   <link name="head_camera">
     <inertial><mass value="0.01"/><inertia ixx="1e-5" ixy="0" ixz="0" iyy="1e-5" iyz="0" izz="1e-5"/></inertial>
+  </link>
+  <!-- the optical frame the camera topics are stamped with: z along the optical axis, x right, y down -->
+  <joint name="head_camera_optical_joint" type="fixed">
+    <parent link="head_camera"/><child link="head_camera_optical_frame"/>
+    <origin xyz="0 0 0" rpy="-1.5708 0 -1.5708"/>
+  </joint>
+  <link name="head_camera_optical_frame">
+    <inertial><mass value="0.001"/><inertia ixx="1e-7" ixy="0" ixz="0" iyy="1e-7" iyz="0" izz="1e-7"/></inertial>
   </link>
 
   <!-- right arm: 7 revolute joints -->

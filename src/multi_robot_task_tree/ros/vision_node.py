@@ -190,7 +190,7 @@ class VisionNode:
 
 def attach_vision(render_fn: RenderFn, model_path: str | None = None, rate: float | None = None,
                   save_dir: str | None = None, max_age: float | None = None,
-                  camera_ns: str = "/pr2/head_camera") -> VisionNode:
+                  camera_ns: str = "/pr2/head_camera", publish_camera: bool = True) -> VisionNode:
     """Serve vision from a render function in this (already initialised) ROS node.
 
     Unset arguments come from the private parameters ``~vision_model``, ``~vision_rate``,
@@ -201,7 +201,7 @@ def attach_vision(render_fn: RenderFn, model_path: str | None = None, rate: floa
     save_dir = save_dir or rospy.get_param("~vision_save", "") or None
     max_age = float(rospy.get_param("~vision_max_age", 0.5)) if max_age is None else max_age
     service = VisionService(render_fn, model_path, max_age=max_age)
-    node = VisionNode(service, rate, save_dir, camera_ns)
+    node = VisionNode(service, rate, save_dir, camera_ns, publish_camera)
     rospy.loginfo(f"vision: serving /vision/get_object_pose for {', '.join(service.objects)} "
                   f"(model {service.model.file}), {rate:g} looks/s")
     return node

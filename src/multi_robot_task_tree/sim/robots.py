@@ -33,7 +33,8 @@ class RobotModel:
     tool_link: str  # grasp point, x axis along the approach direction
     rest_pose: tuple[float, ...]  # a comfortable elbow-up pose: IK null-space attractor
     finger_open: float = 0.05  # per finger, fully open: 10 cm between the fingers
-    camera_link: str | None = None
+    camera_link: str | None = None  # x along the optical axis, z up (pybullet renders from it)
+    camera_optical_frame: str | None = None  # its child in the URDF: z forward, x right, y down (CameraInfo's)
 
     @property
     def urdf_path(self) -> Path:
@@ -56,6 +57,7 @@ PR2 = RobotModel(
     tool_link="r_gripper_tool_frame",
     rest_pose=(0.0, -0.4, 0.0, 1.7, 0.0, 0.3, 0.0),
     camera_link="head_camera",
+    camera_optical_frame="head_camera_optical_frame",
 )
 
 BAXTER = RobotModel(

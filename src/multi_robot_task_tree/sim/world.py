@@ -88,6 +88,7 @@ class World:
         self._bases: dict[str, tuple[Vec3, float]] = {}
         self._homes: dict[str, Vec3] = {}
         self._robot_bodies: dict[str, int] = {}
+        self._movable: dict[str, list[tuple[int, str]]] = {}  # robot -> (joint index, name), for joint_states
         self._objects: dict[str, int] = {}
         self._holds: dict[str, tuple[str, int]] = {}  # robot -> (object, constraint id)
         self._controllers: list[Controller] = []
@@ -240,19 +241,36 @@ class World:
                 highs.append(high)
         return vec3(np.min(lows, axis=0)), vec3(np.max(highs, axis=0))
 
-    def place_error(self, name: str, place: Sequence[float]) -> float:
-        """Distance (m) of the object from its place pose, taking the place's z as "on the table".
+    def place_target(self, name: str, place: Sequence[float]) -> Vec3:
+        """Where the object's centre belongs when it stands at ``place``, taking the place's z as "on the table".
 
         A place z near the table (as scenario files write it, e.g. 0.65) means standing on the table, so
         the object's resting height stands in for it; a place well above that (a stack) is used as is.
         """
         target_z = place[2] if place[2] > self.rest_height(name) + 0.05 else self.rest_height(name)
-        return math.dist(self.object_pose(name)[0], (place[0], place[1], target_z))
+        return (float(place[0]), float(place[1]), float(target_z))
+
+    def place_error(self, name: str, place: Sequence[float]) -> float:
+        """Distance (m) of the object from its place pose (see :meth:`place_target`)."""
+        return math.dist(self.object_pose(name)[0], self.place_target(name, place))
 
     def gripper_pose(self, robot: str) -> Pose:
         """The grasp point (tool frame) of ``robot``'s right gripper; its x axis is the approach direction."""
         with self.lock:
             return self.arm(robot).tool_pose()
+
+    def joint_states(self, robot: str) -> list[tuple[str, float, float]]:
+        """``(name, position, velocity)`` of each movable joint of ``robot`` (URDF names): its /joint_states."""
+        arm = self.arm(robot)
+        with self.lock:
+            joints = self._movable.get(robot)
+            if joints is None:
+                infos = [p.getJointInfo(arm.body, j, physicsClientId=self.client)
+                         for j in range(p.getNumJoints(arm.body, physicsClientId=self.client))]
+                joints = [(i[0], i[1].decode()) for i in infos if i[2] != p.JOINT_FIXED]
+                self._movable[robot] = joints
+            states = p.getJointStates(arm.body, [j for j, _ in joints], physicsClientId=self.client)
+        return [(name, float(s[0]), float(s[1])) for (_, name), s in zip(joints, states, strict=True)]
 
     def camera_link_pose(self, robot: str = "pr2") -> Pose:
         """World pose of the robot's ``head_camera`` link (x along the optical axis, z up)."""
