@@ -1,26 +1,22 @@
-"""The vision node through a real ROS master: its own roscore on a free port, the node standalone with its
-own sim world, ``rosservice call`` from the command line compared with the sim's ground truth, the
-camera topics, the saved PNGs, and a second vision node fed only by those camera topics."""
+"""The vision node through a real ROS master, as its own node: fed only by the camera topics the sim node
+publishes and by TF (robot_state_publisher for the robots), compared with the sim's ground truth;
+``rosservice call`` from the command line, the detection topics, the saved PNGs; a bad model file; and
+the node's imports (a camera, not the simulator)."""
 
 from __future__ import annotations
 
 import math
-import os
-import signal
-import socket
 import subprocess
 import sys
 import time
-import xmlrpc.client
-from pathlib import Path
 
 import pytest
 import yaml
+from ros_session import ROOT, RosSession
 
-from multi_robot_task_tree.scenario import load_scenario
-from multi_robot_task_tree.sim.world import World
+from multi_robot_task_tree.ros.vision_node import DEFAULT_TABLE_SIZE
+from multi_robot_task_tree.sim.table import TABLE_SIZE
 
-ROOT = Path(__file__).resolve().parents[1]
 NODE = [sys.executable, str(ROOT / "scripts" / "vision_node")]
 SCENARIO = """\
 name: vision_node_test
@@ -36,82 +32,14 @@ objects:
 """
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def stop(proc: subprocess.Popen, sig: int = signal.SIGINT, timeout: float = 10.0) -> None:
-    """Stop a process group this test started: SIGINT first (clean ROS shutdown), then SIGKILL."""
-    if proc.poll() is not None:
-        return
-    try:
-        os.killpg(proc.pid, sig)
-        proc.wait(timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait(5)
-    except ProcessLookupError:
-        pass
-
-
-@pytest.fixture
-def ros(tmp_path):
-    port = free_port()
-    env = dict(os.environ)
-    env.update(ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_IP="127.0.0.1", ROS_LOG_DIR=str(tmp_path / "log"),
-               ROS_HOME=str(tmp_path / "ros_home"))
-    env.pop("ROS_HOSTNAME", None)
-    core = subprocess.Popen(["roscore", "-p", str(port)], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
-    master = xmlrpc.client.ServerProxy(env["ROS_MASTER_URI"])
-    deadline = time.time() + 20
-    while True:
-        try:
-            master.getSystemState("/test")
-            break
-        except OSError:
-            if time.time() > deadline or core.poll() is not None:
-                stop(core, signal.SIGKILL)
-                raise AssertionError("roscore did not come up") from None
-            time.sleep(0.1)
-    started: list[subprocess.Popen] = []
-    yield env, master, started
-    for proc in reversed(started):
-        stop(proc)
-    stop(core)
-
-
-def start(env, started, args, log: Path) -> subprocess.Popen:
-    out = log.open("w")
-    proc = subprocess.Popen([*NODE, *args], env=env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
-    started.append(proc)
-    return proc
-
-
-def wait_for_service(master, name: str, proc: subprocess.Popen, log: Path, timeout: float = 40.0) -> None:
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        code, _, _ = master.lookupService("/test", name)
-        if code == 1:
-            return
-        if proc.poll() is not None:
-            break
-        time.sleep(0.2)
-    raise AssertionError(f"{name} never came up:\n{log.read_text()[-3000:]}")
-
-
-def call(env, service: str, request: str) -> dict:
-    out = subprocess.run(["rosservice", "call", service, request], env=env, capture_output=True, text=True,
-                         timeout=60)
+def call(ros: RosSession, service: str, request: str) -> dict:
+    out = ros.run("rosservice", "call", service, request)
     assert out.returncode == 0, out.stderr
     return yaml.safe_load(out.stdout)
 
 
-def echo_once(env, topic: str, arrays: bool = True) -> dict:
-    command = ["rostopic", "echo", "-n", "1", *([] if arrays else ["--noarr"]), topic]
-    out = subprocess.run(command, env=env, capture_output=True, text=True, timeout=60)
+def echo_once(ros: RosSession, topic: str, arrays: bool = True) -> dict:
+    out = ros.run("rostopic", "echo", "-n", "1", *([] if arrays else ["--noarr"]), topic)
     assert out.returncode == 0, out.stderr
     return yaml.safe_load(out.stdout.split("\n---")[0])
 
@@ -121,66 +49,91 @@ def position(answer: dict) -> tuple[float, float, float]:
     return (p["x"], p["y"], p["z"])
 
 
-def test_rosservice_call_finds_the_cup_where_the_sim_has_it(ros, tmp_path):
-    env, master, started = ros
+def wait_for_service(ros: RosSession, name: str, proc, log: str, timeout: float = 60.0) -> None:
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        code, _, _ = ros.master.lookupService("/test", name)
+        if code == 1:
+            return
+        if proc.poll() is not None:
+            break
+        time.sleep(0.2)
+    raise AssertionError(f"{name} never came up:\n{ros.log(log)}")
+
+
+@pytest.mark.timeout(300)
+def test_the_vision_node_finds_the_objects_from_the_camera_topics_alone(tmp_path):
     scenario = tmp_path / "vision_node_test.yaml"
     scenario.write_text(SCENARIO)
-    with World(load_scenario(str(scenario))) as world:  # the same settled world the node builds
-        truth = {name: world.object_pose(name)[0] for name in world.object_names}
+    ros = RosSession(tmp_path)
+    try:
+        ros.set_param("/use_sim_time", True)
+        ros.robot_descriptions()
+        ros.robot_state_publishers()
+        sim = ros.start(["rosrun", "multi_robot_task_tree", "sim_node", f"_scenario:={scenario}",
+                         "_real_time_factor:=1", "_vision_rate:=4"], "sim")
+        ros.wait_for_topic("/sim/object_poses", proc=sim, name="sim")
+        truth_msg = echo_once(ros, "/sim/object_poses")
+        truth = {name: (p["position"]["x"], p["position"]["y"], p["position"]["z"])
+                 for name, p in zip(truth_msg["names"], truth_msg["poses"], strict=True)}
+        node = ros.start([*NODE, "--save", str(tmp_path / "png")], "vision")
+        wait_for_service(ros, "/vision/get_object_pose", node, "vision")
 
-    log = tmp_path / "vision.log"
-    node = start(env, started, ["--scenario", str(scenario), "--rate", "2", "--save", str(tmp_path / "png")], log)
-    wait_for_service(master, "/vision/get_object_pose", node, log)
+        nodes = ros.run("rosnode", "list").stdout.split()
+        assert "/vision" in nodes and "/sim" in nodes, nodes
+        deadline = time.time() + 60
+        while True:  # its first frame comes once TF and the first images have arrived
+            cup = call(ros, "/vision/get_object_pose", "object_name: Cup")
+            if cup["found"] or time.time() > deadline:
+                break
+            time.sleep(0.5)
+        assert cup["found"] is True and cup["reason"] == "", (cup, ros.log("vision"))
+        assert cup["pose"]["header"]["frame_id"] == "world"
+        assert math.dist(position(cup), truth["Cup"]) < 0.01
+        assert cup["confidence"] >= 0.5
 
-    cup = call(env, "/vision/get_object_pose", "object_name: Cup")
-    assert cup["found"] is True and cup["reason"] == ""
-    assert cup["pose"]["header"]["frame_id"] == "world"
-    assert math.dist(position(cup), truth["Cup"]) < 0.01
-    assert cup["confidence"] >= 0.5
+        teapot = call(ros, "/vision/get_object_pose", "object_name: Teapot")
+        assert teapot["found"] is False and "unknown object 'Teapot'" in teapot["reason"]
 
-    teapot = call(env, "/vision/get_object_pose", "object_name: Teapot")
-    assert teapot["found"] is False and "unknown object 'Teapot'" in teapot["reason"]
+        listed = call(ros, "/vision/list_objects", "{}")
+        assert sorted(d["name"] for d in listed["detections"]) == sorted(truth)
+        for d in listed["detections"]:
+            assert math.dist(position(d), truth[d["name"]]) < 0.01, d
 
-    listed = call(env, "/vision/list_objects", "{}")
-    names = [d["name"] for d in listed["detections"]]
-    assert sorted(names) == sorted(truth)
-    for d in listed["detections"]:
-        assert math.dist(position(d), truth[d["name"]]) < 0.01
-
-    info = echo_once(env, "/pr2/head_camera/rgb/camera_info", arrays=False)
-    assert (info["width"], info["height"]) == (640, 480)
-    poses = echo_once(env, "/vision/object_poses")
-    assert sorted(poses["names"]) == sorted(truth)
-    detections = echo_once(env, "/vision/detections", arrays=False)
-    assert (detections["width"], detections["height"], detections["encoding"]) == (640, 480, "rgb8")
-    assert sorted((tmp_path / "png").glob("detections_*.png"))
-
-    # (b): a second vision node in its own namespace, fed only by the first one's camera topics
-    log_b = tmp_path / "vision_b.log"
-    node_b = start(env, started, ["--from-topics", "__ns:=/b", "__name:=vision_b"], log_b)
-    wait_for_service(master, "/b/vision/get_object_pose", node_b, log_b)
-    deadline = time.time() + 30
-    while True:
-        tea = call(env, "/b/vision/get_object_pose", "object_name: Tea")
-        if tea["found"] or time.time() > deadline:
-            break
-        time.sleep(0.5)  # its first frames may come before the camera topics have arrived
-    assert tea["found"] is True, tea["reason"]
-    assert math.dist(position(tea), truth["Tea"]) < 0.01
-
-    for proc in (node_b, node):
-        stop(proc)
-        assert proc.returncode == 0, (log_b if proc is node_b else log).read_text()[-2000:]
+        poses = echo_once(ros, "/vision/object_poses")
+        assert sorted(poses["names"]) == sorted(truth)
+        detections = echo_once(ros, "/vision/detections", arrays=False)
+        assert (detections["width"], detections["height"], detections["encoding"]) == (640, 480, "rgb8")
+        assert detections["header"]["frame_id"] == "pr2/head_camera_optical_frame"
+        assert sorted((tmp_path / "png").glob("detections_*.png"))
+        info = ros.run("rosnode", "info", "/vision").stdout
+        assert "/pr2/head_camera/rgb/image_raw" in info and "/pr2/head_camera/depth/image_raw" in info
+    finally:
+        ros.close()
+    assert "Traceback" not in ros.log("vision"), ros.log("vision")
 
 
-def test_the_node_refuses_a_bad_model_file_with_the_rebuild_command(ros, tmp_path):
-    env, _, started = ros
-    scenario = tmp_path / "s.yaml"
-    scenario.write_text(SCENARIO)
+@pytest.mark.timeout(120)
+def test_the_node_refuses_a_bad_model_file_with_the_rebuild_command(tmp_path):
     bad = tmp_path / "model.joblib"
     bad.write_bytes(b"garbage")
-    log = tmp_path / "bad.log"
-    proc = start(env, started, ["--scenario", str(scenario), "--model", str(bad)], log)
-    assert proc.wait(60) == 2
-    text = log.read_text()
+    ros = RosSession(tmp_path)
+    try:
+        proc = ros.start([*NODE, "--model", str(bad), "--robots", ""], "bad")
+        assert proc.wait(60) == 2
+    finally:
+        ros.close()
+    text = ros.log("bad")
     assert str(bad) in text and "train_vision --out" in text and "Traceback" not in text
+
+
+def test_the_vision_node_imports_a_camera_not_the_simulator():
+    check = ("import sys, multi_robot_task_tree.ros.vision_node; "
+             "print([m for m in sys.modules if m == 'pybullet' or m.startswith('multi_robot_task_tree.sim')])")
+    out = subprocess.run([sys.executable, "-c", check], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+
+
+def test_the_default_table_is_the_sims():
+    assert DEFAULT_TABLE_SIZE == TABLE_SIZE

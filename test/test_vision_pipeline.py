@@ -13,13 +13,13 @@ import pytest
 from multi_robot_task_tree.sim.objects import OBJECT_NAMES, OBJECTS
 from multi_robot_task_tree.sim.table import TABLE_TOP_Z
 from multi_robot_task_tree.vision.classifier import UNKNOWN
-from multi_robot_task_tree.vision.dataset import Distractor, PlacedObject, SceneLayout, Studio
 from multi_robot_task_tree.vision.features import FeatureExtractor, FeatureSettings, hog
 from multi_robot_task_tree.vision.localise import pixels_to_world, world_to_pixels
 from multi_robot_task_tree.vision.model_file import load_model
 from multi_robot_task_tree.vision.pipeline import VisionPipeline, annotate
 from multi_robot_task_tree.vision.regions import RegionSettings, find_regions
-from multi_robot_task_tree.vision.rendering import Lighting
+from multi_robot_task_tree.vision.synthetic.dataset import Distractor, PlacedObject, SceneLayout, Studio
+from multi_robot_task_tree.vision.synthetic.rendering import Lighting
 
 # five objects in clear view of the PR2's head camera, away from its arm (on the -y side)
 FIVE = [PlacedObject("Cup", -0.15, 0.20, 0.4), PlacedObject("Tea", 0.10, 0.05, 1.1),
@@ -82,8 +82,12 @@ def test_back_projection_agrees_with_the_sim_camera(studio):
 def test_the_empty_table_has_no_regions(studio):
     scene, regions = regions_of(studio, SceneLayout([]))
     assert regions == []
-    foreground = studio.background(0.0).foreground(scene.frame.depth) & ~scene.frame.self_mask
-    assert foreground.sum() == 0  # the live table matches the empty-table background exactly
+    foreground = studio.background(0.0).foreground(scene.frame.depth)
+    table = scene.segmentation == studio.rig(0.0).world.table
+    table[455:] = False  # the top only, not its near edge face (below the top: no region can come of it)
+    assert table.sum() > 100_000
+    # the table's geometry predicts the rendered table top exactly: not one pixel of it is foreground
+    assert (foreground & table).sum() == 0
 
 
 def test_background_subtraction_finds_exactly_the_placed_objects(studio):

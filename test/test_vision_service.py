@@ -10,8 +10,8 @@ import pybullet as p
 import pytest
 
 from multi_robot_task_tree.scenario import load_scenario
+from multi_robot_task_tree.sim.camera import world_render_fn
 from multi_robot_task_tree.sim.world import World
-from multi_robot_task_tree.vision.frames import world_render_fn
 from multi_robot_task_tree.vision.model_file import load_model
 from multi_robot_task_tree.vision.service import VisionService
 

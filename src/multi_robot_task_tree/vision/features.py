@@ -22,7 +22,6 @@ from dataclasses import asdict, dataclass
 import cv2
 import numpy as np
 
-from multi_robot_task_tree.sim.table import TABLE_TOP_Z
 from multi_robot_task_tree.vision.frames import Frame
 from multi_robot_task_tree.vision.localise import Location, locate, pixels_to_world
 from multi_robot_task_tree.vision.regions import Region
@@ -101,7 +100,7 @@ class FeatureExtractor:
             if location is None:
                 location = locate(pixels_to_world(region.cols, region.rows, frame.depth[region.rows, region.cols],
                                                   frame.intrinsics, frame.optical_pose))
-            parts.append(np.array([location.top_z - TABLE_TOP_Z, *location.top_size], dtype=np.float32))
+            parts.append(np.array([location.top_z - frame.table.top_z, *location.top_size], dtype=np.float32))
         return np.concatenate(parts).astype(np.float32)
 
 

@@ -1,21 +1,25 @@
-"""What the pipeline sees: one camera frame, with its intrinsics and the optical frame's world pose.
+"""What the pipeline sees: one camera frame, with its intrinsics, the optical frame's world pose and the
+table it looks at.
 
-The pipeline does not depend on pybullet's :class:`~multi_robot_task_tree.sim.camera.CameraFrame`: a
-frame can come from the sim in the same process or from ROS image topics. ``self_mask`` is the robot
-self-filter (the pixels on which the robots' own bodies are drawn, known from their models and joint
-states, as the PR2's ``robot_self_filter`` does for its point clouds); object identities are never read
-from the renderer.
+A frame can come from the sim in the same process (``sim/camera.py`` makes them from a render), from ROS
+camera topics and TF (``ros/vision_node.py``), or from a bag. Robots are kept out of it in one of two
+ways, both a robot self-filter: ``self_mask``, the pixels known to show a robot (a renderer's
+segmentation, for training and evaluation), or ``on_robot``, a test of 3-D points against the robots'
+bodies (their URDF shapes placed by TF: ``self_filter.py``), which is what a real camera has. Object
+identities are never read from a renderer.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from multi_robot_task_tree.sim.camera import CameraFrame, CameraIntrinsics
-from multi_robot_task_tree.sim.geometry import Pose
+from multi_robot_task_tree.vision.camera import CameraIntrinsics, Pose
+from multi_robot_task_tree.vision.table import TableTop
+
+BodyTest = Callable[[np.ndarray], np.ndarray]  # (N, 3) world points -> (N,) bool: on a robot's body
 
 
 @dataclass
@@ -26,7 +30,9 @@ class Frame:
     depth: np.ndarray  # (H, W) float32
     intrinsics: CameraIntrinsics
     optical_pose: Pose  # world pose of the optical frame
-    self_mask: np.ndarray | None = None  # (H, W) bool: robot pixels to ignore; None = no self-filter
+    table: TableTop
+    self_mask: np.ndarray | None = None  # (H, W) bool: robot pixels to ignore
+    on_robot: BodyTest | None = None  # or: which points lie on a robot (tested where it matters)
     stamp: float = 0.0  # seconds (sim or wall clock, whatever the source uses)
 
     def check(self) -> None:
@@ -41,26 +47,3 @@ class Frame:
 
 
 RenderFn = Callable[[], Frame]
-
-
-def frame_from_camera(frame: CameraFrame, robot_bodies: Iterable[int] = (), stamp: float = 0.0) -> Frame:
-    """A pipeline frame from a pybullet render; ``robot_bodies`` become the self-filter mask."""
-    bodies = list(robot_bodies)
-    mask = np.isin(frame.segmentation, bodies) if bodies else None
-    return Frame(frame.rgb, frame.depth.astype(np.float32, copy=False), frame.intrinsics,
-                 frame.optical_pose, mask, stamp)
-
-
-def world_render_fn(world, robot: str = "pr2") -> RenderFn:
-    """A render function over a sim :class:`~multi_robot_task_tree.sim.world.World`: ``robot``'s head camera.
-
-    The world's lock is held while rendering (``World.render_head_camera`` takes it), so a sim node
-    stepping physics in another thread sees one consistent scene per frame.
-    """
-    robot_names = set(world.robot_names)
-    robot_bodies = [body for body, name in world.body_names().items() if name in robot_names]
-
-    def render() -> Frame:
-        return frame_from_camera(world.render_head_camera(robot=robot), robot_bodies, world.sim_time)
-
-    return render

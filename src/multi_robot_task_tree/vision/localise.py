@@ -15,18 +15,15 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-import pybullet as p
 
-from multi_robot_task_tree.sim.camera import CameraIntrinsics
-from multi_robot_task_tree.sim.geometry import Pose
-from multi_robot_task_tree.sim.table import TABLE_TOP_Z
+from multi_robot_task_tree.vision.camera import CameraIntrinsics, Pose, rotation_matrix
 
 TOP_FACE_TOLERANCE = 0.005  # m below the highest points that still count as the top face
 TOP_PERCENTILE = 98.0  # robust "highest point": ignores a stray pixel or two
 
 
 def rotation(pose: Pose) -> np.ndarray:
-    return np.array(p.getMatrixFromQuaternion(pose[1]), dtype=np.float64).reshape(3, 3)
+    return rotation_matrix(pose[1])
 
 
 def pixels_to_world(cols: np.ndarray, rows: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
@@ -57,8 +54,9 @@ class Location:
     top_size: tuple[float, float]  # the top face's minimum-area rectangle, longer and shorter side (m)
     points: int
 
-    def centre(self, half_height: float | None = None, table_top: float = TABLE_TOP_Z) -> tuple[float, float, float]:
-        """The object's centre: ``half_height`` below the top face (unknown: midway to the table top)."""
+    def centre(self, half_height: float | None, table_top: float) -> tuple[float, float, float]:
+        """The object's centre: ``half_height`` below the top face (unknown: midway to the table top at
+        height ``table_top``)."""
         z = self.top_z - half_height if half_height is not None else (self.top_z + table_top) / 2.0
         return (self.top_centre[0], self.top_centre[1], float(z))
 

@@ -20,7 +20,7 @@ import joblib
 import sklearn
 
 from multi_robot_task_tree.errors import InputError
-from multi_robot_task_tree.sim.objects import OBJECTS
+from multi_robot_task_tree.objects import OBJECTS
 from multi_robot_task_tree.vision.classifier import ObjectClassifier
 from multi_robot_task_tree.vision.features import FeatureSettings
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, fields
 import cv2
 import numpy as np
 
-from multi_robot_task_tree.sim.objects import OBJECTS
+from multi_robot_task_tree.objects import OBJECTS
 from multi_robot_task_tree.vision.background import DepthBackground
 from multi_robot_task_tree.vision.classifier import UNKNOWN, Prediction
 from multi_robot_task_tree.vision.features import FeatureExtractor
@@ -129,7 +129,7 @@ class VisionPipeline:
         detections = []
         for region, location, prediction in zip(regions, locations, predictions, strict=True):
             shape = OBJECTS.get(prediction.label)
-            position = location.centre(shape.half_height if shape is not None else None)
+            position = location.centre(shape.half_height if shape is not None else None, frame.table.top_z)
             detections.append(Detection(prediction.label, prediction.confidence, position,
                                         yaw_quat(object_yaw(prediction.label, location)), region, location,
                                         prediction.best_object))

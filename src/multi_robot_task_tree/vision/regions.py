@@ -1,8 +1,8 @@
 """From a foreground mask to one labelled region per candidate object.
 
-1. Only what can be an object on the table: not a robot pixel (self-filter), and a point that lies over
-   the table top and below a height limit (the floor, the far robot and the arms above the table are
-   not candidates).
+1. Only what can be an object on the table: a point that lies over the table top and below a height
+   limit (the floor, the far robot and the arms high above the table are not candidates), and not on a
+   robot (the self-filter: a mask, or a test of the points against the robots' bodies).
 2. Morphological opening (removes specks and slivers), then closing (fills pinholes).
 3. Cut the mask where neighbouring pixels change colour (normalised rg-chromaticity, which shading does
    not change) or jump in depth: two objects that touch in the image, one in front of the other, come
@@ -18,7 +18,6 @@ from dataclasses import asdict, dataclass
 import cv2
 import numpy as np
 
-from multi_robot_task_tree.sim.table import TABLE_SIZE, TABLE_TOP_Z
 from multi_robot_task_tree.vision.frames import Frame
 from multi_robot_task_tree.vision.localise import pixels_to_world
 
@@ -60,20 +59,34 @@ class Region:
         return mask
 
 
+def _points(frame: Frame, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    rows, cols = np.nonzero(mask)
+    return rows, cols, pixels_to_world(cols, rows, frame.depth[rows, cols], frame.intrinsics, frame.optical_pose)
+
+
 def on_table_mask(frame: Frame, candidates: np.ndarray, settings: RegionSettings) -> np.ndarray:
     """The candidates whose 3D point lies over the table, between the height limits."""
-    rows, cols = np.nonzero(candidates)
     keep = np.zeros_like(candidates)
+    rows, cols, points = _points(frame, candidates)
     if len(rows) == 0:
         return keep
-    points = pixels_to_world(cols, rows, frame.depth[rows, cols], frame.intrinsics, frame.optical_pose)
-    half_x = TABLE_SIZE[0] / 2 + settings.table_margin
-    half_y = TABLE_SIZE[1] / 2 + settings.table_margin
-    height = points[:, 2] - TABLE_TOP_Z
-    inside = ((np.abs(points[:, 0]) <= half_x) & (np.abs(points[:, 1]) <= half_y)
-              & (height >= settings.min_height) & (height <= settings.max_height))
+    inside = frame.table.over_top(points, settings.table_margin, settings.min_height, settings.max_height)
     keep[rows[inside], cols[inside]] = True
     return keep
+
+
+def robot_pixels(frame: Frame, candidates: np.ndarray) -> np.ndarray | None:
+    """The pixels known to show a robot: the frame's mask, or the candidates its body test puts on one."""
+    if frame.self_mask is not None:
+        return frame.self_mask
+    if frame.on_robot is None:
+        return None
+    robot = np.zeros_like(candidates)
+    rows, cols, points = _points(frame, candidates)
+    if len(rows):
+        on = frame.on_robot(points)
+        robot[rows[on], cols[on]] = True
+    return robot
 
 
 def edge_cuts(rgb: np.ndarray, depth: np.ndarray, settings: RegionSettings) -> np.ndarray:
@@ -97,12 +110,15 @@ def find_regions(frame: Frame, foreground: np.ndarray, settings: RegionSettings 
     if frame.self_mask is not None:
         candidates &= ~frame.self_mask
     candidates = on_table_mask(frame, candidates, s)
+    robot = robot_pixels(frame, candidates)  # tested on the few on-table points only
+    if robot is not None:
+        candidates &= ~robot
     mask = candidates.astype(np.uint8)
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (s.open_kernel,) * 2))
     mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE,
                             cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (s.close_kernel,) * 2))
-    if frame.self_mask is not None:
-        mask[frame.self_mask] = 0  # closing must not bridge into the robots' pixels
+    if robot is not None:
+        mask[robot] = 0  # closing must not bridge into the robots' pixels
     # components of the cleaned mask first, then the cuts inside each one's box only (a whole-image
     # chromaticity pass would cost ten times more)
     count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)

@@ -1,10 +1,11 @@
 """What the vision node serves, without ROS: look through the head camera, answer "where is X?".
 
-:class:`VisionService` takes a *render function* that returns a :class:`~multi_robot_task_tree.vision.
-frames.Frame` (from the sim node's world in the same process: ``frames.world_render_fn(world)``; or from
-image topics). Each :meth:`VisionService.look` renders a frame, learns the depth background of the
-empty table the first time (and again whenever the camera has moved), runs the pipeline, keeps the
-result and hands it to the registered listeners (the ROS node publishes it). Queries reuse the latest
+:class:`VisionService` takes a *frame source* (a render function) that returns a
+:class:`~multi_robot_task_tree.vision.frames.Frame`: the latest frame of the camera topics in the ROS
+node, or a render of a sim world in the same process (``sim.camera.world_render_fn(world)``, for tests
+and evaluation). Each :meth:`VisionService.look` takes a frame, learns the depth background of the empty
+table the first time (and again whenever the camera or the table has moved), runs the pipeline, keeps
+the result and hands it to the registered listeners (the ROS node publishes it). Queries reuse the latest
 result while it is younger than ``max_age`` seconds and look again otherwise.
 
 Nothing here raises on a query: an unknown name, an object not in view, a failed render all answer
@@ -22,8 +23,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from multi_robot_task_tree.sim.geometry import Pose
 from multi_robot_task_tree.vision.background import DepthBackground
+from multi_robot_task_tree.vision.camera import Pose
 from multi_robot_task_tree.vision.classifier import UNKNOWN
 from multi_robot_task_tree.vision.empty_table import learn_empty_table
 from multi_robot_task_tree.vision.frames import RenderFn
@@ -69,6 +70,7 @@ class VisionService:
         self._lock = threading.RLock()
         self._background: DepthBackground | None = None
         self._background_pose: Pose | None = None
+        self._background_table = None
         self._pipeline: VisionPipeline | None = None
         self._latest: FrameResult | None = None
         self._latest_time = -math.inf
@@ -90,14 +92,22 @@ class VisionService:
         self._listeners.append(listener)
 
     def look(self) -> FrameResult:
-        """Render a frame now and run the pipeline on it (raises if the render or the pipeline fails)."""
+        """Get a frame now and run the pipeline on it (raises if the source or the pipeline fails).
+
+        A source that has no newer frame than the last one (camera topics between two images) hands
+        back the same frame object: its result is reused, not computed again.
+        """
         with self._lock:
             frame = self.render_fn()
-            if self._pipeline is None or self._background_pose is None or _pose_moved(frame.optical_pose,
-                                                                                      self._background_pose):
+            if self._latest is not None and frame is self._latest.frame:
+                self._latest_time = self.clock()
+                return self._latest
+            if (self._pipeline is None or self._background_pose is None or frame.table != self._background_table
+                    or _pose_moved(frame.optical_pose, self._background_pose)):
                 log.info("learning the empty table's depth from %d frames", self.background_frames)
-                self._background = learn_empty_table(frame.intrinsics, frame.optical_pose, self.background_frames)
-                self._background_pose = frame.optical_pose
+                self._background = learn_empty_table(frame.table, frame.intrinsics, frame.optical_pose,
+                                                     self.background_frames)
+                self._background_pose, self._background_table = frame.optical_pose, frame.table
                 self._pipeline = VisionPipeline(self.model, self._background)
             result = self._pipeline.process(frame)
             self._latest, self._latest_time = result, self.clock()
@@ -108,6 +118,10 @@ class VisionService:
             except Exception:  # a failing publisher must not break the answers
                 log.exception("vision listener failed")
         return result
+
+    def latest_stamp(self) -> float:
+        """The stamp of the latest processed frame (0 before the first)."""
+        return self._latest.frame.stamp if self._latest is not None else 0.0
 
     def latest(self, max_age: float | None = None) -> FrameResult:
         """The latest result if younger than ``max_age`` seconds (default: the service's), else a new look."""

@@ -31,20 +31,20 @@ from tqdm import tqdm
 
 from multi_robot_task_tree.errors import InputError, exit_on_input_error
 from multi_robot_task_tree.scenario import load_scenario
+from multi_robot_task_tree.sim.camera import frame_from_camera
 from multi_robot_task_tree.sim.objects import OBJECTS
 from multi_robot_task_tree.sim.world import World
 from multi_robot_task_tree.vision.classifier import UNKNOWN
-from multi_robot_task_tree.vision.dataset import (
+from multi_robot_task_tree.vision.empty_table import learn_empty_table
+from multi_robot_task_tree.vision.model_file import default_model_path, load_model, package_root
+from multi_robot_task_tree.vision.pipeline import VisionPipeline
+from multi_robot_task_tree.vision.synthetic.dataset import (
     EVAL_STREAM,
     RenderedScene,
     SceneLayout,
     Studio,
     random_layout,
 )
-from multi_robot_task_tree.vision.empty_table import learn_empty_table
-from multi_robot_task_tree.vision.frames import frame_from_camera
-from multi_robot_task_tree.vision.model_file import default_model_path, load_model, package_root
-from multi_robot_task_tree.vision.pipeline import VisionPipeline
 
 DEFAULT_SCENES = 200
 
@@ -174,7 +174,7 @@ def scenario_scenes(files: list[str]):
             for name, (pos, orn) in world.object_poses().items():
                 truth[name] = (pos, 2.0 * math.atan2(orn[2], orn[3]))
             layout = SceneLayout([], pr2_base_y=float("nan"))
-            background = learn_empty_table(frame.intrinsics, frame.optical_pose)
+            background = learn_empty_table(frame.table, frame.intrinsics, frame.optical_pose)
             yield RenderedScene(layout, frame, cam.segmentation, bodies, truth), seconds, background
 
 

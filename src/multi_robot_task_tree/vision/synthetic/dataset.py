@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as p
 
-from multi_robot_task_tree.sim.camera import HeadCamera
+from multi_robot_task_tree.sim.camera import SIM_TABLE, HeadCamera, frame_from_camera
 from multi_robot_task_tree.sim.geometry import Pose, top_down_quat
 from multi_robot_task_tree.sim.objects import OBJECT_NAMES, OBJECTS, spawn_object
 from multi_robot_task_tree.sim.table import TABLE_SIZE, TABLE_TOP_Z
@@ -31,10 +31,10 @@ from multi_robot_task_tree.sim.world import World
 from multi_robot_task_tree.vision.background import DepthBackground
 from multi_robot_task_tree.vision.classifier import UNKNOWN
 from multi_robot_task_tree.vision.empty_table import learn_empty_table
-from multi_robot_task_tree.vision.frames import Frame, frame_from_camera
+from multi_robot_task_tree.vision.frames import Frame
 from multi_robot_task_tree.vision.localise import world_to_pixels
 from multi_robot_task_tree.vision.regions import Region
-from multi_robot_task_tree.vision.rendering import DEFAULT_LIGHTING, Lighting, render
+from multi_robot_task_tree.vision.synthetic.rendering import DEFAULT_LIGHTING, Lighting, render
 
 TRAIN_STREAM = 1
 EVAL_STREAM = 2
@@ -249,7 +249,7 @@ class Studio:
             robot_bodies = [b for b, n in world.body_names().items() if n in world.robot_names]
             cam_frame = world.render_head_camera(self.camera)
             optical = cam_frame.optical_pose
-            background = learn_empty_table(self.camera.intrinsics, optical)
+            background = learn_empty_table(SIM_TABLE, self.camera.intrinsics, optical)
             self._rigs[base_y] = _Rig(world, bodies, robot_bodies, optical, background)
         return self._rigs[base_y]
 

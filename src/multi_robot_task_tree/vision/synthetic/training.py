@@ -2,7 +2,7 @@
 
 Each scene is rendered and cut into regions by the very code the pipeline runs (background, regions,
 features), so training sees what detection will see; the renderer's segmentation names each region.
-Scenes are rendered in worker processes (one :class:`~multi_robot_task_tree.vision.dataset.Studio`
+Scenes are rendered in worker processes (one :class:`~multi_robot_task_tree.vision.synthetic.dataset.Studio`
 each); every scene's layout comes from its own seeded generator, so the data set, and the model, are
 the same for a seed whatever the number of workers.
 """
@@ -22,10 +22,10 @@ from tqdm import tqdm
 
 from multi_robot_task_tree.errors import InputError, exit_on_input_error
 from multi_robot_task_tree.vision.classifier import DEFAULT_THRESHOLD, ObjectClassifier
-from multi_robot_task_tree.vision.dataset import TRAIN_STREAM, Studio, random_layout
 from multi_robot_task_tree.vision.features import FeatureExtractor, FeatureSettings
 from multi_robot_task_tree.vision.model_file import VisionModel, default_model_path
 from multi_robot_task_tree.vision.regions import RegionSettings, find_regions
+from multi_robot_task_tree.vision.synthetic.dataset import TRAIN_STREAM, Studio, random_layout
 
 DEFAULT_SCENES = 800
 
