@@ -5,8 +5,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from geometry_msgs.msg import Pose, TransformStamped
+from geometry_msgs.msg import Point, Pose, TransformStamped
 from sensor_msgs.msg import CameraInfo, Image
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker
 
 # encoding -> (numpy dtype, channels): what the camera topics carry
 IMAGE_ENCODINGS = {"rgb8": (np.dtype(np.uint8), 3), "32FC1": (np.dtype("<f4"), 1)}
@@ -80,3 +82,21 @@ def camera_info_msg(width: int, height: int, fx: float, fy: float, cx: float, cy
     msg.R = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
     msg.P = [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]
     return msg
+
+
+def frustum_marker(width: int, height: int, fx: float, fy: float, cx: float, cy: float, frame_id: str,
+                   depth: float) -> Marker:
+    """The camera's view pyramid out to ``depth`` metres, as a line list in its optical frame."""
+    corners = [Point((u - cx) * depth / fx, (v - cy) * depth / fy, depth)
+               for u, v in ((-0.5, -0.5), (width - 0.5, -0.5), (width - 0.5, height - 0.5), (-0.5, height - 0.5))]
+    m = Marker()
+    m.header.frame_id = frame_id
+    m.ns, m.id, m.type, m.action = "frustum", 0, Marker.LINE_LIST, Marker.ADD
+    m.pose.orientation.w = 1.0
+    m.scale.x = 0.004
+    m.color = ColorRGBA(1.0, 0.85, 0.2, 0.9)
+    m.frame_locked = True
+    origin = Point(0.0, 0.0, 0.0)
+    for k, corner in enumerate(corners):
+        m.points += [origin, corner, corner, corners[(k + 1) % 4]]
+    return m

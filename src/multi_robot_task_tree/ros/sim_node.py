@@ -43,6 +43,7 @@ from actionlib_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
+from visualization_msgs.msg import Marker
 
 from ..errors import InputError
 from ..msg import ObjectPoses, PickAndPlaceAction, PickAndPlaceFeedback, PickAndPlaceResult
@@ -52,7 +53,7 @@ from ..sim.robots import model_for
 from ..sim.table import TABLE_TOP_Z
 from ..tree.loader import load_task
 from . import frames
-from .conversions import camera_info_msg, image_msg, to_pose, to_transform
+from .conversions import camera_info_msg, frustum_marker, image_msg, to_pose, to_transform
 
 CLOCK_PERIOD_S = 0.01
 POLL_S = 0.005  # how often a goal's thread looks at its motion (wall seconds)
@@ -60,6 +61,7 @@ POLL_S = 0.005  # how often a goal's thread looks at its motion (wall seconds)
 # the sim catches up on its real-time factor; without a gap the catch-up would send a burst of joint
 # states, and robot_state_publisher (queue of one) would drop some, leaving TF to interpolate.
 MIN_STATE_GAP_S = 0.003
+FRUSTUM_DEPTH_M = 1.4  # how far rviz draws the camera's view pyramid: past the far edge of the table
 
 
 def yaw_quat(yaw: float) -> tuple[float, float, float, float]:
@@ -190,6 +192,11 @@ class HeadCameraPublisher:
         self._pubs = (self.rgb_pub, self.depth_pub, self.rgb_info_pub, self.depth_info_pub)
         self._next = 0.0
         self.frames = 0
+        # what the camera sees, for rviz: latched once, drawn in the optical frame (no rendering needed)
+        self.frustum_pub = rospy.Publisher(f"{ns}/frustum", Marker, queue_size=1, latch=True)
+        k = world.camera_intrinsics()
+        self.frustum_pub.publish(frustum_marker(k.width, k.height, k.fx, k.fy, k.cx, k.cy, self.frame_id,
+                                                FRUSTUM_DEPTH_M))
 
     def due(self) -> bool:
         return time.monotonic() >= self._next and any(pub.get_num_connections() for pub in self._pubs)

@@ -25,7 +25,7 @@ import pybullet as p
 
 from multi_robot_task_tree.errors import InputError
 from multi_robot_task_tree.sim.arm import Arm, link_index
-from multi_robot_task_tree.sim.camera import CameraFrame, HeadCamera
+from multi_robot_task_tree.sim.camera import CameraFrame, CameraIntrinsics, HeadCamera
 from multi_robot_task_tree.sim.geometry import Pose, Quat, Vec3, relative_pose, top_down_quat, vec3
 from multi_robot_task_tree.sim.grasp import natural_yaw, yaw_candidates
 from multi_robot_task_tree.sim.objects import OBJECT_NAMES, OBJECTS, spawn_object
@@ -281,6 +281,10 @@ class World:
         with self.lock:
             state = p.getLinkState(arm.body, link, computeForwardKinematics=True, physicsClientId=self.client)
         return vec3(state[4]), (state[5][0], state[5][1], state[5][2], state[5][3])
+
+    def camera_intrinsics(self) -> CameraIntrinsics:
+        """The intrinsics of the head camera :meth:`render_head_camera` draws with by default."""
+        return self._camera.intrinsics
 
     def render_head_camera(self, camera: HeadCamera | None = None, robot: str = "pr2",
                            renderer: int = p.ER_TINY_RENDERER, segmentation: bool = True) -> CameraFrame:

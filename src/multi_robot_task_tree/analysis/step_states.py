@@ -1,0 +1,133 @@
+"""Where each step of the task stands on the team: waiting, held by a robot, running, done.
+
+What rviz's markers and the live views show per object. It is read from what the robots publish: each
+robot's latest tree state (which leaf it runs, which it owns, which are done) and, where a robot sends
+them, its events (a claim not yet answered is "held" before any tree state says so; a lost claim or a
+failed step makes it wait again). Plain data in, plain data out: no ROS.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from enum import StrEnum
+
+from multi_robot_task_tree.analysis.snapshot import TreeSnapshot
+from multi_robot_task_tree.tree.nodes import NodeKind
+
+
+class StepState(StrEnum):
+    WAITING = "waiting"  # nobody has it yet
+    HELD = "held"  # a robot holds it: claimed, granted, about to start
+    RUNNING = "running"  # a robot executes it
+    DONE = "done"  # done on the team
+    NOT_NEEDED = "not needed"  # a goal above it is done without it (an OR's other branch)
+
+    @property
+    def text(self) -> str:
+        return {StepState.WAITING: "waiting", StepState.HELD: "held by", StepState.RUNNING: "running on",
+                StepState.DONE: "done by", StepState.NOT_NEEDED: "not needed"}[self]
+
+
+@dataclass(frozen=True)
+class StepStatus:
+    node: str  # the leaf's id
+    label: str  # "PickAndPlace(Cup)"
+    state: StepState
+    robot: str = ""  # who holds, runs or did it ("" while waiting, or when nobody says)
+
+    @property
+    def obj(self) -> str:
+        cut = self.label.find("(")
+        return self.label[cut + 1:-1] if cut > 0 and self.label.endswith(")") else self.label
+
+    def describe(self) -> str:
+        """``"Cup: running on pr2"``."""
+        who = f" {self.robot}" if self.robot and self.state in (StepState.HELD, StepState.RUNNING, StepState.DONE) else ""
+        return f"{self.obj}: {self.state.text}{who}"
+
+
+@dataclass(frozen=True)
+class StepEvent:
+    """The part of a robot's event that says something about a step (see robot/events.py's kinds)."""
+
+    robot: str
+    kind: str  # claim, start, done, lost, failed, interrupted, peer_done, world_done
+    node: str
+    time: float = 0.0
+
+
+# what one event makes of its step, for the robot that sent it
+_EVENT_STATE = {"claim": StepState.HELD, "start": StepState.RUNNING, "done": StepState.DONE,
+                "world_done": StepState.DONE, "lost": StepState.WAITING, "failed": StepState.WAITING,
+                "interrupted": StepState.WAITING}
+
+
+def step_states(snapshots: Mapping[str, TreeSnapshot], events: Iterable[StepEvent] = ()) -> dict[str, StepStatus]:
+    """Leaf id -> its status on the team, from each robot's latest snapshot and its events so far.
+
+    Done wins over everything (anyone's view); then a robot running it (its own ``running``); then a
+    robot holding it (its own claim, or the owner its tree state names). Events are applied in order on
+    top of the leaves no snapshot yet shows taken or done: a claim is held from the moment it is sent.
+    """
+    leaves: dict[str, str] = {}
+    for snap in snapshots.values():
+        for n in snap.nodes:
+            if n.kind is NodeKind.BEHAVIOUR:
+                leaves.setdefault(n.id, n.label)
+    status: dict[str, StepStatus] = {i: StepStatus(i, label, StepState.WAITING) for i, label in leaves.items()}
+    from_events: dict[str, StepStatus] = {}
+    for event in events:
+        state = _EVENT_STATE.get(event.kind)
+        if state is None or event.node not in leaves:
+            continue
+        current = from_events.get(event.node)
+        if current is not None and current.state is StepState.DONE:
+            continue  # done stays done
+        if state is StepState.WAITING and current is not None and current.robot not in ("", event.robot):
+            continue  # one robot losing its claim does not free another robot's step
+        from_events[event.node] = StepStatus(event.node, leaves[event.node], state,
+                                             "" if state is StepState.WAITING else event.robot)
+    for node_id, label in leaves.items():
+        done_by = running_on = held_by = None
+        for robot, snap in sorted(snapshots.items()):
+            n = snap.by_id.get(node_id)
+            if n is None:
+                continue
+            if n.done or n.peer_done:
+                if done_by is None or (n.done and n.owner):
+                    done_by = n.owner or (robot if n.done else "")
+            if snap.running == node_id:
+                running_on = robot
+            if n.owner and (n.active or n.peer_active):
+                held_by = n.owner
+        if done_by is not None:
+            event = from_events.get(node_id)
+            status[node_id] = StepStatus(node_id, label, StepState.DONE,
+                                         done_by or (event.robot if event and event.state is StepState.DONE else ""))
+        elif running_on is not None:
+            status[node_id] = StepStatus(node_id, label, StepState.RUNNING, running_on)
+        elif node_id in from_events and from_events[node_id].state is not StepState.WAITING:
+            status[node_id] = from_events[node_id]
+        elif held_by is not None:
+            status[node_id] = StepStatus(node_id, label, StepState.HELD, held_by)
+        elif any(_goal_done(snapshots, ancestor) for ancestor in _ancestors(node_id)):
+            status[node_id] = StepStatus(node_id, label, StepState.NOT_NEEDED)
+    return status
+
+
+def _ancestors(node_id: str) -> list[str]:
+    parts = node_id.split(".")
+    return [".".join(parts[:i]) for i in range(1, len(parts))]
+
+
+def _goal_done(snapshots: Mapping[str, TreeSnapshot], node_id: str) -> bool:
+    return any((n := snap.by_id.get(node_id)) is not None and (n.done or n.peer_done) for snap in snapshots.values())
+
+
+def task_summary(statuses: Mapping[str, StepStatus]) -> str:
+    """``"3 of 7 steps done; running: Cup (pr2), Meat (baxter)"``."""
+    done = sum(1 for s in statuses.values() if s.state is StepState.DONE)
+    running = [f"{s.obj} ({s.robot})" for s in statuses.values() if s.state is StepState.RUNNING]
+    text = f"{done} of {len(statuses)} steps done"
+    return text + (f"; running: {', '.join(running)}" if running else "")
