@@ -53,7 +53,7 @@ TIE = 0.01
 def our_run(case: dict, tmp: Path, speed: float, rate: float, threshold: float, falloff: float) -> dict:
     task, scenario = write_files(case, tmp / f"{case['name']}_{threshold:g}_{falloff:g}")
     extra = {robot: {"--threshold": threshold, "--falloff": falloff} for robot in case["robots"]}
-    return run_kinematic(task, scenario, speed=speed, rate=rate, timeout=60.0, extra_args=extra)
+    return run_kinematic(task, scenario, real_time_factor=speed, loop_hz=rate, timeout=60.0, extra_args=extra)
 
 
 def far_grabs(model: Model, schedule_steps: list[tuple[str, str, float, float]]) -> list[dict]:

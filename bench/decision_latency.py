@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
                 for k in range(args.repeats)]
         progress = Progress(len(todo), NAME, args.quiet)
         for (team, label, task, scenario), rate, _k in todo:
-            run = run_kinematic(task, scenario, speed=args.speed, rate=rate, timeout=120.0)
+            run = run_kinematic(task, scenario, real_time_factor=args.speed, loop_hz=rate, timeout=120.0)
             tree = load_task(task)
             records = decision_latencies(tree, run["executions"])
             wall = [r["latency"] / args.speed for r in records if r["waited_for"] != "run start"]

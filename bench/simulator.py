@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def one_run(vision: bool, speed: float, scenario: str) -> dict:
     started = time.monotonic()
     run = run_pybullet(str(ROOT / "config/tasks/tea_time.yaml"), str(ROOT / f"config/scenarios/{scenario}.yaml"),
-                       speed=speed, rate=50.0, timeout=300.0, vision=vision)
+                       real_time_factor=speed, loop_hz=50.0, timeout=300.0, vision=vision)
     wall = time.monotonic() - started
     return {"vision": vision, "speed": speed, "scenario": scenario, "wall_s": round(wall, 2),
             "makespan_s": run["makespan"], "completed": run["completed"], "violations": len(run["violations"])}

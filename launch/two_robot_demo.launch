@@ -1,69 +1,92 @@
 <launch>
   <!-- Two simulated robots share one task: the pybullet sim, one task-tree node per robot (peers over
-       ZeroMQ), optionally the recorder; the run monitor ends the launch when the task is done. -->
-  <arg name="task" default="$(find multi_robot_task_tree)/config/tasks/tea_time.yaml"/>
-  <arg name="scenario" default="$(find multi_robot_task_tree)/config/scenarios/tea_time_1.yaml"/>
-  <arg name="gui" default="false"/>
-  <arg name="record" default="false"/>
-  <arg name="rate" default="1.0" doc="simulated seconds per wall second"/>
-  <arg name="loop_rate" default="20" doc="task-tree update loop, Hz"/>
-  <arg name="team_file" default="" doc="team file from make_team_keys: endpoints and CURVE keys"/>
-  <arg name="plain" default="false" doc="plain ZeroMQ links without authentication (then host/ports below)"/>
-  <arg name="host" default="127.0.0.1"/>
-  <arg name="pr2_port" default="5601"/>
-  <arg name="baxter_port" default="5602"/>
+       CURVE-authenticated ZeroMQ), optionally the recorder; the run monitor ends the launch when the
+       task is done. Every node is required: one that exits ends the launch at once.
+       roslaunch with the option ros-args lists the arguments and what each does. -->
+  <arg name="task" default="$(find multi_robot_task_tree)/config/tasks/tea_time.yaml"
+       doc="task file (YAML); a relative path is taken from the directory roslaunch runs in"/>
+  <arg name="scenario" default="$(find multi_robot_task_tree)/config/scenarios/tea_time_1.yaml"
+       doc="scenario file (YAML): robots, objects, places"/>
+  <arg name="gui" default="false" doc="open the pybullet window (needs a display)"/>
+  <arg name="record" default="false" doc="record the run to a bag (see bag)"/>
+  <arg name="bag" default="runs/run.bag" doc="with record:=true, the bag file to write"/>
+  <arg name="real_time_factor" default="1.0"
+       doc="simulated seconds per wall second; 0: as fast as the machine goes"/>
+  <arg name="loop_hz" default="20" doc="task-tree update loop, cycles per simulated second"/>
+  <arg name="team_file" default="none"
+       doc="team file from make_team_keys (endpoints, CURVE keys); none: keys are made for this run in a private temporary directory, removed when the launch ends"/>
+  <arg name="plain" default="false" doc="plain ZeroMQ links without authentication, on host and the ports below"/>
+  <arg name="host" default="127.0.0.1" doc="address the robots listen on and reach each other at (without team_file)"/>
+  <arg name="pr2_port" default="5601" doc="the PR2's ZeroMQ port (without team_file)"/>
+  <arg name="baxter_port" default="5602" doc="the Baxter's ZeroMQ port (without team_file)"/>
   <arg name="vision" default="false" doc="the PR2 finds objects with the head camera (vision service)"/>
   <arg name="baxter_vision" default="false" doc="the Baxter uses the vision service too"/>
   <arg name="vision_rate" default="2" doc="camera looks per wall second"/>
-  <arg name="json" default="" doc="write the run's JSON here"/>
-  <arg name="timeout" default="300"/>
-  <arg name="bag" default="$(env PWD)/runs/run.bag"/>
+  <arg name="json" default="none" doc="write the run's JSON to this file; none: do not write it"/>
+  <arg name="timeout" default="300" doc="wall seconds after which the run monitor stops an unfinished run"/>
+
+  <!-- Paths as the user typed them, relative to the directory roslaunch runs in (nodes run in ROS_HOME). -->
+  <arg name="here" value="$(optenv PWD .)"/>
+  <arg name="task_path" value="$(eval arg('task') if arg('task').startswith('/') else arg('here') + '/' + arg('task'))"/>
+  <arg name="scenario_path" value="$(eval arg('scenario') if arg('scenario').startswith('/') else arg('here') + '/' + arg('scenario'))"/>
+  <arg name="bag_path" value="$(eval arg('bag') if arg('bag').startswith('/') else arg('here') + '/' + arg('bag'))"/>
+  <arg name="json_path" value="$(eval arg('json') if arg('json') == 'none' or arg('json').startswith('/') else arg('here') + '/' + arg('json'))"/>
+  <arg name="team_path" value="$(eval arg('team_file') if arg('team_file') == 'none' or arg('team_file').startswith('/') else arg('here') + '/' + arg('team_file'))"/>
+  <arg name="team" value="pr2@$(arg host):$(arg pr2_port),baxter@$(arg host):$(arg baxter_port)"/>
+  <arg name="run_keys" value="$(eval arg('team_file') == 'none' and not arg('plain'))"/>
 
   <param name="use_sim_time" value="true"/>
-  <arg name="team" value="pr2@$(arg host):$(arg pr2_port),baxter@$(arg host):$(arg baxter_port)"/>
+
+  <node if="$(arg run_keys)" name="run_keys" pkg="multi_robot_task_tree" type="run_keys" output="screen"
+        required="true">
+    <param name="team" value="$(arg team)"/>
+  </node>
 
   <node name="sim" pkg="multi_robot_task_tree" type="sim_node" output="screen" required="true">
-    <param name="scenario" value="$(arg scenario)"/>
-    <param name="task" value="$(arg task)"/>
+    <param name="scenario" value="$(arg scenario_path)"/>
+    <param name="task" value="$(arg task_path)"/>
     <param name="gui" value="$(arg gui)"/>
-    <param name="rate" value="$(arg rate)"/>
+    <param name="real_time_factor" value="$(arg real_time_factor)"/>
     <param name="vision" value="$(arg vision)"/>
     <param name="vision_rate" value="$(arg vision_rate)"/>
   </node>
 
   <group ns="pr2">
-    <node name="task_tree" pkg="multi_robot_task_tree" type="robot_node" output="screen">
+    <node name="task_tree" pkg="multi_robot_task_tree" type="robot_node" output="screen" required="true">
       <param if="$(arg vision)" name="object_source" value="vision"/>
-      <param name="task" value="$(arg task)"/>
-      <param name="scenario" value="$(arg scenario)"/>
-      <param name="team_file" value="$(arg team_file)"/>
+      <param name="task" value="$(arg task_path)"/>
+      <param name="scenario" value="$(arg scenario_path)"/>
+      <param unless="$(eval arg('team_file') == 'none')" name="team_file" value="$(arg team_path)"/>
+      <param if="$(arg run_keys)" name="run_keys" value="/run_keys"/>
       <param name="plain" value="$(arg plain)"/>
       <param name="team" value="$(arg team)"/>
-      <param name="rate" value="$(arg loop_rate)"/>
+      <param name="loop_hz" value="$(arg loop_hz)"/>
       <param name="min_subscribers" value="$(eval 2 if arg('record') else 1)"/>
     </node>
   </group>
   <group ns="baxter">
-    <node name="task_tree" pkg="multi_robot_task_tree" type="robot_node" output="screen">
+    <node name="task_tree" pkg="multi_robot_task_tree" type="robot_node" output="screen" required="true">
       <param if="$(arg baxter_vision)" name="object_source" value="vision"/>
-      <param name="task" value="$(arg task)"/>
-      <param name="scenario" value="$(arg scenario)"/>
-      <param name="team_file" value="$(arg team_file)"/>
+      <param name="task" value="$(arg task_path)"/>
+      <param name="scenario" value="$(arg scenario_path)"/>
+      <param unless="$(eval arg('team_file') == 'none')" name="team_file" value="$(arg team_path)"/>
+      <param if="$(arg run_keys)" name="run_keys" value="/run_keys"/>
       <param name="plain" value="$(arg plain)"/>
       <param name="team" value="$(arg team)"/>
-      <param name="rate" value="$(arg loop_rate)"/>
+      <param name="loop_hz" value="$(arg loop_hz)"/>
       <param name="min_subscribers" value="$(eval 2 if arg('record') else 1)"/>
     </node>
   </group>
 
   <node name="run_monitor" pkg="multi_robot_task_tree" type="run_monitor" output="screen" required="true">
     <param name="robots" value="pr2,baxter"/>
-    <param name="task" value="$(arg task)"/>
-    <param name="scenario" value="$(arg scenario)"/>
-    <param name="json" value="$(arg json)"/>
+    <param name="task" value="$(arg task_path)"/>
+    <param name="scenario" value="$(arg scenario_path)"/>
+    <param unless="$(eval arg('json') == 'none')" name="json" value="$(arg json_path)"/>
     <param name="timeout" value="$(arg timeout)"/>
   </node>
 
-  <node if="$(arg record)" name="recorder" pkg="rosbag" type="record"
-        args="-O $(arg bag) /clock /pr2/task_tree/state /baxter/task_tree/state /pr2/gripper_pose /baxter/gripper_pose /sim/object_poses /vision/object_poses /pr2/pick_and_place/status /baxter/pick_and_place/status /pr2/pick_and_place/feedback /baxter/pick_and_place/feedback"/>
+  <!-- The recorder starts once /clock ticks, so its first message has a simulated time. -->
+  <node if="$(arg record)" name="recorder" pkg="multi_robot_task_tree" type="after_clock" required="true"
+        args="rosbag record -O $(arg bag_path) /clock /pr2/task_tree/state /baxter/task_tree/state /pr2/gripper_pose /baxter/gripper_pose /sim/object_poses /vision/object_poses /pr2/pick_and_place/status /baxter/pick_and_place/status /pr2/pick_and_place/feedback /baxter/pick_and_place/feedback"/>
 </launch>

@@ -52,7 +52,7 @@ def test_help_describes_the_command():
 def test_then_on_simple_1_prints_table_and_writes_json(tmp_path):
     out = tmp_path / "out.json"
     result = run("--task", "config/tasks/then.yaml", "--scenario", "config/scenarios/simple_1.yaml",
-                 "--speed", "20", "--json", str(out))
+                 "--real-time-factor", "20", "--json", str(out))
     assert result.returncode == 0, result.stderr
     doc = json.loads(out.read_text())
     assert set(doc) >= {"task", "scenario", "robots", "executions", "makespan", "completed", "violations"}

@@ -47,7 +47,7 @@ def check_physical_outcome(run, scenario_file):
     ("config/tasks/tea_time.yaml", "config/scenarios/tea_time_2.yaml", True),  # the PR2 looks, as in make demo
 ])
 def test_pybullet_run_keeps_the_tree_and_places_the_objects(task, scenario, vision):
-    run = run_pybullet(str(ROOT / task), str(ROOT / scenario), speed=8.0, rate=50.0, timeout=120.0, vision=vision)
+    run = run_pybullet(str(ROOT / task), str(ROOT / scenario), real_time_factor=8.0, loop_hz=50.0, timeout=120.0, vision=vision)
     assert run["completed"], run
     assert run["violations"] == []
     check_physical_outcome(run, scenario)
@@ -68,7 +68,7 @@ def test_command_line_clients_see_nodes_topics_and_actions(tmp_path):
     env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{master}")
     launch = subprocess.Popen(
         ["roslaunch", "-p", str(master), "multi_robot_task_tree", "two_robot_demo.launch",
-         f"team_file:={tmp_path / TEAM_FILE}", "rate:=0.5", "timeout:=120"],
+         f"team_file:={tmp_path / TEAM_FILE}", "real_time_factor:=0.5", "timeout:=120"],
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
 
     def out(*cmd):
@@ -169,7 +169,7 @@ def test_teammate_that_never_answers_warns_and_the_robot_goes_on(tmp_path):
         result = subprocess.run(
             [sys.executable, "-m", "multi_robot_task_tree.robot.standalone", "--task",
              str(ROOT / "config/tasks/and.yaml"), "--scenario", str(ROOT / "config/scenarios/simple_1.yaml"),
-             "--robot", "pr2", "--team-file", str(tmp_path / TEAM_FILE), "--speed", "20", "--out", out.name,
+             "--robot", "pr2", "--team-file", str(tmp_path / TEAM_FILE), "--real-time-factor", "20", "--out", out.name,
              "--timeout", "60"], capture_output=True, text=True, timeout=90)
         assert result.returncode == 0, result.stderr
         assert "baxter silent" in result.stderr and "presumed gone" in result.stderr
@@ -179,7 +179,7 @@ def test_teammate_that_never_answers_warns_and_the_robot_goes_on(tmp_path):
 def test_recorded_bag_reads_with_rosbag_and_analyses_to_the_same_run(tmp_path):
     bag = tmp_path / "run.bag"
     run = run_pybullet(str(ROOT / "config/tasks/tea_time.yaml"), str(ROOT / "config/scenarios/tea_time_1.yaml"),
-                       speed=8.0, rate=50.0, timeout=120.0, record=True, bag=str(bag))
+                       real_time_factor=8.0, loop_hz=50.0, timeout=120.0, record=True, bag=str(bag))
     assert run["completed"] and Path(run["bag"]) == bag and bag.exists()
     info = subprocess.run(["rosbag", "info", str(bag)], capture_output=True, text=True, timeout=60).stdout
     for topic in ("/pr2/task_tree/state", "/baxter/task_tree/state", "/pr2/gripper_pose", "/sim/object_poses",

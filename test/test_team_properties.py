@@ -24,7 +24,7 @@ def test_random_team_runs_complete_without_violations(seed, n_robots):
     scenario = random_scenario(rng, count_leaves(tree), n_robots)
     with tempfile.TemporaryDirectory() as tmp:
         task_file, scenario_file = write_case(Path(tmp), tree, scenario)
-        run = run_kinematic(task_file, scenario_file, speed=25.0, rate=50.0, timeout=60.0)
+        run = run_kinematic(task_file, scenario_file, real_time_factor=25.0, loop_hz=50.0, timeout=60.0)
     assert run["completed"], f"incomplete run for seed {seed}: {run}"
     assert run["violations"] == [], f"seed {seed}, tree {tree}: {run['violations']}"
     ran = [e["behavior"] for e in run["executions"]]

@@ -21,7 +21,7 @@ def test_robot_never_takes_what_it_cannot_do():
     doc["robots"]["baxter"]["can_do"] = sorted(TEA_ITEMS)
     path = ROOT / "build" / "test_capabilities.yaml"
     path.write_text(yaml.safe_dump(doc))
-    run = run_kinematic(str(ROOT / "config/tasks/tea_time.yaml"), str(path), speed=25, rate=50)
+    run = run_kinematic(str(ROOT / "config/tasks/tea_time.yaml"), str(path), real_time_factor=25, loop_hz=50)
     assert run["completed"] and run["violations"] == []
     baxter = {e["object"] for e in run["executions"] if e["robot"] == "baxter"}
     assert baxter and baxter <= TEA_ITEMS, baxter
@@ -44,14 +44,14 @@ def test_eight_robots_share_one_task():
     tree = random_tree(rng)
     scenario = random_scenario(rng, count_leaves(tree), 8)
     task_file, scenario_file = write_case(ROOT / "build", tree, scenario)
-    run = run_kinematic(task_file, scenario_file, speed=25, rate=50, timeout=60)
+    run = run_kinematic(task_file, scenario_file, real_time_factor=25, loop_hz=50, timeout=60)
     assert run["completed"] and run["violations"] == [], run["violations"]
     assert len(run["robots"]) == 8
 
 
 def test_killed_robot_step_is_taken_over_and_what_it_finished_stays_done():
     run = run_kinematic(str(ROOT / "config/tasks/tea_time.yaml"), str(ROOT / "config/scenarios/tea_time_1.yaml"),
-                        speed=10, rate=50, kill={"baxter": 10.0})
+                        real_time_factor=10, loop_hz=50, kill={"baxter": 10.0})
     assert run["completed"] and run["violations"] == [], run["violations"]
     killed_at = run["killed"]["baxter"]
     finished_before = {e["behavior"] for e in run["executions"]
@@ -66,7 +66,7 @@ def test_killed_robot_step_is_taken_over_and_what_it_finished_stays_done():
 
 def test_restarted_robot_rejoins_without_redoing_done_steps():
     run = run_kinematic(str(ROOT / "config/tasks/tea_time.yaml"), str(ROOT / "config/scenarios/tea_time_1.yaml"),
-                        speed=10, rate=50, kill={"baxter": 7.0}, restart={"baxter": 2.0})
+                        real_time_factor=10, loop_hz=50, kill={"baxter": 7.0}, restart={"baxter": 2.0})
     assert run["restarted"] == ["baxter"]
     assert run["completed"] and run["violations"] == [], run["violations"]
     after = [e for e in run["executions"] if e["robot"] == "baxter" and e["start"] > run["killed"]["baxter"]]

@@ -9,4 +9,4 @@ mkdir -p runs
 stamp="$(date +%Y%m%d_%H%M%S)"
 rosrun multi_robot_task_tree run_experiment --sim pybullet --vision \
   --task config/tasks/tea_time.yaml --scenario config/scenarios/tea_time_1.yaml \
-  --speed 5 --rate 50 --json "runs/${stamp}_tea_time_tea_time_1.json"
+  --real-time-factor 5 --loop-hz 50 --json "runs/${stamp}_tea_time_tea_time_1.json"

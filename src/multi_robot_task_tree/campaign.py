@@ -125,7 +125,7 @@ def run_one(case_name: str, seed: int) -> RunOutcome:
     with tempfile.TemporaryDirectory(prefix="mrtt_campaign_") as tmp:
         task_file, scenario_file = write_case(Path(tmp), tree, scenario)
         extra = {r: {"--on-silence": case.on_silence} for r in robots}
-        run = run_kinematic(task_file, scenario_file, speed=SPEED, rate=RATE_HZ, timeout=90.0,
+        run = run_kinematic(task_file, scenario_file, real_time_factor=SPEED, loop_hz=RATE_HZ, timeout=90.0,
                             faults=faults, kill=kill, restart=restart, extra_args=extra)
     executions = run["executions"]
     fault_time = None

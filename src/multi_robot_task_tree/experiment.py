@@ -16,6 +16,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,7 +36,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="run_experiment",
         description="Run a team of robots on a task: one process per robot, peers over ZeroMQ. "
-                    "Prints who did what, when, and writes the run as JSON.")
+                    "Prints who did what, when, and writes the run as JSON.",
+        epilog="exit status: 0 the task completed without violations; 1 it did not; 2 bad input; "
+               "128+N stopped by signal N (SIGINT, SIGTERM), with every robot process it started ended "
+               "and the keys it made removed.")
     parser.add_argument("--task", required=True, help="task file, e.g. config/tasks/then.yaml")
     parser.add_argument("--scenario", required=True, help="scenario file, e.g. config/scenarios/simple_1.yaml")
     parser.add_argument("--json", help="write the run here (executions, makespan, completed, violations)")
@@ -46,15 +50,19 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--vision", action="store_true",
                         help="pybullet: the PR2 finds objects with its head camera (the vision service)")
     parser.add_argument("--no-record", dest="record", action="store_false",
-                        help="pybullet: do not record the run (by default it goes to runs/<time>_<task>_<scenario>.bag)")
+                        help="pybullet: do not record the run to a bag")
+    parser.add_argument("--bag", help="pybullet: the bag to record (default: the --json file's name with .bag, "
+                                      "else runs/<time>_<task>_<scenario>.bag)")
     parser.add_argument("--timeout", type=float, default=120.0,
                         help="wall seconds after which the run is stopped (default 120)")
-    parser.add_argument("--speed", type=float, default=1.0,
-                        help="simulated seconds per wall second: the kinematic clock's factor, or the "
-                             "pybullet sim's real-time factor (default 1)")
+    parser.add_argument("--real-time-factor", type=float, default=1.0,
+                        help="simulated seconds per wall second: the kinematic clock's, or the pybullet "
+                             "sim's (0 with pybullet: as fast as it goes) (default 1)")
+    parser.add_argument("--loop-hz", type=float, default=20.0,
+                        help="the robots' update loop, cycles per second (default 20)")
     parser.add_argument("--robot-speed", type=float, default=0.1,
-                        help="gripper speed in m/s (default 0.1, the paper's simulated robots)")
-    parser.add_argument("--rate", type=float, default=20.0, help="update-loop rate in Hz (default 20)")
+                        help="kinematic: gripper speed in m/s of simulated time (default 0.1, the paper's "
+                             "simulated robots)")
     parser.add_argument("--traffic", choices=("changes", "paper"), default="changes",
                         help="peer traffic: state on change (default) or every node every cycle (paper)")
     parser.add_argument("--host", default="127.0.0.1", help="address the robots bind and reach (default 127.0.0.1)")
@@ -64,6 +72,60 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--log-level", default="WARNING", help="robots' log level (default WARNING)")
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
     return parser
+
+
+def check_run_values(*, sim: str = "kinematic", real_time_factor: float = 1.0, loop_hz: float = 20.0,
+                     robot_speed: float = 0.1, timeout: float = 120.0) -> None:
+    """InputError for a value no run can use, named as the command line spells it."""
+    if sim == "pybullet":
+        if not real_time_factor >= 0:  # also NaN
+            raise InputError(None, "--real-time-factor", f"must be >= 0 (0: as fast as it goes), got {real_time_factor:g}")
+    elif not real_time_factor > 0:
+        raise InputError(None, "--real-time-factor", f"must be > 0, got {real_time_factor:g}")
+    for flag, value in (("--loop-hz", loop_hz), ("--robot-speed", robot_speed), ("--timeout", timeout)):
+        if not value > 0:
+            raise InputError(None, flag, f"must be > 0, got {value:g}")
+
+
+class Interrupted(Exception):
+    """SIGINT or SIGTERM arrived: unwind, so every ``with`` and ``finally`` cleans up on the way out."""
+
+    def __init__(self, signum: int):
+        self.signum = signum
+        super().__init__(signal.Signals(signum).name)
+
+
+@contextmanager
+def interruptible():
+    """Within: SIGINT and SIGTERM raise :class:`Interrupted` (once; further ones are ignored while the
+    clean-up runs, so it is not cut short)."""
+    signals = (signal.SIGINT, signal.SIGTERM)
+
+    def on_signal(signum, _frame):
+        for s in signals:
+            signal.signal(s, signal.SIG_IGN)
+        raise Interrupted(signum)
+
+    previous = {s: signal.signal(s, on_signal) for s in signals}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+def stop_process(proc: subprocess.Popen, first: int = signal.SIGTERM, grace_s: float = 5.0) -> None:
+    """Signal ``proc``'s process group, then SIGKILL it if it has not ended within ``grace_s``."""
+    if proc.poll() is not None:
+        return
+    try:
+        os.killpg(proc.pid, first)
+        proc.wait(timeout=grace_s)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    except ProcessLookupError:
+        proc.wait()
 
 
 @dataclass
@@ -80,7 +142,9 @@ class RobotProcess:
     restarts: int = 0
 
     def start(self) -> None:
-        self.proc = subprocess.Popen(self.cmd)
+        # Its own process group: a Ctrl-C in the terminal reaches run_experiment only, which stops
+        # the robots itself (stop_process) and then removes what it made.
+        self.proc = subprocess.Popen(self.cmd, start_new_session=True)
 
     def kill(self, now: float) -> None:
         if self.proc is not None and self.proc.poll() is None:
@@ -89,29 +153,35 @@ class RobotProcess:
             self.killed_at = now
 
 
-def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, speed: float = 1.0,
-                  robot_speed: float = 0.1, rate: float = 20.0, traffic: str = "changes",
+def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, real_time_factor: float = 1.0,
+                  robot_speed: float = 0.1, loop_hz: float = 20.0, traffic: str = "changes",
                   host: str = "127.0.0.1", log_level: str = "WARNING", extra_args: dict | None = None,
                   faults: dict | None = None, kill: dict[str, float] | None = None,
+                  kill_at_start: dict[str, int] | None = None,
                   restart: dict[str, float] | None = None, plain: bool = False) -> dict:
     """Run the team once and return the run's JSON document (see README).
 
     ``faults``: fault injection for every robot's sends (peers/faults.py fields). ``kill``: robot ->
-    run time (simulated seconds) at which its process gets SIGKILL; ``restart``: robot -> seconds after
-    its kill at which a new process takes its place (same endpoint, new incarnation). Links are
-    CURVE-authenticated with keys made for this run, unless ``plain``.
+    run time (simulated seconds) at which its process gets SIGKILL; ``kill_at_start``: robot -> n,
+    SIGKILL as soon as its journal shows it started its n-th step (an event, not a time: the same
+    moment of the run however loaded the machine); ``restart``: robot -> seconds after its kill at
+    which a new process takes its place (same endpoint, new incarnation). Links are
+    CURVE-authenticated with keys made for this run, unless ``plain``. The robot processes never
+    outlive the call, and the keys are removed, also when it is interrupted.
     """
+    check_run_values(real_time_factor=real_time_factor, loop_hz=loop_hz, robot_speed=robot_speed,
+                     timeout=timeout)
     tree = load_task(task)
     scenario = load_scenario(scenario_file)
     check_task_against_scenario(tree, scenario)
     names = [robot.name for robot in scenario.robots]
-    for name in (*(kill or {}), *(restart or {})):
+    for name in (*(kill or {}), *(kill_at_start or {}), *(restart or {})):
         scenario.robot(name)  # an unknown robot name is an InputError
     team = [Endpoint(name, host, port) for name, port in zip(names, free_ports(len(names)), strict=True)]
     t0 = time.time() + STARTUP_S
 
     def run_time() -> float:
-        return (time.time() - t0) * speed
+        return (time.time() - t0) * real_time_factor
 
     with tempfile.TemporaryDirectory(prefix="mrtt_run_") as tmp:
         if plain:
@@ -124,42 +194,24 @@ def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, spee
             journal, report = Path(tmp, f"{name}.journal"), Path(tmp, f"{name}.json")
             cmd = [sys.executable, "-m", "multi_robot_task_tree.robot.standalone",
                    "--task", task, "--scenario", scenario_file, "--robot", name, *links,
-                   "--out", str(report), "--journal", str(journal), "--t0", repr(t0), "--speed", str(speed),
-                   "--robot-speed", str(robot_speed), "--rate", str(rate), "--timeout", str(timeout),
+                   "--out", str(report), "--journal", str(journal), "--t0", repr(t0),
+                   "--real-time-factor", str(real_time_factor), "--robot-speed", str(robot_speed),
+                   "--loop-hz", str(loop_hz), "--timeout", str(timeout),
                    "--traffic", traffic, "--log-level", log_level]
             if faults:
                 cmd += ["--faults", json.dumps(faults)]
             for flag, value in (extra_args or {}).get(name, {}).items():
                 cmd += [flag, str(value)]
             robots[name] = RobotProcess(name, cmd, journal, report)
-            robots[name].start()
-        deadline = time.monotonic() + STARTUP_S + timeout + 10.0
-        kill_plan = dict(kill or {})
-        while time.monotonic() < deadline:
-            now = run_time()
-            for name, at in list(kill_plan.items()):
-                if now >= at:
-                    robots[name].kill(now)
-                    del kill_plan[name]
-                    # A robot that had already finished and left is not brought back: alone, with
-                    # nobody left to tell it what was done, it would do the whole task again.
-                    if restart and name in restart and robots[name].killed_at is not None:
-                        robots[name].restart_at = now + restart[name]
+        try:
             for robot in robots.values():
-                if robot.restart_at is not None and now >= robot.restart_at:
-                    robot.restart_at = None
-                    if all(r.proc.poll() is not None for r in robots.values() if r is not robot):
-                        continue  # the rest of the team has finished and left: nobody to rejoin
-                    robot.restarts += 1
-                    robot.start()
-            pending = kill_plan or any(r.restart_at is not None for r in robots.values())
-            if not pending and all(r.proc.poll() is not None for r in robots.values()):
-                break
-            time.sleep(0.02)
-        for robot in robots.values():
-            if robot.proc.poll() is None:
-                robot.proc.kill()
-                robot.proc.wait()
+                robot.start()
+            _supervise(robots, run_time, STARTUP_S + timeout + 10.0, dict(kill or {}), dict(kill_at_start or {}),
+                       restart or {})
+        finally:  # past the time budget, or interrupted: SIGTERM lets a robot write its report
+            for robot in robots.values():
+                if robot.proc is not None:
+                    stop_process(robot.proc)
         reports = {name: json.loads(r.report.read_text()) if r.report.exists() else None
                    for name, r in robots.items()}
         executions = [e for r in robots.values() for e in _journal_records(r)]
@@ -188,6 +240,35 @@ def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, spee
     }
 
 
+def _supervise(robots: dict[str, RobotProcess], run_time, budget_s: float, kill_plan: dict[str, float],
+               kill_at_start: dict[str, int], restart: dict[str, float]) -> None:
+    """Wait for the robots to end, killing and restarting them as planned, within ``budget_s``."""
+    deadline = time.monotonic() + budget_s
+    while time.monotonic() < deadline:
+        now = run_time()
+        due = [name for name, at in kill_plan.items() if now >= at]
+        due += [name for name, n in kill_at_start.items() if len(Journal.records(str(robots[name].journal))) >= n]
+        for name in due:
+            robots[name].kill(now)
+            kill_plan.pop(name, None)
+            kill_at_start.pop(name, None)
+            # A robot that had already finished and left is not brought back: alone, with
+            # nobody left to tell it what was done, it would do the whole task again.
+            if name in restart and robots[name].killed_at is not None:
+                robots[name].restart_at = now + restart[name]
+        for robot in robots.values():
+            if robot.restart_at is not None and now >= robot.restart_at:
+                robot.restart_at = None
+                if all(r.proc.poll() is not None for r in robots.values() if r is not robot):
+                    continue  # the rest of the team has finished and left: nobody to rejoin
+                robot.restarts += 1
+                robot.start()
+        pending = kill_plan or kill_at_start or any(r.restart_at is not None for r in robots.values())
+        if not pending and all(r.proc.poll() is not None for r in robots.values()):
+            return
+        time.sleep(0.02)
+
+
 def _journal_records(robot: RobotProcess) -> list[dict]:
     """The robot's executions from its journal: the last line per attempt wins.
 
@@ -200,14 +281,22 @@ def _journal_records(robot: RobotProcess) -> list[dict]:
     return records
 
 
-def run_pybullet(task: str, scenario_file: str, *, timeout: float = 300.0, speed: float = 1.0,
-                 rate: float = 20.0, host: str = "127.0.0.1", plain: bool = False, gui: bool = False,
+def default_bag(task_name: str, scenario_name: str) -> str:
+    """Where a recorded run's bag goes when neither --bag nor --json names it."""
+    return f"runs/{time.strftime('%Y%m%d_%H%M%S')}_{task_name}_{scenario_name}.bag"
+
+
+def run_pybullet(task: str, scenario_file: str, *, timeout: float = 300.0, real_time_factor: float = 1.0,
+                 loop_hz: float = 20.0, host: str = "127.0.0.1", plain: bool = False, gui: bool = False,
                  record: bool = False, bag: str | None = None, quiet: bool = True, vision: bool = False) -> dict:
     """Run the roslaunch demo once on a master of its own (a free port) and return the run's JSON.
 
-    ``speed`` is the sim's real-time factor, ``rate`` the robots' loop rate. The master, the sim and
-    the robot nodes all end with the run; roslaunch's output goes to the terminal unless ``quiet``.
+    The launch makes the run's keys itself (and removes them). The master, the sim and the robot nodes
+    all end with the run, also when it is interrupted. roslaunch's output goes to the terminal unless
+    ``quiet``; then it goes to a log whose error lines the returned document carries as
+    ``launch_errors`` when the task did not complete.
     """
+    check_run_values(sim="pybullet", real_time_factor=real_time_factor, loop_hz=loop_hz, timeout=timeout)
     tree = load_task(task)
     scenario = load_scenario(scenario_file)
     check_task_against_scenario(tree, scenario)
@@ -222,28 +311,35 @@ def run_pybullet(task: str, scenario_file: str, *, timeout: float = 300.0, speed
     with tempfile.TemporaryDirectory(prefix="mrtt_pybullet_") as tmp:
         out = Path(tmp, "run.json")
         launch_args = [f"task:={os.path.abspath(task)}", f"scenario:={os.path.abspath(scenario_file)}",
-                       f"rate:={speed}", f"loop_rate:={rate}", f"json:={out}", f"timeout:={timeout}",
-                       f"gui:={str(gui).lower()}", f"record:={str(record).lower()}",
-                       f"vision:={str(vision).lower()}"]
+                       f"real_time_factor:={real_time_factor:g}", f"loop_hz:={loop_hz:g}", f"json:={out}",
+                       f"timeout:={timeout:g}", f"gui:={str(gui).lower()}", f"record:={str(record).lower()}",
+                       f"vision:={str(vision).lower()}", f"host:={host}", f"pr2_port:={pr2_port}",
+                       f"baxter_port:={baxter_port}", f"plain:={str(plain).lower()}"]
         if record:
-            bag = bag or f"runs/{time.strftime('%Y%m%d_%H%M%S')}_{tree.name}_{scenario.name}.bag"
+            bag = bag or default_bag(tree.name, scenario.name)
             Path(bag).parent.mkdir(parents=True, exist_ok=True)
             launch_args.append(f"bag:={os.path.abspath(bag)}")
-        if plain:
-            launch_args += ["plain:=true", f"host:={host}", f"pr2_port:={pr2_port}", f"baxter_port:={baxter_port}"]
-        else:
-            write_team(Path(tmp, "keys"), [Endpoint("pr2", host, pr2_port), Endpoint("baxter", host, baxter_port)])
-            launch_args.append(f"team_file:={Path(tmp, 'keys', TEAM_FILE)}")
         env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{master_port}")
-        cmd = ["roslaunch", "-p", str(master_port), "multi_robot_task_tree", "two_robot_demo.launch", *launch_args]
-        output = subprocess.DEVNULL if quiet else None
-        try:
-            subprocess.run(cmd, env=env, stdout=output, stderr=output, timeout=timeout + 60.0, check=False)
-        except subprocess.TimeoutExpired:
-            pass
+        cmd = ["roslaunch", "--no-summary", "--skip-log-check", "-p", str(master_port), "multi_robot_task_tree",
+               "two_robot_demo.launch", *launch_args]
+        log = Path(tmp, "roslaunch.log")
+        with open(log, "w") as output:
+            # Its own process group, stopped by us: roslaunch shuts its nodes down on SIGINT.
+            launch = subprocess.Popen(cmd, env=env, stdout=output if quiet else None,
+                                      stderr=subprocess.STDOUT if quiet else None, start_new_session=True)
+            try:
+                launch.wait(timeout=timeout + 60.0)
+            except subprocess.TimeoutExpired:
+                pass
+            finally:
+                stop_process(launch, signal.SIGINT, grace_s=40.0)
+        errors = [line for line in log.read_text(errors="replace").splitlines()
+                  if "error:" in line or "REQUIRED process" in line or "Traceback" in line] if quiet else []
         if not out.exists():
-            raise RuntimeError(f"the pybullet run left no result (roslaunch logs under {env.get('ROS_HOME', '~/.ros')})")
+            raise RuntimeError("the pybullet run left no result" + "".join(f"\n  {line}" for line in errors))
         run = json.loads(out.read_text())
+        if errors and not run["completed"]:
+            run["launch_errors"] = errors
         if record:
             run["bag"] = _wait_for_bag(os.path.abspath(bag))
         return run
@@ -260,19 +356,34 @@ def _wait_for_bag(path: str, timeout_s: float = 10.0) -> str:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        if args.sim == "pybullet":
-            run = run_pybullet(args.task, args.scenario, timeout=args.timeout, speed=args.speed, rate=args.rate,
-                               host=args.host, plain=args.plain, gui=args.gui, record=args.record,
-                               quiet=args.quiet, vision=args.vision)
-        else:
-            run = run_kinematic(args.task, args.scenario, timeout=args.timeout, speed=args.speed,
-                                robot_speed=args.robot_speed, rate=args.rate, traffic=args.traffic,
-                                host=args.host, log_level=args.log_level, plain=args.plain)
+        with interruptible():
+            check_run_values(sim=args.sim, real_time_factor=args.real_time_factor, loop_hz=args.loop_hz,
+                             robot_speed=args.robot_speed, timeout=args.timeout)
+            if args.sim == "pybullet":
+                # One run, one name: the bag beside the JSON, with the same stem.
+                bag = args.bag or (str(Path(args.json).with_suffix(".bag")) if args.json else None)
+                run = run_pybullet(args.task, args.scenario, timeout=args.timeout,
+                                   real_time_factor=args.real_time_factor, loop_hz=args.loop_hz, host=args.host,
+                                   plain=args.plain, gui=args.gui, record=args.record, bag=bag,
+                                   quiet=args.quiet, vision=args.vision)
+            else:
+                run = run_kinematic(args.task, args.scenario, timeout=args.timeout,
+                                    real_time_factor=args.real_time_factor, robot_speed=args.robot_speed,
+                                    loop_hz=args.loop_hz, traffic=args.traffic, host=args.host,
+                                    log_level=args.log_level, plain=args.plain)
     except InputError as err:
         exit_on_input_error(err, "run_experiment")
+    except Interrupted as stop:
+        print(f"run_experiment: stopped by {stop}: every robot process it started has ended and the keys made "
+              "for the run are removed", file=sys.stderr)
+        return 128 + stop.signum
+    for line in run.pop("launch_errors", []):
+        print(f"run_experiment: {line}", file=sys.stderr)
     if not args.quiet:
-        print(execution_table(executions_from_dicts(run["executions"]),
-                              title=f"{run['task']} on {run['scenario']} ({', '.join(run['robots'])})"))
+        # The pybullet run's monitor printed the table already, amid roslaunch's output.
+        if args.sim != "pybullet":
+            print(execution_table(executions_from_dicts(run["executions"]),
+                                  title=f"{run['task']} on {run['scenario']} ({', '.join(run['robots'])})"))
         print(f"makespan {run['makespan']:.2f} s, completed: {run['completed']}")
         for violation in run["violations"]:
             print(f"VIOLATION: {violation}")

@@ -113,11 +113,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", help="write this robot's executions and statistics here (JSON)")
     parser.add_argument("--t0", type=float, default=None,
                         help="wall-clock start of the run (UNIX time); times are seconds after it")
-    parser.add_argument("--speed", type=float, default=1.0,
+    parser.add_argument("--real-time-factor", type=float, default=1.0,
                         help="simulated seconds per wall second for the kinematic clock (default 1)")
     parser.add_argument("--robot-speed", type=float, default=0.1,
                         help="gripper speed in m/s of simulated time (default 0.1, as in the paper)")
-    parser.add_argument("--rate", type=float, default=20.0, help="update-loop rate in Hz (default 20)")
+    parser.add_argument("--loop-hz", type=float, default=20.0, help="update-loop rate in Hz (default 20)")
     parser.add_argument("--timeout", type=float, default=120.0,
                         help="give up after this many wall seconds (default 120)")
     parser.add_argument("--traffic", choices=("changes", "paper"), default="changes",
@@ -159,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
                 raise InputError(None, "--faults", f"not JSON: {err}") from None
         params = ControllerParams(
             activation=ActivationParams(threshold=args.threshold, falloff=args.falloff),
-            rate_hz=args.rate, lease_s=args.lease, traffic=args.traffic, on_silence=args.on_silence)
+            rate_hz=args.loop_hz, lease_s=args.lease, traffic=args.traffic, on_silence=args.on_silence)
     except InputError as err:
         exit_on_input_error(err, f"robot {args.robot}")
     except ValueError as err:
@@ -168,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = args.t0 if args.t0 is not None else time.time()
 
     def sim_time() -> float:
-        return (time.time() - t0) * args.speed
+        return (time.time() - t0) * args.real_time_factor
 
     objects = {name: obj.position for name, obj in scenario.objects.items()}
     executor = KinematicPickAndPlace(spec.gripper_start, objects, sim_time, speed=args.robot_speed)

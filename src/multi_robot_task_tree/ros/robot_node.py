@@ -5,10 +5,11 @@ Parameters (private):
     ~scenario      scenario file (YAML): place poses, abilities            required
     ~robot         this robot's name                                       default: the namespace
     ~team_file     team file from make_team_keys (endpoints, public keys)  required unless ~plain
+    ~run_keys      without ~team_file: the node that makes this run's keys (ros/run_keys.py); wait for them
     ~key           this robot's secret key file               default: <team dir>/<robot>.key_secret
     ~plain         plain ZeroMQ links, no authentication (logged)          default false
     ~team          with ~plain: every robot's endpoint, name@host:port,...
-    ~rate          update-loop rate, Hz (wall clock)                       default 20
+    ~loop_hz       update-loop rate, cycles per second                     default 20
     ~lease         seconds of silence before a teammate is presumed gone   default 2.0
     ~object_source where object poses come from: "vision" (the /vision/list_objects service, as the
                    PR2 did in the paper) or "ground_truth" (the sim's /sim/object_poses)   default ground_truth
@@ -43,6 +44,10 @@ from ..srv import ListObjects
 from ..tree.loader import load_task
 from ..tree.nodes import Behaviour
 from .action_executor import ActionExecutor
+from .cli import init_node, start_node
+from .run_keys import use_run_keys
+
+PROG = "robot_node"
 
 
 class ObjectPoseCache:
@@ -138,30 +143,34 @@ def tree_state_msg(controller: Controller, stamp: rospy.Time) -> TreeState:
 
 
 def main(argv: list[str] | None = None) -> int:
-    rospy.init_node("task_tree")
+    start_node(PROG, __doc__, argv)
+    init_node("task_tree")
     robot = rospy.get_param("~robot", rospy.get_namespace().strip("/"))
     try:
         task_file = rospy.get_param("~task")
         scenario_file = rospy.get_param("~scenario")
     except KeyError as err:
-        rospy.logfatal(f"{robot}: missing required parameter {err}")
+        print(f"{PROG} {robot}: error: missing required parameter {err}", file=sys.stderr)
         return 2
     try:
         tree = load_task(task_file)
         scenario = load_scenario(scenario_file)
         check_task_against_scenario(tree, scenario)
         scenario.robot(robot)
+        use_run_keys()
         team_file = rospy.get_param("~team_file", "") or None
+        if not team_file and not rospy.get_param("~plain", False):
+            raise InputError(None, "team_file", "authenticated links need a team file from make_team_keys "
+                                                "(team_file:=FILE), or plain:=true with the team's endpoints")
         team, curve = team_links(robot, team_file, rospy.get_param("~team", "") or None,
                                  rospy.get_param("~key", "") or None, bool(rospy.get_param("~plain", False)))
         me = next((e for e in team if e.robot == robot), None)
         if me is None:
             raise InputError(team_file, "robots", f"robot {robot!r} has no endpoint in the team")
-        params = ControllerParams(rate_hz=float(rospy.get_param("~rate", 20.0)),
+        params = ControllerParams(rate_hz=float(rospy.get_param("~loop_hz", 20.0)),
                                   lease_s=float(rospy.get_param("~lease", ControllerParams.lease_s)))
     except (InputError, ValueError) as err:
-        rospy.logfatal(f"{robot}: {err}")
-        print(f"robot_node {robot}: error: {err}", file=sys.stderr)
+        print(f"{PROG} {robot}: error: {err}", file=sys.stderr)
         return 2
 
     reachable = reachable_objects(robot, scenario) if rospy.get_param("~check_reach", True) else None

@@ -1,8 +1,10 @@
 """The run monitor: watches every robot's tree state and ends the launch when the task is done.
 
-It is the launch file's ``required="true"`` node: when every robot reports the root done and nobody is
-busy (or ``~timeout`` passes), it prints the execution table, writes the run's JSON (the same document
-as ``run_experiment``) and exits, and roslaunch brings the rest of the system down with it.
+When every robot reports the root done and nobody is busy (or ``~timeout`` passes), it prints the
+execution table and writes the run's JSON (the same document as ``run_experiment``). A completed run
+then ends the launch the way Ctrl-C does (SIGINT to the roslaunch that started this node), so a success
+ends quietly; an unfinished run makes the monitor exit with status 1, and since it is ``required``,
+roslaunch reports that and brings the rest of the system down.
 
 Parameters (private):
     ~robots     robot names, comma-separated                 required
@@ -15,9 +17,12 @@ Parameters (private):
 from __future__ import annotations
 
 import json
+import os
+import signal
 import sys
 import threading
 import time
+import xmlrpc.client
 from pathlib import Path
 
 import rospy
@@ -25,9 +30,15 @@ import rospy
 from ..analysis.bag import executions_from_samples
 from ..analysis.snapshot import TreeSnapshot
 from ..analysis.timeline import check_executions, execution_table, executions_from_dicts, makespan_of
+from ..errors import InputError
 from ..msg import ObjectPoses, TreeState
 from ..scenario import load_scenario
 from ..tree.loader import load_task
+from .cli import init_node, start_node
+
+PROG = "run_monitor"
+# After asking roslaunch to shut down, how long to wait for it to stop this node.
+STOP_WAIT_S = 30.0
 
 
 class RunMonitor:
@@ -80,15 +91,49 @@ class RunMonitor:
         }
 
 
-def main() -> int:
-    rospy.init_node("run_monitor")
-    robots = [r.strip() for r in str(rospy.get_param("~robots")).split(",") if r.strip()]
-    monitor = RunMonitor(robots, rospy.get_param("~task"), rospy.get_param("~scenario"))
+def end_launch() -> bool:
+    """Ask the roslaunch that started this node to shut down, as Ctrl-C would; False if there is none.
+
+    The roslaunch is found through its own API: each roslaunch registers its XML-RPC server under
+    ``/roslaunch/uris`` on the master, and answers ``get_pid``; ours is the one that is this process's
+    parent (roslaunch starts its local nodes itself).
+    """
+    try:
+        uris = rospy.get_param("/roslaunch/uris", {})
+    except (KeyError, OSError, rospy.ROSException):
+        return False
+    for uri in uris.values():
+        try:
+            code, _, pid = xmlrpc.client.ServerProxy(uri).get_pid()
+        except (OSError, xmlrpc.client.Error):
+            continue
+        if code == 1 and pid == os.getppid():
+            os.kill(pid, signal.SIGINT)
+            return True
+    return False
+
+
+def main(argv: list[str] | None = None) -> int:
+    start_node(PROG, __doc__, argv)
+    init_node("run_monitor")
+    try:
+        robots = [r.strip() for r in str(rospy.get_param("~robots")).split(",") if r.strip()]
+        task_file, scenario_file = rospy.get_param("~task"), rospy.get_param("~scenario")
+        timeout = float(rospy.get_param("~timeout", 300.0))
+        monitor = RunMonitor(robots, task_file, scenario_file)
+    except KeyError as err:
+        print(f"{PROG}: error: missing required parameter {err}", file=sys.stderr)
+        return 2
+    except (InputError, ValueError) as err:
+        print(f"{PROG}: error: {err}", file=sys.stderr)
+        return 2
     out = rospy.get_param("~json", "")
-    deadline = time.monotonic() + float(rospy.get_param("~timeout", 300.0))
+    deadline = time.monotonic() + timeout
     while not rospy.is_shutdown() and not monitor.complete() and time.monotonic() < deadline:
         time.sleep(0.05)
-    time.sleep(0.3)  # the last pose messages after the final place
+    stopped = rospy.is_shutdown()
+    if not stopped:
+        time.sleep(0.3)  # the last pose messages after the final place
     completed = monitor.complete()
     run = monitor.report(completed)
     print(execution_table(executions_from_dicts(run["executions"]),
@@ -96,11 +141,20 @@ def main() -> int:
     print(f"makespan {run['makespan']:.2f} s (sim time), completed: {completed}", flush=True)
     for violation in run["violations"]:
         print(f"VIOLATION: {violation}", flush=True)
+    if not completed:
+        why = "the launch ended first" if stopped else f"still unfinished after timeout:={timeout:g} s"
+        print(f"{PROG}: the task was not completed: {why}", file=sys.stderr, flush=True)
     if out:
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         Path(out).write_text(json.dumps(run, indent=1) + "\n")
         print(f"wrote {out}", flush=True)
-    return 0 if completed and not run["violations"] else 1
+    if not (completed and not run["violations"]):
+        return 1
+    if end_launch():
+        wait_until = time.monotonic() + STOP_WAIT_S
+        while not rospy.is_shutdown() and time.monotonic() < wait_until:
+            time.sleep(0.05)
+    return 0
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@ Parameters (private):
     ~scenario     scenario file (YAML)                                   required
     ~task         task file: its objects must all be in the scenario     optional
     ~gui          open the pybullet window (needs a display)             default false
-    ~rate         simulated seconds per wall second; <= 0: as fast as it goes   default 1.0
+    ~real_time_factor  simulated seconds per wall second; 0: as fast as it goes   default 1.0
     ~pose_hz      gripper and object pose topics, per simulated second   default 20
     ~vision       serve the PR2 head camera's detections from this process (ros/vision_node.py:
                   /vision/get_object_pose, /vision/list_objects, /vision/detections)   default false
@@ -36,6 +36,7 @@ from ..msg import ObjectPoses, PickAndPlaceAction, PickAndPlaceFeedback, PickAnd
 from ..scenario import check_task_against_scenario, load_scenario
 from ..sim import PickAndPlaceMotion, World, check_scenario_reach
 from ..tree.loader import load_task
+from .cli import init_node, start_node
 from .conversions import to_pose
 
 CLOCK_PERIOD_S = 0.01
@@ -132,12 +133,18 @@ class SimNode:
             self.publish()
 
 
-def main() -> int:
-    rospy.init_node("sim")
+def main(argv: list[str] | None = None) -> int:
+    start_node("sim_node", __doc__, argv)
+    init_node("sim")
     try:
         scenario_file = rospy.get_param("~scenario")
     except KeyError:
-        rospy.logfatal("sim: missing required parameter ~scenario")
+        print("sim_node: error: missing required parameter ~scenario", file=sys.stderr)
+        return 2
+    rate = float(rospy.get_param("~real_time_factor", 1.0))
+    if rate < 0:
+        print(f"sim_node: error: ~real_time_factor: must be >= 0 (0: as fast as it goes), got {rate:g}",
+              file=sys.stderr)
         return 2
     try:
         scenario = load_scenario(scenario_file)
@@ -147,13 +154,11 @@ def main() -> int:
         check_scenario_reach(scenario)
         world = World(scenario, gui=bool(rospy.get_param("~gui", False)))
     except InputError as err:
-        rospy.logfatal(f"sim: {err}")
         print(f"sim_node: error: {err}", file=sys.stderr)
         return 2
-    rate = float(rospy.get_param("~rate", 1.0))
     node = SimNode(world, rate, float(rospy.get_param("~pose_hz", 20.0)))
     rospy.loginfo(f"sim: {scenario.name} with {', '.join(world.robot_names)}; "
-                  f"{len(world.object_names)} objects; rate {rate:g}x")
+                  f"{len(world.object_names)} objects; real-time factor {rate:g}")
     vision = None
     if rospy.get_param("~vision", False):
         from ..vision.frames import world_render_fn

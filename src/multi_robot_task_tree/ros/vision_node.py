@@ -52,6 +52,7 @@ from ..vision.frames import Frame, RenderFn
 from ..vision.model_file import default_model_path
 from ..vision.pipeline import Detection, FrameResult, annotate
 from ..vision.service import VisionService
+from .cli import init_node, start_node
 from .conversions import to_pose
 
 FRAME = "world"
@@ -257,8 +258,8 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(rospy.myargv(sys.argv if argv is None else argv)[1:])
-    rospy.init_node("vision")
+    args = start_node("vision_node", __doc__, None if argv is None else argv[1:], parser())
+    init_node("vision")
     scenario = args.scenario or rospy.get_param("~scenario", "") or None
     from_topics = args.from_topics or bool(rospy.get_param("~from_topics", False))
     robot = args.robot or rospy.get_param("~robot", "pr2")
