@@ -10,7 +10,7 @@ behaviour as well as the claim round trip.
 
 from __future__ import annotations
 
-from multi_robot_task_tree.tree.nodes import Node, NodeKind, TaskTree
+from multi_robot_task_tree.tree.nodes import Node, TaskTree
 
 
 def done_times(tree: TaskTree, executions: list[dict]) -> dict[str, float | None]:
@@ -22,24 +22,19 @@ def done_times(tree: TaskTree, executions: list[dict]) -> dict[str, float | None
         if node.is_leaf:
             out[node.id] = end_of.get(node.label)
             continue
-        child_times = [out[c.id] for c in node.children]
-        if node.kind is NodeKind.OR:
-            finished = [t for t in child_times if t is not None]
-            out[node.id] = min(finished) if finished else None
-        else:
-            out[node.id] = None if any(t is None for t in child_times) else max(child_times)
+        out[node.id] = node.done_time([out[c.id] for c in node.children])
     return out
 
 
 def allowed_time(leaf: Node, done: dict[str, float | None]) -> float:
-    """The latest done time of the earlier children of every THEN above ``leaf`` (0 if none)."""
+    """The latest done time of the predecessors of ``leaf``'s branch in every goal above it (the earlier
+    children of every THEN above it; 0 if none)."""
     allowed, child = 0.0, leaf
     for parent in leaf.ancestors():
-        if parent.kind is NodeKind.THEN:
-            for sibling in parent.children[: parent.children.index(child)]:
-                t = done[sibling.id]
-                if t is not None:
-                    allowed = max(allowed, t)
+        for sibling in parent.predecessors(child):
+            t = done[sibling.id]
+            if t is not None:
+                allowed = max(allowed, t)
         child = parent
     return allowed
 

@@ -27,7 +27,6 @@ from pathlib import Path
 from multi_robot_task_tree.tree import activation
 from multi_robot_task_tree.tree.activation import ActivationParams
 from multi_robot_task_tree.tree.loader import parse_task
-from multi_robot_task_tree.tree.nodes import NodeKind
 
 from .cases import sized_case
 from .common import RESULTS, Progress, growth_name, loglog_slope, mean, table, write_result
@@ -52,8 +51,7 @@ def thin_leaves(task: dict, params: ActivationParams | None = None) -> dict:
     for leaf in tree.leaves:
         q = root
         for node in leaf.ancestors():
-            if node.kind is NodeKind.AND:
-                q /= len(node.children)
+            q = node.share(q, len(node.children))
         if q / params.falloff <= params.threshold:
             never += 1
         else:

@@ -22,13 +22,15 @@ Planners (all with zero decision latency, so they bound what a perfect protocol 
 
 from __future__ import annotations
 
+import copy
 import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from multi_robot_task_tree.robot.claims import conflict_sets
-from multi_robot_task_tree.tree.nodes import Behaviour, Node, NodeKind, TaskTree
+from multi_robot_task_tree.tree import activation
+from multi_robot_task_tree.tree.nodes import Behaviour, Node, TaskTree
 
 Point = tuple[float, float, float]
 
@@ -72,35 +74,30 @@ class Schedule:
         return sorted(f"{robot}:{label}" for robot, label, _, _ in self.steps)
 
 
-# --- tree rules ----------------------------------------------------------------------------------------
+# --- tree rules: the goals' own, on the team's view of the tree -----------------------------------------
 def node_done(node: Node, done: set[str]) -> bool:
+    """Is ``node`` complete when the leaves ``done`` (ids) are, each goal as its kind says."""
     if node.is_leaf:
         return node.id in done
-    if node.kind is NodeKind.OR:
-        return any(node_done(c, done) for c in node.children)
-    return all(node_done(c, done) for c in node.children)
+    return node.complete([node_done(c, done) for c in node.children])
 
 
-def _taken_under(node: Node, taken: set[str]) -> bool:
-    return node.id in taken if node.is_leaf else any(_taken_under(c, taken) for c in node.children)
+def mark(tree: TaskTree, done: set[str], taken: set[str]) -> None:
+    """Write the team's view into the tree's states: leaves ``taken`` (ids, started) and ``done`` (ids,
+    finished; a subset of taken), and the goals' flags derived from them (as every robot does)."""
+    for leaf in tree.leaves:
+        leaf.state.peer_done = leaf.id in done
+        leaf.state.peer_active = leaf.id in taken and leaf.id not in done
+    activation.refresh_goals(tree)
 
 
-def allowed(leaf: Behaviour, done: set[str], taken: set[str]) -> bool:
-    """May ``leaf`` start now: not started, THEN predecessors done, no other OR branch started."""
+def allowed(tree: TaskTree, leaf: Behaviour, done: set[str], taken: set[str]) -> bool:
+    """May ``leaf`` of ``tree`` start now: not started, and every goal above it allows it (THEN
+    predecessors done, no other OR branch started). Writes the team's view into the tree (:func:`mark`)."""
     if leaf.id in taken:
         return False
-    child: Node = leaf
-    for parent in leaf.ancestors():
-        if node_done(parent, done):
-            return False
-        if parent.kind is NodeKind.THEN:
-            if not all(node_done(s, done) for s in parent.children[: parent.children.index(child)]):
-                return False
-        elif parent.kind is NodeKind.OR:
-            if any(_taken_under(s, taken) for s in parent.children if s is not child):
-                return False
-        child = parent
-    return True
+    mark(tree, done, taken)
+    return activation.precondition(leaf)
 
 
 # --- event simulation (auction, greedy) ----------------------------------------------------------------
@@ -108,8 +105,11 @@ Policy = Callable[["_Sim", list[Behaviour], list[str]], tuple[str, Behaviour] | 
 
 
 class _Sim:
+    """A run on the duration model; the tree (a private copy) holds the team's view, as on a robot."""
+
     def __init__(self, model: Model, tree: TaskTree):
-        self.model, self.tree = model, tree
+        self.model = model
+        self.tree = copy.deepcopy(tree)
         self.t = 0.0
         self.position = dict(model.robots)
         self.free_at = {name: 0.0 for name in model.robots}
@@ -118,12 +118,13 @@ class _Sim:
         self.running: list[tuple[float, str, Behaviour]] = []
         self.allowed_since: dict[str, float] = {}
         self.schedule = Schedule()
-        self.conflicts = conflict_sets(tree)
+        self.conflicts = conflict_sets(self.tree)
+        mark(self.tree, self.done, self.taken)
 
     def run(self, policy: Policy) -> Schedule:
-        while not node_done(self.tree.root, self.done):
+        while not self.tree.root.state.peer_done:
             while True:
-                allowed_now = [leaf for leaf in self.tree.leaves if allowed(leaf, self.done, self.taken)]
+                allowed_now = [leaf for leaf in self.tree.leaves if not leaf.taken and activation.precondition(leaf)]
                 for leaf in allowed_now:
                     self.allowed_since.setdefault(leaf.id, self.t)
                 free = [r for r in self.model.robots if self.free_at[r] <= self.t]
@@ -139,6 +140,7 @@ class _Sim:
             for item in [r for r in self.running if r[0] <= self.t]:
                 self.running.remove(item)
                 self.done.add(item[2].id)
+            mark(self.tree, self.done, self.taken)
         return self.schedule
 
     def _start(self, robot: str, leaf: Behaviour) -> None:
@@ -148,6 +150,7 @@ class _Sim:
         self.position[robot] = self.model.places[leaf.obj]
         self.free_at[robot] = end
         self.running.append((end, robot, leaf))
+        mark(self.tree, self.done, self.taken)
 
 
 def auction(model: Model, tree: TaskTree) -> Schedule:
@@ -174,29 +177,9 @@ def greedy(model: Model, tree: TaskTree, *, or_aware: bool = False, eta_aware: b
     """
     least = least_durations(model, tree)
 
-    def work(node: Node) -> float:  # the least work to complete a node, in metres at the robot speed
-        if node.is_leaf:
-            return least[node.id] * model.speed
-        parts = [work(c) for c in node.children]
-        return min(parts) if node.kind is NodeKind.OR else sum(parts)
-
-    extra: dict[str, list[tuple[Node, float]]] = {}
-    if or_aware:
-        for node in tree.nodes:
-            if node.kind is NodeKind.OR:
-                branch = [work(c) for c in node.children]
-                for child, w in zip(node.children, branch, strict=True):
-                    for leaf in child.leaves():
-                        extra.setdefault(leaf.id, []).append((node, w - min(branch)))
-
-    def penalty(sim: _Sim, leaf: Behaviour) -> float:
-        total = 0.0
-        for node, metres in extra.get(leaf.id, []):
-            if not any(_taken_under(c, sim.taken) for c in node.children):
-                total += metres
-        return total
-
     def policy(sim: _Sim, allowed_now: list[Behaviour], free: list[str]):
+        # or_aware: the controller's own rule, on the least work of each step (metres at the robot speed).
+        detours = activation.or_detours(sim.tree, lambda x: least[x.id] * model.speed) if or_aware else {}
         pairs = [(r, leaf) for leaf in allowed_now for r in free]
         if eta_aware:
             busy = [b for b in model.robots if sim.free_at[b] > sim.t]
@@ -208,7 +191,8 @@ def greedy(model: Model, tree: TaskTree, *, or_aware: bool = False, eta_aware: b
             pairs = [p for p in pairs if not sooner_elsewhere(*p)]
         if not pairs:
             return None
-        return min(pairs, key=lambda p: (model.bid(sim.position[p[0]], p[1].obj) + penalty(sim, p[1]), p[1].index))
+        return min(pairs, key=lambda p: (model.bid(sim.position[p[0]], p[1].obj) + detours.get(p[1].id, 0.0),
+                                         p[1].index))
 
     return _Sim(model, tree).run(policy)
 
@@ -227,24 +211,25 @@ def resolutions(tree: TaskTree) -> list[frozenset[str]]:
         if node.is_leaf:
             return [frozenset([node.id])]
         child_options = [options(c) for c in node.children]
-        if node.kind is NodeKind.OR:
-            return [o for opts in child_options for o in opts]
-        return [frozenset().union(*combo) for combo in itertools.product(*child_options)]
+        out = []  # each choice of as many children as the goal needs (an OR: one; THEN/AND: all) ...
+        for chosen in itertools.combinations(child_options, node.needed()):
+            out += [frozenset().union(*combo) for combo in itertools.product(*chosen)]  # ... and of their options
+        return out
 
     return sorted(set(options(tree.root)), key=lambda s: sorted(s))
 
 
 def predecessors(tree: TaskTree, leaves: frozenset[str]) -> dict[str, frozenset[str]]:
-    """For each chosen leaf, the chosen leaves that must end before it starts (THEN order)."""
+    """For each chosen leaf, the chosen leaves that must end before it starts (the goals' predecessors:
+    THEN order)."""
     out = {}
     for leaf_id in leaves:
         leaf = tree.by_id[leaf_id]
         before: set[str] = set()
         child: Node = leaf
         for parent in leaf.ancestors():
-            if parent.kind is NodeKind.THEN:
-                for sibling in parent.children[: parent.children.index(child)]:
-                    before |= {x.id for x in sibling.leaves() if x.id in leaves}
+            for sibling in parent.predecessors(child):
+                before |= {x.id for x in sibling.leaves() if x.id in leaves}
             child = parent
         out[leaf_id] = frozenset(before)
     return out

@@ -56,7 +56,7 @@ for t, robot, snap in frames:
         time.sleep(delay)
     msg = TreeState(robot=snap.robot, cycle=snap.cycle, busy=snap.busy, running=snap.running)
     msg.header.stamp = rospy.Time.now()
-    msg.nodes = [NodeState(id=n.id, label=n.label, kind=n.kind.value, activation_level=n.activation_level,
+    msg.nodes = [NodeState(id=n.id, label=n.label, kind=n.kind, activation_level=n.activation_level,
                            activation_potential=n.activation_potential, active=n.active, done=n.done,
                            peer_active=n.peer_active, peer_done=n.peer_done, owner=n.owner) for n in snap.nodes]
     pubs[robot].publish(msg)

@@ -17,7 +17,8 @@ from multi_robot_task_tree.analysis.timeline import (
     summary_table,
 )
 from multi_robot_task_tree.errors import InputError
-from multi_robot_task_tree.tree.nodes import And, Behaviour, Or, TaskTree, Then
+from multi_robot_task_tree.tree.goals import And, Or, Then
+from multi_robot_task_tree.tree.nodes import Behaviour, TaskTree
 
 
 def pp(obj: str) -> Behaviour:

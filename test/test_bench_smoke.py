@@ -24,7 +24,6 @@ from bench.cases import random_instance  # noqa: E402
 from bench.latency import decision_latencies  # noqa: E402
 from bench.schedule import Model, allowed, auction, greedy, node_done, optimum, replay  # noqa: E402
 from multi_robot_task_tree.tree.loader import parse_task  # noqa: E402
-from multi_robot_task_tree.tree.nodes import NodeKind  # noqa: E402
 
 STAMP_KEYS = {"benchmark", "machine", "date", "commit", "dirty", "command", "params", "results"}
 
@@ -128,14 +127,13 @@ def brute_force(model: Model, tree) -> float:
             return
         for leaf in tree.leaves:
             # allowed() needs its predecessors done: dispatch in time order is emulated with their ends.
-            if not allowed(leaf, set(ends), taken):
+            if not allowed(tree, leaf, set(ends), taken):
                 continue
             ready = 0.0
             child = leaf
             for parent in leaf.ancestors():
-                if parent.kind is NodeKind.THEN:
-                    for sibling in parent.children[: parent.children.index(child)]:
-                        ready = max([ready] + [ends[x.id] for x in sibling.leaves() if x.id in ends])
+                for sibling in parent.predecessors(child):
+                    ready = max([ready] + [ends[x.id] for x in sibling.leaves() if x.id in ends])
                 child = parent
             for robot in model.robots:
                 start = max(free[robot], ready)

@@ -4,7 +4,8 @@ import itertools
 import random
 
 from multi_robot_task_tree.robot.claims import ClaimBook, ClaimEvents, Priority, conflict_sets
-from multi_robot_task_tree.tree.nodes import And, Behaviour, Or, TaskTree, Then
+from multi_robot_task_tree.tree.goals import And, Or, Then
+from multi_robot_task_tree.tree.nodes import Behaviour, TaskTree
 
 
 def leaf(obj):

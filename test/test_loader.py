@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from multi_robot_task_tree.errors import InputError
+from multi_robot_task_tree.tree.goals import And, Or, Then
 from multi_robot_task_tree.tree.loader import (
     MAX_DEPTH,
     MAX_NODES,
@@ -16,7 +17,7 @@ from multi_robot_task_tree.tree.loader import (
     parse_task,
     parse_yaml_text,
 )
-from multi_robot_task_tree.tree.nodes import And, Behaviour, Or, Then
+from multi_robot_task_tree.tree.nodes import Behaviour
 
 REPO = Path(__file__).resolve().parents[1]
 TASKS = REPO / "config" / "tasks"

@@ -4,7 +4,8 @@ import pytest
 
 from multi_robot_task_tree.tree import activation
 from multi_robot_task_tree.tree.activation import ActivationParams
-from multi_robot_task_tree.tree.nodes import And, Behaviour, NodeKind, Or, TaskTree, Then
+from multi_robot_task_tree.tree.goals import And, Or, Then
+from multi_robot_task_tree.tree.nodes import Behaviour, TaskTree
 
 
 def leaf(obj):
@@ -33,7 +34,7 @@ def test_ids_are_preorder_paths_and_labels_name_leaves():
     tree = tree_of(And([Then([leaf("A"), leaf("B")]), Or([leaf("C")])]))
     assert [n.id for n in tree.nodes] == ["0", "0.0", "0.0.0", "0.0.1", "0.1", "0.1.0"]
     assert tree.by_label["PickAndPlace(B)"].id == "0.0.1"
-    assert tree.root.kind is NodeKind.AND and tree.objects == ["A", "B", "C"]
+    assert tree.root.kind == "AND" and tree.objects == ["A", "B", "C"]
 
 
 def test_digest_changes_with_structure_only():

@@ -30,7 +30,7 @@ from multi_robot_task_tree.tree.loader import (
     read_yaml,
     show,
 )
-from multi_robot_task_tree.tree.nodes import Behaviour, Node, NodeKind, TaskTree
+from multi_robot_task_tree.tree.nodes import Behaviour, Node, TaskTree
 
 Vector = tuple[float, float, float]
 
@@ -310,7 +310,8 @@ def check_task_against_scenario(tree: TaskTree, scenario: Scenario) -> None:
     """Refuse, before anything starts, a task this team cannot finish in this layout.
 
     Every object the task names must be in the scenario, and the ``can_do`` restrictions must leave,
-    for every step the task needs, at least one robot that may take it (an OR needs only one child).
+    for every step the task needs, at least one robot that may take it (a goal needs the children its
+    kind says: an OR only one).
     """
     for leaf in tree.leaves:
         if leaf.obj not in scenario.objects:
@@ -336,10 +337,11 @@ def _unfinishable(node: Node, scenario: Scenario) -> str | None:
         limits = "; ".join(f"{robot.name} can_do {robot.can_do}" for robot in scenario.robots)
         return f"step {node.label} at {node_path(node)}: no robot may take it ({limits})"
     reasons = [_unfinishable(child, scenario) for child in node.children]
-    if node.kind is NodeKind.OR:
-        if any(reason is None for reason in reasons):
-            return None
-        return f"no alternative of the OR at {node_path(node)} can be done: " + " / ".join(
+    if node.complete([reason is None for reason in reasons]):
+        return None
+    if node.needed() < len(node.children):  # a choice among alternatives: too few of them can be done
+        few = "no alternative" if node.needed() == 1 else f"fewer than {node.needed()} alternatives"
+        return f"{few} of the {node.kind} at {node_path(node)} can be done: " + " / ".join(
             reason for reason in reasons if reason
         )
-    return next((reason for reason in reasons if reason is not None), None)
+    return next(reason for reason in reasons if reason is not None)

@@ -32,7 +32,7 @@ from multi_robot_task_tree.analysis.timeline import (
     summary,
 )
 from multi_robot_task_tree.errors import InputError
-from multi_robot_task_tree.tree.nodes import NodeKind, TaskTree
+from multi_robot_task_tree.tree.nodes import TaskTree
 
 DEFAULT_THRESHOLD = 0.1  # activation level over which a node counts as active (issue 2's constant)
 
@@ -53,7 +53,7 @@ class NodeTimeline:
     robot: str
     node_id: str
     label: str
-    kind: NodeKind
+    kind: str
     times: list[float] = field(default_factory=list)
     levels: list[float] = field(default_factory=list)
     potentials: list[float] = field(default_factory=list)

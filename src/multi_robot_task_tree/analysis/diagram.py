@@ -23,7 +23,6 @@ from matplotlib.patches import Patch
 
 from multi_robot_task_tree.analysis.bag import BagRun
 from multi_robot_task_tree.analysis.snapshot import PHASE_COLOURS, NodePhase
-from multi_robot_task_tree.tree.nodes import NodeKind
 
 PHASE_NAMES = {
     NodePhase.INACTIVE: "inactive",
@@ -53,7 +52,7 @@ def _robots(runs: Sequence[BagRun]) -> list[str]:
 
 
 def _node_ids(run: BagRun, all_nodes: bool) -> list[str]:
-    return [n.id for n in run.tree.nodes if all_nodes or n.kind is NodeKind.BEHAVIOUR]
+    return [n.id for n in run.tree.nodes if all_nodes or n.is_leaf]
 
 
 def _save(fig: Figure, path: str | Path, panels: int, rows: int, columns: int) -> DiagramInfo:

@@ -13,7 +13,8 @@ from enum import StrEnum
 from functools import cached_property
 
 from multi_robot_task_tree.errors import InputError
-from multi_robot_task_tree.tree.nodes import And, Behaviour, Node, NodeKind, Or, TaskTree, Then
+from multi_robot_task_tree.tree.goals import GOAL_KINDS, node_from
+from multi_robot_task_tree.tree.nodes import Behaviour, Node, TaskTree
 
 
 class NodePhase(StrEnum):
@@ -39,7 +40,7 @@ PHASE_COLOURS = {
 class NodeSnapshot:
     id: str
     label: str
-    kind: NodeKind
+    kind: str  # THEN, AND, OR, ... (tree/goals.py) or BEHAVIOUR
     activation_level: float = 0.0
     activation_potential: float = 0.0
     active: bool = False
@@ -74,12 +75,11 @@ class TreeSnapshot:
                 seconds = float(stamp.sec) + float(stamp.nanosec) * 1e-9
         nodes = []
         for i, n in enumerate(msg.nodes):
-            try:
-                kind = NodeKind(n.kind)
-            except ValueError:
+            kind = str(n.kind)
+            if kind not in GOAL_KINDS and kind != Behaviour.kind:
                 raise InputError(
                     None, f"{where}.nodes[{i}].kind", f"unknown node kind {n.kind!r} (node {n.id!r})"
-                ) from None
+                )
             nodes.append(
                 NodeSnapshot(
                     id=n.id,
@@ -101,14 +101,6 @@ class TreeSnapshot:
         return tuple((n.id, n.kind, n.label) for n in self.nodes)
 
 
-def parse_leaf_label(label: str) -> tuple[str, str]:
-    """``"PickAndPlace(Cup)"`` -> ``("PickAndPlace", "Cup")``."""
-    if not (label.endswith(")") and "(" in label and label.index("(") > 0):
-        raise ValueError(f"leaf label {label!r} is not of the form Behaviour(Object)")
-    cut = label.index("(")
-    return label[:cut], label[cut + 1 : -1]
-
-
 def tree_from_snapshot(snapshot: TreeSnapshot, name: str = "task", file: str | None = None) -> TaskTree:
     """Rebuild the task tree from node ids (dotted pre-order paths), kinds and labels.
 
@@ -122,11 +114,7 @@ def tree_from_snapshot(snapshot: TreeSnapshot, name: str = "task", file: str | N
     children: dict[str, list[tuple[int, Node]]] = {}
     for n in snapshot.nodes:
         try:
-            node: Node
-            if n.kind is NodeKind.BEHAVIOUR:
-                node = Behaviour(*parse_leaf_label(n.label))
-            else:
-                node = {NodeKind.THEN: Then, NodeKind.AND: And, NodeKind.OR: Or}[n.kind]([])
+            node = node_from(n.kind, n.label)
         except ValueError as err:
             raise InputError(file, f"{where}: node {n.id}", str(err)) from None
         if n.id in built:
@@ -143,15 +131,15 @@ def tree_from_snapshot(snapshot: TreeSnapshot, name: str = "task", file: str | N
         parent = built.get(parent_id)
         if parent is None:
             raise InputError(file, f"{where}: node {parent_id}", "children listed but the node itself is missing")
-        if parent.kind is NodeKind.BEHAVIOUR:
+        if parent.is_leaf:
             raise InputError(file, f"{where}: node {parent_id}", "a behaviour leaf cannot have children")
         kids.sort(key=lambda item: item[0])
         if [pos for pos, _ in kids] != list(range(len(kids))):
             raise InputError(file, f"{where}: node {parent_id}", "child positions are not 0..n-1")
         parent.children = [node for _, node in kids]
     for node_id, node in built.items():
-        if node.kind is not NodeKind.BEHAVIOUR and not node.children:
-            raise InputError(file, f"{where}: node {node_id}", f"{node.kind.value} node without children")
+        if not node.is_leaf and not node.children:
+            raise InputError(file, f"{where}: node {node_id}", f"{node.kind} node without children")
     return TaskTree(name, built["0"])
 
 

@@ -17,7 +17,7 @@ from rosbags.rosbag1 import Writer
 from multi_robot_task_tree.analysis import msgtypes
 from multi_robot_task_tree.analysis.snapshot import NodeSnapshot, TreeSnapshot
 from multi_robot_task_tree.analysis.timeline import Execution, done_time
-from multi_robot_task_tree.tree.nodes import Node, NodeKind, TaskTree
+from multi_robot_task_tree.tree.nodes import Node, TaskTree
 
 START_STAMP = 1_700_000_000.0  # an absolute start time, as a wall or sim clock would give
 
@@ -94,18 +94,16 @@ def scripted_states(
 
 
 def _eligible(node: Node, t: float, done_at: Mapping[str, float | None], started_at: Mapping[str, float]) -> bool:
-    """Would the node get activation at time t: earlier THEN siblings done, no other OR branch begun."""
+    """Would the node get activation at time t: the predecessors of its branch done in every goal above it
+    (earlier THEN siblings), no other branch begun under a goal whose children exclude each other (OR)."""
     child = node
     for parent in child.ancestors():
-        position = parent.children.index(child)
-        if parent.kind is NodeKind.THEN:
-            for earlier in parent.children[:position]:
-                d = done_at[earlier.id]
-                if d is None or d > t:
-                    return False
-        elif parent.kind is NodeKind.OR:
-            if any(started_at[other.id] <= t for other in parent.children if other is not child):
+        for earlier in parent.predecessors(child):
+            d = done_at[earlier.id]
+            if d is None or d > t:
                 return False
+        if parent.exclusive and any(started_at[other.id] <= t for other in parent.children if other is not child):
+            return False
         child = parent
     return True
 
@@ -126,7 +124,7 @@ def tree_state_msg(store, snap: TreeSnapshot, stamp: float, seq: int = 0):
         node_cls(
             id=n.id,
             label=n.label,
-            kind=n.kind.value,
+            kind=n.kind,
             activation_level=n.activation_level,
             activation_potential=n.activation_potential,
             active=n.active,

@@ -5,9 +5,10 @@ one per attempt of one robot at one behaviour leaf. Everything a reviewer asks o
 architecture can be answered from that list alone, so the same checks run on ``run_experiment`` JSON,
 on property tests and on bags:
 
-* THEN order on the *team* timeline (whichever robots ran the children);
+* order on the *team* timeline: work under a goal's child only after its predecessors are done (THEN:
+  the earlier children), whichever robots ran them;
 * no behaviour done twice, no two robots working on one leaf at once;
-* an OR ran one child subtree only;
+* under a goal whose children exclude each other (an OR), one child subtree only;
 * no robot ran two behaviours at once;
 * a run that claims to be complete satisfies the tree.
 
@@ -23,7 +24,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 from multi_robot_task_tree.errors import InputError
-from multi_robot_task_tree.tree.nodes import Behaviour, Node, NodeKind, TaskTree
+from multi_robot_task_tree.tree.nodes import Behaviour, Node, TaskTree
 
 # Two times closer than this count as equal: a child that starts in the very cycle its left sibling
 # ended is in order, whatever rounding the timestamps went through.
@@ -138,26 +139,25 @@ def makespan_of(executions: Iterable[Execution]) -> float:
 
 
 def satisfied(tree: TaskTree, done_leaf_labels: Iterable[str]) -> bool:
-    """True when the root is complete given the leaves done: AND/THEN need every child, OR one."""
+    """True when the root is complete given the leaves done (each goal as its kind says: AND/THEN need
+    every child, OR one)."""
     done = set(done_leaf_labels)
     return _satisfied(tree.root, done)
 
 
 def _satisfied(node: Node, done: set[str]) -> bool:
-    if node.kind is NodeKind.BEHAVIOUR:
+    if node.is_leaf:
         return node.label in done
-    if node.kind is NodeKind.OR:
-        return any(_satisfied(child, done) for child in node.children)
-    return all(_satisfied(child, done) for child in node.children)
+    return node.complete([_satisfied(child, done) for child in node.children])
 
 
 def _missing(node: Node, done: set[str]) -> list[str]:
     """Why ``node`` is not satisfied, as the deepest parts that are missing."""
     if _satisfied(node, done):
         return []
-    if node.kind is NodeKind.BEHAVIOUR:
+    if node.is_leaf:
         return [f"{node.label} never ran successfully"]
-    if node.kind is NodeKind.OR:
+    if node.needed() < len(node.children):  # a choice among alternatives: none of them is enough
         options = " | ".join(child.label for child in node.children)
         return [f"{node.label} has no child satisfied (options: {options})"]
     return [reason for child in node.children for reason in _missing(child, done)]
@@ -166,18 +166,12 @@ def _missing(node: Node, done: set[str]) -> list[str]:
 def done_time(node: Node, first_success_end: Mapping[str, float]) -> float | None:
     """When the subtree became satisfied on the team timeline, or None if it never did.
 
-    A leaf is done when its first successful execution ended; AND/THEN when their last child is done;
-    an OR when its first child is done (that is its chosen branch).
+    A leaf is done when its first successful execution ended; a goal when its kind says its children's
+    done times complete it (AND/THEN: the last child's, OR: the first child's, its chosen branch).
     """
-    if node.kind is NodeKind.BEHAVIOUR:
+    if node.is_leaf:
         return first_success_end.get(node.label)
-    times = [done_time(child, first_success_end) for child in node.children]
-    if node.kind is NodeKind.OR:
-        known = [t for t in times if t is not None]
-        return min(known) if known else None
-    if any(t is None for t in times) or not times:
-        return None
-    return max(times)  # type: ignore[type-var]
+    return node.done_time([done_time(child, first_success_end) for child in node.children])
 
 
 # --- checks ---------------------------------------------------------------------------------------
@@ -207,9 +201,9 @@ def check_executions(tree: TaskTree, executions: list[Execution], completed: boo
         if ends:
             first_success_end[label] = min(ends)
 
-    violations += _check_then_order(tree, by_leaf, first_success_end)
+    violations += _check_order(tree, by_leaf, first_success_end)
     violations += _check_leaf_once(by_leaf)
-    violations += _check_or_single_child(tree, by_leaf)
+    violations += _check_exclusive(tree, by_leaf)
     violations += _check_robot_serial(known)
     if completed:
         done = set(first_success_end)
@@ -218,28 +212,34 @@ def check_executions(tree: TaskTree, executions: list[Execution], completed: boo
     return violations
 
 
-def _check_then_order(
+def _check_order(
     tree: TaskTree, by_leaf: Mapping[str, list[Execution]], first_success_end: Mapping[str, float]
 ) -> list[str]:
-    """A leaf in child k of a THEN starts only after children 0..k-1 are done (team timeline)."""
+    """A leaf under a goal's child starts only after that child's predecessors are done (team timeline):
+    for a THEN, child k after children 0..k-1."""
     out = []
-    for then in tree.nodes:
-        if then.kind is not NodeKind.THEN:
+    for goal in tree.nodes:
+        if goal.is_leaf:
             continue
-        done_at = [done_time(child, first_success_end) for child in then.children]
-        for k, child in enumerate(then.children):
+        position = {child: j for j, child in enumerate(goal.children)}
+        done_at = [done_time(child, first_success_end) for child in goal.children]
+        for k, child in enumerate(goal.children):
+            before = goal.predecessors(child)
+            if not before:
+                continue
             for leaf in child.leaves():
                 for e in by_leaf.get(leaf.label, []):
-                    for j in range(k):
-                        earlier, t_done = then.children[j], done_at[j]
+                    for earlier in before:
+                        j = position[earlier]
+                        t_done = done_at[j]
                         if t_done is not None and e.start >= t_done - TIME_TOLERANCE_S:
                             continue
                         when = "was never done" if t_done is None else f"was done at {t_done:.2f} s"
                         out.append(
-                            f"THEN order broken in {then.label}: {e.describe()} (child {k}) started "
+                            f"{goal.kind} order broken in {goal.label}: {e.describe()} (child {k}) started "
                             f"before child {j} ({_short(earlier)}) was done; child {j} {when}"
                         )
-                        break  # one message per execution and THEN: the earliest unfinished sibling
+                        break  # one message per execution and goal: the earliest unfinished predecessor
     return out
 
 
@@ -258,8 +258,8 @@ def _check_leaf_once(by_leaf: Mapping[str, list[Execution]]) -> list[str]:
     return out
 
 
-def _check_or_single_child(tree: TaskTree, by_leaf: Mapping[str, list[Execution]]) -> list[str]:
-    """An OR's work comes from one child subtree only.
+def _check_exclusive(tree: TaskTree, by_leaf: Mapping[str, list[Execution]]) -> list[str]:
+    """The work under a goal whose children exclude each other (an OR) comes from one child subtree only.
 
     Successful leaves under two different children break it; so do attempts under two children that
     overlap in time (two robots each took a branch). A failed attempt in one branch followed later by
@@ -267,7 +267,7 @@ def _check_or_single_child(tree: TaskTree, by_leaf: Mapping[str, list[Execution]
     """
     out = []
     for node in tree.nodes:
-        if node.kind is not NodeKind.OR:
+        if node.is_leaf or not node.exclusive:
             continue
         per_child = [
             [e for leaf in child.leaves() for e in by_leaf.get(leaf.label, [])] for child in node.children
@@ -320,7 +320,7 @@ def _check_robot_serial(executions: list[Execution]) -> list[str]:
 
 
 def _short(node: Node) -> str:
-    return node.label if node.kind is NodeKind.BEHAVIOUR else f"{node.label}: " + ", ".join(
+    return node.label if node.is_leaf else f"{node.label}: " + ", ".join(
         leaf.label for leaf in node.leaves()
     )
 

@@ -16,11 +16,17 @@ from multi_robot_task_tree.analysis.snapshot import (
     phase_of,
     running_ids,
 )
-from multi_robot_task_tree.tree.nodes import NodeKind
+from multi_robot_task_tree.tree.goals import GOAL_KINDS
+from multi_robot_task_tree.tree.nodes import Behaviour, Node
 
 DEFAULT_THRESHOLD = 0.1
 
-KIND_MARKS = {NodeKind.THEN: "{-}", NodeKind.AND: "/_/", NodeKind.OR: "[o]", NodeKind.BEHAVIOUR: "-->"}
+
+
+def _kind(kind: str) -> type[Node]:
+    return Behaviour if kind == Behaviour.kind else GOAL_KINDS[kind]
+
+
 PHASE_SYMBOLS = {
     NodePhase.DONE: "✓",
     NodePhase.RUNNING: "*",
@@ -53,7 +59,7 @@ def phases(snapshot: TreeSnapshot, threshold: float = DEFAULT_THRESHOLD) -> dict
 
 
 def _name(node: NodeSnapshot) -> str:
-    return node.label if node.kind is NodeKind.BEHAVIOUR else f"{node.kind.value} {node.id}"
+    return node.label if node.kind == Behaviour.kind else f"{node.kind} {node.id}"
 
 
 def render_text(
@@ -69,7 +75,7 @@ def render_text(
     if snapshot.running and snapshot.running in snapshot.by_id:
         state += f" {snapshot.by_id[snapshot.running].label}"
     lines = [f"{snapshot.robot or '?'}  cycle {snapshot.cycle}  t {snapshot.stamp:.2f}  {state}"]
-    names = [("    " * depth_of(n.id)) + f"{KIND_MARKS[n.kind]} {_name(n)}" for n in snapshot.nodes]
+    names = [("    " * depth_of(n.id)) + f"{_kind(n.kind).symbol} {_name(n)}" for n in snapshot.nodes]
     width = max((len(x) for x in names), default=0)
     for node, name in zip(snapshot.nodes, names, strict=True):
         p = phase[node.id]
@@ -91,9 +97,6 @@ def _dot_quote(text: str) -> str:
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-DOT_SHAPES = {NodeKind.THEN: "box", NodeKind.AND: "parallelogram", NodeKind.OR: "octagon", NodeKind.BEHAVIOUR: "ellipse"}
-
-
 def render_dot(snapshot: TreeSnapshot, threshold: float = DEFAULT_THRESHOLD) -> str:
     """Graphviz source: goal nodes by shape (THEN box, AND parallelogram, OR octagon), leaves as
     ellipses, each filled with the colour of its phase (the timing diagram's colours)."""
@@ -112,7 +115,7 @@ def render_dot(snapshot: TreeSnapshot, threshold: float = DEFAULT_THRESHOLD) -> 
         font = "white" if p in (NodePhase.DONE, NodePhase.RUNNING) else "black"
         label = '"' + text.replace('"', '\\"') + '"'
         out.append(
-            f"  {_dot_quote(n.id)} [label={label}, shape={DOT_SHAPES[n.kind]}, "
+            f"  {_dot_quote(n.id)} [label={label}, shape={_kind(n.kind).shape}, "
             f"fillcolor={_dot_quote(PHASE_COLOURS[p])}, fontcolor={font}];"
         )
     for n in snapshot.nodes:

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ..tree.nodes import Behaviour, NodeKind, TaskTree
+from ..tree.nodes import Behaviour, TaskTree
 
 
 @dataclass(frozen=True, order=True)
@@ -82,11 +82,12 @@ class ClaimEvents:
 def conflict_sets(tree: TaskTree) -> dict[str, frozenset[str]]:
     """For each leaf id, the leaf ids that may not run on the team together with it.
 
-    A leaf conflicts with itself and with each leaf under another child of any OR above it.
+    A leaf conflicts with itself and with each leaf under another child of any goal above it whose
+    children exclude each other (``Goal.exclusive``: an OR).
     """
     conflicts: dict[str, set[str]] = {leaf.id: {leaf.id} for leaf in tree.leaves}
     for node in tree.nodes:
-        if node.kind is not NodeKind.OR:
+        if node.is_leaf or not node.exclusive:
             continue
         branches = [{leaf.id for leaf in child.leaves()} for child in node.children]
         for i, branch in enumerate(branches):

@@ -130,7 +130,7 @@ def tree_state_msg(controller: Controller, stamp: rospy.Time) -> TreeState:
     for node in controller.tree.nodes:
         s = node.state
         msg.nodes.append(NodeState(
-            id=node.id, label=node.label, kind=node.kind.value,
+            id=node.id, label=node.label, kind=node.kind,
             activation_level=s.activation_level, activation_potential=s.activation_potential,
             active=s.active, done=s.done, peer_active=s.peer_active, peer_done=s.peer_done,
             owner=s.owner or ""))

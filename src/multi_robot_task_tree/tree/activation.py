@@ -1,4 +1,4 @@
-"""How activation moves down the tree and potential moves up (DESIGN.md section 1).
+"""How activation moves down the tree and potential moves up.
 
 Each update cycle, on each robot:
 
@@ -14,6 +14,9 @@ Each update cycle, on each robot:
 4. :func:`candidates` lists the leaves whose level is over the threshold and whose precondition holds
    now, i.e. every goal above them allows them.
 
+What a goal does with its children at each step is its kind's rule (:mod:`.goals`); the functions here
+only walk the tree in the right order and ask each node.
+
 Levels accumulate: a node keeps part of last cycle's level and adds this cycle's inflow, so a leaf deep
 under wide AND nodes (whose share per cycle is below the threshold) still crosses it after a few cycles,
 while a node its parent no longer feeds cools down and drops out.
@@ -26,7 +29,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from .nodes import Behaviour, Node, NodeKind, TaskTree
+from .nodes import Behaviour, Node, TaskTree
 
 
 @dataclass
@@ -49,11 +52,11 @@ class ActivationParams:
 
 
 def root_inflow(tree: TaskTree, params: ActivationParams) -> float:
-    """The inflow the root gets each cycle: ``root_activation``, raised for trees with wide ANDs.
+    """The inflow the root gets each cycle: ``root_activation``, raised for trees whose goals split it.
 
-    The thinnest leaf's share is the product of 1 / width over the AND nodes above it; with the root
-    fed ``threshold / (2 * share)`` it crosses the threshold in about two cycles, as a leaf under one
-    AND of two does with the paper's inflow of 1.0.
+    The thinnest leaf's share is what is left of an inflow of 1 after every goal above it shared it
+    among all its children (AND: 1 / width); with the root fed ``threshold / (2 * share)`` it crosses
+    the threshold in about two cycles, as a leaf under one AND of two does with the paper's inflow of 1.0.
     """
     if not params.scale_to_tree:
         return params.root_activation
@@ -63,27 +66,25 @@ def root_inflow(tree: TaskTree, params: ActivationParams) -> float:
         mine = share[node.index]
         if node.is_leaf:
             thinnest = min(thinnest, mine)
+            continue
         for child in node.children:
-            share[child.index] = mine / len(node.children) if node.kind is NodeKind.AND else mine
+            share[child.index] = node.share(mine, len(node.children))
     return max(params.root_activation, params.threshold / (2.0 * thinnest))
 
 
 def refresh_goals(tree: TaskTree) -> None:
     """Derive every goal node's flags from its children, bottom-up.
 
-    A goal is done when THEN/AND have all children done, or OR has one; it is active (peer_active)
-    when any child is; ``taken`` marks a subtree any leaf of which was taken, which is what closes
-    the other branches of an OR.
+    A goal is done when its kind says its children complete it (THEN/AND: all, OR: one); it is active
+    (peer_active) when any child is; ``taken`` marks a subtree any leaf of which was taken, which is
+    what closes the other branches of an OR.
     """
     for node in reversed(tree.nodes):
         if node.is_leaf:
             node.taken = node.state.peer_active or node.state.peer_done
             continue
         children = node.children
-        if node.kind is NodeKind.OR:
-            complete = any(c.state.peer_done for c in children)
-        else:
-            complete = all(c.state.peer_done for c in children)
+        complete = node.complete([c.state.peer_done for c in children])
         node.state.peer_done = node.state.done = complete
         node.state.peer_active = any(c.state.peer_active for c in children) and not complete
         node.state.active = any(c.state.active for c in children)
@@ -91,32 +92,27 @@ def refresh_goals(tree: TaskTree) -> None:
 
 
 def allowed_children(node: Node) -> list[Node]:
-    """The children ``node`` lets work on now (its precondition for each child)."""
-    if node.state.peer_done:
-        return []
-    open_children = [c for c in node.children if not c.state.peer_done]
-    if node.kind is NodeKind.THEN:
-        return open_children[:1]
-    if node.kind is NodeKind.AND:
-        return open_children
-    if node.kind is NodeKind.OR:
-        taken = [c for c in node.children if c.taken]
-        return [c for c in taken if not c.state.peer_done][:1] if taken else list(node.children)
-    return []
+    """The children ``node`` lets work on now (its precondition for each child); none for a leaf."""
+    return [] if node.is_leaf else node.allowed_children()
 
 
 def precondition(leaf: Node) -> bool:
     """True when every goal above ``leaf`` allows the path down to it right now."""
     child = leaf
     for parent in child.ancestors():
-        if child not in allowed_children(parent):
+        if child not in parent.allowed_children():
             return False
         child = parent
     return True
 
 
+def over_threshold(level: float, threshold: float) -> bool:
+    """A level that lets a leaf be taken (and that the analysis draws as active): strictly over."""
+    return level > threshold
+
+
 def update_potentials(tree: TaskTree, leaf_potential: Callable[[Behaviour], float]) -> None:
-    """Compute activation potentials bottom-up.
+    """Compute activation potentials bottom-up; each goal combines its allowed children's as its kind says.
 
     ``leaf_potential`` is the robot's cost model for an open leaf it could take (e.g. inverse gripper
     distance); leaves that are done, taken by anyone, or outside the robot's abilities score 0 (the
@@ -128,17 +124,8 @@ def update_potentials(tree: TaskTree, leaf_potential: Callable[[Behaviour], floa
             open_leaf = not (state.peer_done or state.peer_active)
             state.activation_potential = leaf_potential(node) if open_leaf else 0.0
             continue
-        allowed = allowed_children(node)
-        if not allowed:
-            state.activation_potential = 0.0
-        elif node.kind is NodeKind.AND:
-            state.activation_potential = sum(c.state.activation_potential for c in allowed) / len(allowed)
-        elif node.kind is NodeKind.THEN:
-            state.activation_potential = allowed[0].state.activation_potential
-        elif any(c.taken for c in node.children):  # OR with a child taken somewhere
-            state.activation_potential = 0.0
-        else:
-            state.activation_potential = max(c.state.activation_potential for c in allowed)
+        allowed = node.allowed_children()
+        state.activation_potential = node.potential(allowed) if allowed else 0.0
 
 
 def spread_activation(tree: TaskTree, params: ActivationParams, root: float | None = None) -> None:
@@ -154,10 +141,10 @@ def spread_activation(tree: TaskTree, params: ActivationParams, root: float | No
         node.state.activation_level = node.state.activation_level * keep + received
         if node.is_leaf or received == 0.0:
             continue
-        allowed = allowed_children(node)
+        allowed = node.allowed_children()
         if not allowed:
             continue
-        share = received / len(allowed) if node.kind is NodeKind.AND else received
+        share = node.share(received, len(allowed))
         for child in allowed:
             inflow[child.index] = share
 
@@ -167,19 +154,20 @@ def candidates(tree: TaskTree, params: ActivationParams) -> list[Behaviour]:
     return [
         leaf
         for leaf in tree.leaves
-        if leaf.state.activation_level > params.threshold
+        if over_threshold(leaf.state.activation_level, params.threshold)
         and not (leaf.state.peer_done or leaf.state.peer_active)
         and precondition(leaf)
     ]
 
 
 def or_detours(tree: TaskTree, leaf_work: Callable[[Behaviour], float]) -> dict[str, float]:
-    """For each leaf under an open OR, the extra work its branch costs over that OR's cheapest branch.
+    """For each leaf under a goal still choosing among its children (an open OR), the extra work its
+    branch costs over that goal's cheapest branch.
 
     The paper's OR takes its best child's potential, so the branch whose *first* step is nearest wins
-    even when the branch is much longer than another. Charging a leaf its branch's extra work (the sum
-    of the branch's open steps' ``leaf_work``, an OR inside counting its cheapest child) lets the
-    cheapest alternative win instead. Leaves outside open ORs get no entry.
+    even when the branch is much longer than another. Charging a leaf its branch's extra work (the
+    branch's open steps' ``leaf_work`` combined as each goal says: summed, an OR counting its cheapest
+    child) lets the cheapest alternative win instead. Leaves outside open ORs get no entry.
     """
     work: dict[int, float] = {}
     for node in reversed(tree.nodes):
@@ -187,18 +175,14 @@ def or_detours(tree: TaskTree, leaf_work: Callable[[Behaviour], float]) -> dict[
             work[node.index] = 0.0
         elif isinstance(node, Behaviour):
             work[node.index] = leaf_work(node)
-        elif node.kind is NodeKind.OR:
-            taken = [c for c in node.children if c.taken]
-            work[node.index] = work[taken[0].index] if taken else min(work[c.index] for c in node.children)
         else:
-            work[node.index] = sum(work[c.index] for c in node.children)
+            work[node.index] = node.work([work[c.index] for c in node.children])
     detours: dict[str, float] = {}
     for node in tree.nodes:
-        if node.kind is not NodeKind.OR or node.state.peer_done or any(c.taken for c in node.children):
+        if node.is_leaf:
             continue
-        cheapest = min(work[c.index] for c in node.children)
-        for child in node.children:
-            extra = work[child.index] - cheapest
+        extras = node.detours([work[c.index] for c in node.children])
+        for child, extra in zip(node.children, extras, strict=False):
             if extra > 0.0:
                 for leaf in child.leaves():
                     detours[leaf.id] = detours.get(leaf.id, 0.0) + extra

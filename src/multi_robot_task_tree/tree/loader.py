@@ -9,7 +9,8 @@ Syntax (docs/task_files.md)::
         - THEN: [PickAndPlace(Cup), {AND: [PickAndPlace(Sugar), PickAndPlace(Tea)]}]
         - THEN: [PickAndPlace(Left_Bread), {OR: [PickAndPlace(Meat), PickAndPlace(Lettuce)]}, PickAndPlace(Right_Bread)]
 
-A goal node is a one-key mapping ``{THEN|AND|OR: [children...]}``; a leaf is the string
+A goal node is a one-key mapping ``{THEN|AND|OR: [children...]}`` (the keywords of the goal kinds
+registered in :mod:`multi_robot_task_tree.tree.goals`); a leaf is the string
 ``Behaviour(Object)``. Node ids are not written by hand: :class:`TaskTree` derives them from the
 structure, so every robot that loads the file names each node alike.
 
@@ -24,16 +25,14 @@ import difflib
 import os
 import re
 import stat
-from collections.abc import Callable
 
 import yaml
 
 from multi_robot_task_tree.errors import InputError
-from multi_robot_task_tree.tree.nodes import And, Behaviour, Node, Or, TaskTree, Then
+from multi_robot_task_tree.tree.goals import GOAL_KINDS
+from multi_robot_task_tree.tree.nodes import Behaviour, Node, TaskTree
 
 BEHAVIOURS = {"PickAndPlace"}  # known behaviour names
-
-GOAL_KINDS: dict[str, Callable[[list[Node]], Node]] = {"THEN": Then, "AND": And, "OR": Or}
 TOP_LEVEL_REQUIRED = ("name", "root")
 TOP_LEVEL_OPTIONAL = ("description",)
 
@@ -94,39 +93,38 @@ class _TreeBuilder:
             return self.leaf(data, path)
         if isinstance(data, dict):
             return self.goal(data, path, depth)
+        expected = f"a goal node {{{'|'.join(GOAL_KINDS)}: [...]}} or a leaf 'Behaviour(Object)'"
         if data is None:
-            raise self.fail(
-                path, "empty entry: expected a goal node {THEN|AND|OR: [...]} or a leaf 'Behaviour(Object)'"
-            )
-        raise self.fail(
-            path,
-            f"expected a goal node {{THEN|AND|OR: [...]}} or a leaf 'Behaviour(Object)', got {describe(data)}",
-        )
+            raise self.fail(path, f"empty entry: expected {expected}")
+        raise self.fail(path, f"expected {expected}, got {describe(data)}")
 
     def goal(self, data: dict, path: str, depth: int) -> Node:
         if len(data) != 1:
             kinds = ", ".join(show(key) for key in data) or "none"
             raise self.fail(
                 path,
-                f"a goal node is a mapping with exactly one key (THEN, AND or OR), got {len(data)} keys: {kinds}"
+                f"a goal node is a mapping with exactly one key ({kind_names()}), got {len(data)} keys: {kinds}"
                 + ("; write each goal as its own list entry" if len(data) > 1 else ""),
             )
         ((kind, children),) = data.items()
         if not isinstance(kind, str) or kind not in GOAL_KINDS:
             raise self.fail(
-                path, f"unknown node kind {show(kind)}{did_you_mean(kind, GOAL_KINDS)}; use THEN, AND or OR"
+                path, f"unknown node kind {show(kind)}{did_you_mean(kind, GOAL_KINDS)}; use {kind_names()}"
             )
         here = f"{path}.{kind}"
+        goal_kind = GOAL_KINDS[kind]
         if children is None or children == []:
             raise self.fail(here, f"empty goal node: {kind} needs at least one child")
         if not isinstance(children, list):
             raise self.fail(here, f"the children of {kind} must be a list [...], got {describe(children)}")
+        if len(children) < goal_kind.min_children:
+            raise self.fail(here, f"{kind} needs at least {goal_kind.min_children} children, got {len(children)}")
         if id(children) in self.open_goals:
             raise self.fail(here, "the goal contains itself (through a YAML alias '*')")
         self.open_goals.add(id(children))
         nodes = [self.build(child, f"{here}[{i}]", depth + 1) for i, child in enumerate(children)]
         self.open_goals.discard(id(children))
-        return GOAL_KINDS[kind](nodes)
+        return goal_kind(nodes)
 
     def leaf(self, text: str, path: str) -> Behaviour:
         if text.strip() in GOAL_KINDS:
@@ -158,6 +156,12 @@ class _TreeBuilder:
         return Behaviour(behaviour, obj)
 
 
+def kind_names() -> str:
+    """The goal keywords for messages: ``THEN, AND or OR``."""
+    names = list(GOAL_KINDS)
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " or " + names[-1]
+
+
 def node_path(node: Node) -> str:
     """Where a node sits in its task file, in the loader's notation: ``root.AND[0].THEN[1]``.
 
@@ -166,7 +170,7 @@ def node_path(node: Node) -> str:
     steps = []
     while node.parent is not None:
         position = node.id.rsplit(".", 1)[-1]  # ids are dotted positions (tree/nodes.py)
-        steps.append(f".{node.parent.kind.value}[{position}]")
+        steps.append(f".{node.parent.kind}[{position}]")
         node = node.parent
     return "root" + "".join(reversed(steps))
 

@@ -1,34 +1,31 @@
-"""Task-tree nodes: THEN, AND, OR goals and behaviour leaves.
+"""Task-tree nodes: the behaviour leaf, the goal base class every goal kind derives from, the tree.
 
 Every robot of a team builds the same tree from the same task file, so a node's ``id`` (its dotted
-pre-order path) names the same node on every robot: that is what makes two nodes *peers*. The classes
-here hold structure and per-robot state only; how activation and potential move through the tree is in
-:mod:`multi_robot_task_tree.tree.activation`, and who may take what in :mod:`multi_robot_task_tree.robot`.
+pre-order path) names the same node on every robot: that is what makes two nodes *peers*.
+
+A goal kind owns its rules, as py_trees' composites own theirs: which children it lets work on now, how
+it shares the activation it receives, how it combines its children's potentials and work, when it is
+complete, which children must be done before another may start, and whether its children exclude each
+other. :class:`Goal` states these rules with the defaults most kinds share; the kinds themselves (THEN,
+AND, OR) and the registry that maps a task-file keyword to a kind are in
+:mod:`multi_robot_task_tree.tree.goals`. Everything else (activation, claims, the timeline checks, the
+planners, the views) asks the node and never tests its kind.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
-from enum import StrEnum
-
-
-class NodeKind(StrEnum):
-    """What a node means for its children (DESIGN.md section 1)."""
-
-    THEN = "THEN"  # children in order, left to right
-    AND = "AND"  # all children, any order, in parallel across robots
-    OR = "OR"  # exactly one child
-    BEHAVIOUR = "BEHAVIOUR"  # a leaf: physical work
-
-    def __str__(self) -> str:
-        return self.value
+from typing import ClassVar
 
 
 @dataclass
 class NodeState:
-    """One robot's view of one node."""
+    """One robot's view of one node: the record the tree holds, the ``NodeState`` message carries (field
+    for field, after ``id``, ``label`` and ``kind``) and the analysis reads back."""
 
     activation_level: float = 0.0  # priority given by the parent (top-down)
     activation_potential: float = 0.0  # how cheap the node is for this robot (bottom-up)
@@ -36,13 +33,38 @@ class NodeState:
     done: bool = False  # this robot finished it (leaf) / the goal is complete on the team
     peer_active: bool = False  # active on this robot or on any peer
     peer_done: bool = False  # done on this robot or on any peer
-    owner: str | None = None  # the robot that holds or held the leaf
+    owner: str = ""  # the robot that holds or held the leaf; "" when none
+
+    @classmethod
+    def from_fields(cls, source: object) -> NodeState:
+        """The state from any object with these attribute names: a rospy or ``rosbags`` message."""
+        return cls(
+            activation_level=float(source.activation_level),
+            activation_potential=float(source.activation_potential),
+            active=bool(source.active),
+            done=bool(source.done),
+            peer_active=bool(source.peer_active),
+            peer_done=bool(source.peer_done),
+            owner=str(source.owner),
+        )
+
+
+STATE_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(NodeState))
+
+
+def state_fields(state: NodeState) -> dict[str, object]:
+    """The state as message fields (the names of :class:`NodeState`)."""
+    return {name: getattr(state, name) for name in STATE_FIELDS}
 
 
 class Node:
     """A node of the task tree. ``id``, ``index`` and ``parent`` are set by :class:`TaskTree`."""
 
-    kind: NodeKind
+    kind: ClassVar[str]  # the task-file keyword ("THEN") or "BEHAVIOUR"; what messages carry
+    is_leaf: ClassVar[bool] = False
+    # How views draw the kind: a console mark in py_trees' style and a Graphviz shape.
+    symbol: ClassVar[str] = "(?)"
+    shape: ClassVar[str] = "box"
 
     def __init__(self, children: list[Node] | None = None):
         self.children: list[Node] = list(children or [])
@@ -55,12 +77,8 @@ class Node:
         self.taken: bool = False
 
     @property
-    def is_leaf(self) -> bool:
-        return self.kind is NodeKind.BEHAVIOUR
-
-    @property
     def label(self) -> str:
-        return f"{self.kind.value} {self.id}"
+        return f"{self.kind} {self.id}"
 
     def ancestors(self) -> list[Node]:
         """Parents from this node's parent up to the root."""
@@ -78,39 +96,32 @@ class Node:
 
     def structure(self) -> object:
         """A plain, canonical description of the subtree (for digests and messages)."""
-        return {self.kind.value: [child.structure() for child in self.children]}
+        return {self.kind: [child.structure() for child in self.children]}
 
     def __repr__(self) -> str:
         return f"<{type(self).__name__} {self.id or '?'} {self.label}>"
 
 
-class Then(Node):
-    """Children run left to right: child k may start once children 0..k-1 are done."""
-
-    kind = NodeKind.THEN
-
-
-class And(Node):
-    """All children must be done, in any order; different robots may run them at once."""
-
-    kind = NodeKind.AND
-
-
-class Or(Node):
-    """Exactly one child is to be done; once one is taken anywhere on the team, the others close."""
-
-    kind = NodeKind.OR
-
-
 class Behaviour(Node):
     """A leaf: physical work such as ``PickAndPlace(Cup)``."""
 
-    kind = NodeKind.BEHAVIOUR
+    kind = "BEHAVIOUR"
+    is_leaf = True
+    symbol = "-->"
+    shape = "ellipse"
 
     def __init__(self, behaviour: str, obj: str):
         super().__init__([])
         self.behaviour = behaviour
         self.obj = obj
+
+    @classmethod
+    def from_label(cls, label: str) -> Behaviour:
+        """The inverse of :attr:`label`: ``"PickAndPlace(Cup)"`` -> ``Behaviour("PickAndPlace", "Cup")``."""
+        if not (label.endswith(")") and "(" in label and label.index("(") > 0):
+            raise ValueError(f"leaf label {label!r} is not of the form Behaviour(Object)")
+        cut = label.index("(")
+        return cls(label[:cut], label[cut + 1 : -1])
 
     @property
     def label(self) -> str:
@@ -118,6 +129,66 @@ class Behaviour(Node):
 
     def structure(self) -> object:
         return self.label
+
+
+class Goal(Node):
+    """A goal over its children. Subclasses are the goal kinds; each one states its rules here.
+
+    Two groups of rules. What the *team* must achieve (read from the task alone, and checked on a run's
+    timeline): :meth:`needed`, :meth:`complete`, :meth:`done_time`, :meth:`predecessors` and
+    :attr:`exclusive`. What *one robot* does with it each cycle (reading the children's ``state`` and
+    ``taken``, which the controller and :func:`~multi_robot_task_tree.tree.activation.refresh_goals`
+    keep): :meth:`allowed_children`, :meth:`share`, :meth:`potential`, :meth:`work` and :meth:`detours`.
+    """
+
+    # The children's subtrees exclude each other on the team: once work under one child has begun
+    # anywhere, no robot may work under another (claims treat their leaves as conflicting, and a
+    # timeline with work under two of them is broken).
+    exclusive: ClassVar[bool] = False
+    min_children: ClassVar[int] = 1  # fewer is an error in the task file
+
+    # --- what the team must achieve -------------------------------------------------------------------
+    def needed(self) -> int:
+        """How many children must be complete for this goal to be complete (default: all)."""
+        return len(self.children)
+
+    def complete(self, done: Sequence[bool]) -> bool:
+        """Is the goal complete, given which of its children are (``done[i]`` for ``children[i]``)?"""
+        return sum(done) >= self.needed()
+
+    def done_time(self, times: Sequence[float | None]) -> float | None:
+        """When the goal became complete, given when each child did (None: never), or None."""
+        known = sorted(t for t in times if t is not None)
+        for t in known:
+            if self.complete([c is not None and c <= t for c in times]):
+                return t
+        return None
+
+    def predecessors(self, child: Node) -> list[Node]:
+        """The children that must be complete before work under ``child`` may start (default: none)."""
+        return []
+
+    # --- what one robot does with it, each cycle ------------------------------------------------------
+    def allowed_children(self) -> list[Node]:
+        """The children this goal lets work on now (none once it is complete)."""
+        raise NotImplementedError
+
+    def share(self, inflow: float, allowed: int) -> float:
+        """The activation each of ``allowed`` children receives from this goal's ``inflow`` (default: all of it)."""
+        return inflow
+
+    def potential(self, allowed: list[Node]) -> float:
+        """This goal's activation potential from its allowed children's (``allowed`` is not empty)."""
+        raise NotImplementedError
+
+    def work(self, child_work: Sequence[float]) -> float:
+        """The work left to complete the goal, given each child's (default: the sum)."""
+        return sum(child_work)
+
+    def detours(self, child_work: Sequence[float]) -> list[float]:
+        """For a goal still choosing among its children: the extra work each child's branch costs over
+        the cheapest (``[]``: no choice to make, the default)."""
+        return []
 
 
 class TaskTree:
