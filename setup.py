@@ -14,6 +14,7 @@ setup(**generate_distutils_setup(
         "multi_robot_task_tree.vision",
         "multi_robot_task_tree.analysis",
         "multi_robot_task_tree.ros",
+        "multi_robot_task_tree.apps",
     ],
     package_dir={"": "src"},
 ))

@@ -16,7 +16,7 @@ from multi_robot_task_tree.tree.nodes import Node, NodeKind, TaskTree
 def done_times(tree: TaskTree, executions: list[dict]) -> dict[str, float | None]:
     """Node id -> when the node was done on the team (None: never)."""
     end_of = {e["behavior"]: e["end"] for e in executions
-              if e.get("end") is not None and e.get("success", True) is not False}
+              if e.get("end") is not None and e.get("outcome", "done") == "done"}
     out: dict[str, float | None] = {}
     for node in reversed(tree.nodes):
         if node.is_leaf:

@@ -39,12 +39,14 @@ from pathlib import Path
 
 import zmq
 
+from multi_robot_task_tree.analysis.executions import executions_from_events
+from multi_robot_task_tree.apps.kinematic_robot import parse_team
 from multi_robot_task_tree.behaviours.base import carry_work, inverse_horizontal_distance
 from multi_robot_task_tree.behaviours.kinematic import KinematicPickAndPlace
 from multi_robot_task_tree.peers.transport import PeerTransport
 from multi_robot_task_tree.peers.wire import MAX_MESSAGE_BYTES
+from multi_robot_task_tree.robot.clocks import ScaledClock
 from multi_robot_task_tree.robot.controller import Controller, ControllerParams
-from multi_robot_task_tree.robot.standalone import parse_team
 from multi_robot_task_tree.tree import activation
 from multi_robot_task_tree.tree.activation import ActivationParams
 from multi_robot_task_tree.tree.loader import parse_task
@@ -226,27 +228,28 @@ def main(argv: list[str] | None = None) -> int:
     names = [n for n in args.robots.split(",") if n]
     t0 = args.t0
 
-    def sim_time() -> float:
-        return (time.time() - t0) * args.speed
+    clock = ScaledClock(t0, args.speed)
 
     objects = {name: tuple(obj["position"]) for name, obj in case["objects"].items()}
     places = {name: tuple(obj["place"]) for name, obj in case["objects"].items()}
     params = ControllerParams(activation=ActivationParams(threshold=args.threshold, falloff=args.falloff),
-                              rate_hz=args.rate, traffic=args.traffic)
+                              loop_hz=args.rate, traffic=args.traffic)
     controllers: list[MeasuredController] = []
     transports: list[PeerTransport] = []
     for name in names:
         tree = parse_task(tree_doc, file=args.case)  # every robot its own copy, as on separate machines
         me = next(e for e in team if e.robot == name)
         transport = PeerTransport(me, [e for e in team if e.robot != name])
-        executor = KinematicPickAndPlace(tuple(case["robots"][name]["gripper_start"]), objects, sim_time,
+        executor = KinematicPickAndPlace(tuple(case["robots"][name]["gripper_start"]), objects, clock.now,
                                          speed=args.robot_speed)
         controller = MeasuredController(
             name, tree, [e.robot for e in team], ChunkedStates(transport), executor,
             potential=lambda leaf, gripper, ex=executor: inverse_horizontal_distance(gripper, ex.object_position(leaf.obj)),
-            place_of=lambda leaf: places[leaf.obj], params=params, timestamp=sim_time,
+            place_of=lambda leaf: places[leaf.obj], params=params, team_clock=clock,
             work=lambda leaf: carry_work(objects[leaf.obj], places[leaf.obj]))
         controller.step_cpu, controller.step_wall, controller.step_start = [], [], []
+        controller.events = []
+        controller.on_event = controller.events.append
         controllers.append(controller)
         transports.append(transport)
     meter = Meter(controllers, transports)
@@ -313,7 +316,9 @@ def main(argv: list[str] | None = None) -> int:
         **memory_kb(),
         "phases": meter.phases,
         "completed_at_s": schedule["completed_at"],
-        "robot": {c.robot: {"completed": c.complete, "executions": c.executions, "stats": c.stats,
+        "robot": {c.robot: {"completed": c.complete,
+                            "executions": [e.to_dict() for e in executions_from_events(c.events, run_start=0.0)],
+                            "stats": c.stats,
                             "cycles": c.cycle, "phases": meter.robot_phases[c.robot], **leaf_census(c)}
                   for c in controllers},
     }
@@ -327,8 +332,8 @@ def run_several(controllers: list[Controller], poller: zmq.Poller, should_stop, 
     """``Controller.run`` for several robots in one process: step each, answer teammates between cycles."""
     for controller in controllers:
         controller.begin()
-    period = 1.0 / controllers[0].params.rate_hz
-    clock = controllers[0].clock
+    period = 1.0 / controllers[0].params.loop_hz
+    clock = controllers[0].wall_clock
     next_tick = clock()
     while not should_stop():
         for controller in controllers:

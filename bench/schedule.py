@@ -357,7 +357,7 @@ def optimum(model: Model, tree: TaskTree, incumbent: Schedule | None = None) -> 
 def replay(model: Model, tree: TaskTree, executions: list[dict]) -> Schedule:
     """Each robot's steps in the order it ran them, every step as early as robot and predecessors allow."""
     done_leaves = frozenset(tree.by_label[e["behavior"]].id for e in executions
-                            if e.get("end") is not None and e.get("success", True) is not False)
+                            if e.get("end") is not None and e.get("outcome", "done") == "done")
     preds = predecessors(tree, done_leaves)
     queues = {robot: [tree.by_label[e["behavior"]] for e in sorted(executions, key=lambda e: e["start"])
                       if e["robot"] == robot and tree.by_label[e["behavior"]].id in done_leaves]

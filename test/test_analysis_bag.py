@@ -30,7 +30,8 @@ def tea_time():
 
 
 def ex(robot, obj, start, end, success=True):
-    return Execution(robot, f"PickAndPlace({obj})", obj, start, end, success)
+    return Execution(robot, f"PickAndPlace({obj})", obj, start, end,
+                     ("running" if end is None else "done") if success else "failed")
 
 
 CLEAN = [

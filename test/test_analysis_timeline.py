@@ -42,7 +42,8 @@ def tea_time() -> TaskTree:
 
 
 def ex(robot: str, obj: str, start: float, end: float | None, success: bool = True) -> Execution:
-    return Execution(robot, f"PickAndPlace({obj})", obj, start, end, success)
+    return Execution(robot, f"PickAndPlace({obj})", obj, start, end,
+                     ("running" if end is None else "done") if success else "failed")
 
 
 def clean_tea_time() -> list[Execution]:
@@ -232,7 +233,7 @@ def test_json_round_trip_matches_foundation_form():
     }
     assert Execution.from_dict(e.to_dict()) == e
     failed = ex("pr2", "Meat", 1.0, None, success=False)
-    assert failed.to_dict()["success"] is False and failed.to_dict()["end"] is None
+    assert failed.to_dict()["outcome"] == "failed" and failed.to_dict()["end"] is None
     assert Execution.from_dict(failed.to_dict()) == failed
 
 

@@ -19,7 +19,7 @@ def test_duplicate_counter_sees_sequential_and_overlapping_duplicates():
     once = [{"robot": "a", "behavior": "X", "start": 0, "end": 1}]
     assert duplicates_of(once) == 0
     assert duplicates_of(once + [{"robot": "b", "behavior": "X", "start": 2, "end": 3}]) == 1
-    overlapping_failure = [{"robot": "b", "behavior": "X", "start": 0.5, "end": 0.8, "success": False}]
+    overlapping_failure = [{"robot": "b", "behavior": "X", "start": 0.5, "end": 0.8, "outcome": "failed"}]
     assert duplicates_of(once + overlapping_failure) == 1
-    retry_after_failure = [{"robot": "b", "behavior": "X", "start": 2, "end": 3, "success": False}]
+    retry_after_failure = [{"robot": "b", "behavior": "X", "start": 2, "end": 3, "outcome": "failed"}]
     assert duplicates_of(once + retry_after_failure) == 0

@@ -9,9 +9,11 @@ import time
 
 import pytest
 
+from multi_robot_task_tree.analysis.executions import executions_from_events
 from multi_robot_task_tree.behaviours.base import inverse_horizontal_distance
 from multi_robot_task_tree.behaviours.kinematic import KinematicPickAndPlace
 from multi_robot_task_tree.peers.transport import Endpoint, PeerTransport, free_ports
+from multi_robot_task_tree.robot.clocks import ScaledClock
 from multi_robot_task_tree.robot.controller import Controller, ControllerParams
 from multi_robot_task_tree.tree.loader import parse_task
 
@@ -40,17 +42,19 @@ def make_team(task_doc, grippers, objects):
     names = list(grippers)
     ports = free_ports(len(names))
     endpoints = [Endpoint(n, "127.0.0.1", p) for n, p in zip(names, ports, strict=True)]
-    clock = time.monotonic
+    clock = ScaledClock(time.time())
     controllers = []
     for me in endpoints:
         transport = PeerTransport(me, [e for e in endpoints if e is not me])
         link = HeldLink(transport)
-        executor = KinematicPickAndPlace(grippers[me.robot], objects, clock, speed=2.0, grasp_s=0.05)
+        executor = KinematicPickAndPlace(grippers[me.robot], objects, clock.now, speed=2.0, grasp_s=0.05)
         tree = parse_task(task_doc)
         controllers.append(Controller(
             me.robot, tree, names, link, executor,
             potential=lambda leaf, g, ex=executor: inverse_horizontal_distance(g, ex.object_position(leaf.obj)),
-            place_of=lambda leaf: (0.0, 0.0, 0.65), params=ControllerParams(rate_hz=50), clock=clock))
+            place_of=lambda leaf: (0.0, 0.0, 0.65), params=ControllerParams(loop_hz=50), team_clock=clock))
+        controllers[-1].events = []
+        controllers[-1].on_event = controllers[-1].events.append
     for c in controllers:
         assert c.link.transport.wait_connected(5.0), "transports did not connect"
     return tree_doc, controllers
@@ -89,7 +93,7 @@ def run_race(controllers):
         time.sleep(0.005)
     for c in controllers:
         c.link.transport.close()
-    return pending, [e for c in controllers for e in c.executions]
+    return pending, [e.to_dict() for e in executions_from_events([e for c in controllers for e in c.events])]
 
 
 @pytest.mark.parametrize("grippers", [

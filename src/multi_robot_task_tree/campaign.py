@@ -95,7 +95,7 @@ def duplicates_of(executions: list[dict]) -> int:
         by_leaf.setdefault(e["behavior"], []).append(e)
     count = 0
     for runs in by_leaf.values():
-        successes = [e for e in runs if e.get("success", True)]
+        successes = [e for e in runs if e.get("outcome", "done") == "done"]
         overlap = any(a["robot"] != b["robot"] and a["start"] < (b["end"] or 1e18) and b["start"] < (a["end"] or 1e18)
                       for i, a in enumerate(runs) for b in runs[i + 1:])
         count += int(len(successes) > 1 or overlap)
@@ -143,7 +143,7 @@ def run_one(case_name: str, seed: int) -> RunOutcome:
 
 def lost_steps(run: dict) -> int:
     """Leaves finished by some robot that a surviving robot does not know as done."""
-    finished = {e["behavior"] for e in run["executions"] if e.get("success", True) and e["end"] is not None}
+    finished = {e["behavior"] for e in run["executions"] if e.get("outcome", "done") == "done" and e["end"] is not None}
     survivors = [name for name in run["robots"] if name not in run["killed"] or name in run["restarted"]]
     known: set[str] | None = None
     for name in survivors:

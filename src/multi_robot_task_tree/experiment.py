@@ -1,6 +1,6 @@
 """``run_experiment``: a team of robot processes on one task, then the execution table and JSON.
 
-Kinematic mode (the default) starts one :mod:`multi_robot_task_tree.robot.standalone` process per robot
+Kinematic mode (the default) starts one :mod:`multi_robot_task_tree.apps.kinematic_robot` process per robot
 of the scenario, each with its own ZeroMQ endpoint on ``--host`` (loopback by default), waits for them,
 merges what they did into one timeline and checks it (THEN order, no step twice, one OR child, no robot
 doing two things at once, the task complete). The result goes to stdout as a table and to ``--json``.
@@ -19,11 +19,13 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from .analysis.executions import executions_from_events
 from .analysis.timeline import check_executions, execution_table, executions_from_dicts, makespan_of
+from .apps.journal import Journal
 from .errors import InputError, exit_on_input_error
 from .peers.team import TEAM_FILE, write_team
 from .peers.transport import Endpoint, free_ports
-from .robot.standalone import Journal
+from .robot.events import Event, EventKind
 from .scenario import check_task_against_scenario, load_scenario
 from .tree.loader import load_task
 
@@ -122,10 +124,11 @@ def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, spee
         robots: dict[str, RobotProcess] = {}
         for name in names:
             journal, report = Path(tmp, f"{name}.journal"), Path(tmp, f"{name}.json")
-            cmd = [sys.executable, "-m", "multi_robot_task_tree.robot.standalone",
+            cmd = [sys.executable, "-m", "multi_robot_task_tree.apps.kinematic_robot",
                    "--task", task, "--scenario", scenario_file, "--robot", name, *links,
-                   "--out", str(report), "--journal", str(journal), "--t0", repr(t0), "--speed", str(speed),
-                   "--robot-speed", str(robot_speed), "--rate", str(rate), "--timeout", str(timeout),
+                   "--out", str(report), "--journal", str(journal), "--t0", repr(t0),
+                   "--real-time-factor", str(speed), "--robot-speed", str(robot_speed), "--loop-hz", str(rate),
+                   "--timeout", str(timeout),
                    "--traffic", traffic, "--log-level", log_level]
             if faults:
                 cmd += ["--faults", json.dumps(faults)]
@@ -162,9 +165,8 @@ def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, spee
                 robot.proc.wait()
         reports = {name: json.loads(r.report.read_text()) if r.report.exists() else None
                    for name, r in robots.items()}
-        executions = [e for r in robots.values() for e in _journal_records(r)]
-    executions.sort(key=lambda e: (e["start"], e["robot"]))
-    records = executions_from_dicts(executions)
+        events = [e for r in robots.values() for e in _journal_events(r)]
+    records = executions_from_events(events)
     # The run is complete when the robots alive at the end all saw the task done.
     finals = {name: reports[name] for name, r in robots.items() if r.killed_at is None or r.restarts}
     completed = bool(finals) and all(rep is not None and rep["completed"] for rep in finals.values())
@@ -188,16 +190,12 @@ def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, spee
     }
 
 
-def _journal_records(robot: RobotProcess) -> list[dict]:
-    """The robot's executions from its journal: the last line per attempt wins.
-
-    An attempt still open when its process was killed ends at the kill, as a failure.
-    """
-    records = Journal.records(str(robot.journal))
-    for record in records:
-        if record["end"] is None and robot.killed_at is not None and record["start"] <= robot.killed_at:
-            record["end"], record["success"], record["reason"] = robot.killed_at, False, "robot killed"
-    return records
+def _journal_events(robot: RobotProcess) -> list[Event]:
+    """The robot's events from its journal, and its kill: a behaviour under way then was interrupted."""
+    events = Journal.read(str(robot.journal))
+    if robot.killed_at is not None:
+        events.append(Event(robot.killed_at, robot.name, EventKind.END, reason="killed"))
+    return events
 
 
 def run_pybullet(task: str, scenario_file: str, *, timeout: float = 300.0, speed: float = 1.0,

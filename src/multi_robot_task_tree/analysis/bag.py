@@ -301,10 +301,11 @@ def executions_from_samples(robot: str, samples: list[tuple[float, TreeSnapshot]
             if on and start is None:
                 start = t
             elif not on and start is not None:
-                out.append(Execution(robot, leaf.label, leaf.obj, start, t, _succeeded(robot, samples, i, leaf.id)))
+                done = _succeeded(robot, samples, i, leaf.id)
+                out.append(Execution(robot, leaf.label, leaf.obj, start, t, "done" if done else "failed"))
                 start = None
         if start is not None:
-            out.append(Execution(robot, leaf.label, leaf.obj, start, None, success=True))
+            out.append(Execution(robot, leaf.label, leaf.obj, start, None, "running"))
     return out
 
 

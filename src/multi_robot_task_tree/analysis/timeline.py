@@ -29,14 +29,18 @@ from multi_robot_task_tree.tree.nodes import Behaviour, Node, NodeKind, TaskTree
 # ended is in order, whatever rounding the timestamps went through.
 TIME_TOLERANCE_S = 1e-6
 
+OUTCOMES = ("done", "failed", "interrupted", "running")
+
 
 @dataclass
 class Execution:
     """One attempt of one robot at one behaviour leaf.
 
-    ``behavior`` is the leaf label (``"PickAndPlace(Left_Bread)"``), ``object`` its object. The JSON form
-    is the one of the foundation issue; ``success`` appears in it only for failed attempts, so a clean
-    run's JSON reads exactly ``{"robot", "behavior", "object", "start", "end"}``.
+    ``behavior`` is the leaf label (``"PickAndPlace(Left_Bread)"``), ``object`` its object. ``outcome``
+    is one of :data:`OUTCOMES`: ``done`` (the behaviour succeeded), ``failed``, ``interrupted`` (its
+    robot stopped or died with it under way; ``end`` is when that was known) or ``running`` (under way
+    when the record stops; ``end`` is None). It appears in the JSON form only when it is not ``done``,
+    so a clean run's JSON reads exactly ``{"robot", "behavior", "object", "start", "end"}``.
     """
 
     robot: str
@@ -44,7 +48,16 @@ class Execution:
     object: str
     start: float
     end: float | None
-    success: bool = True
+    outcome: str = "done"
+
+    def __post_init__(self) -> None:
+        if self.outcome not in OUTCOMES:
+            raise ValueError(f"outcome must be one of {OUTCOMES}, got {self.outcome!r}")
+
+    @property
+    def success(self) -> bool:
+        """The attempt did the step (only a ``done`` one counts for the tree)."""
+        return self.outcome == "done"
 
     @property
     def duration(self) -> float | None:
@@ -65,8 +78,8 @@ class Execution:
     def describe(self) -> str:
         """``PickAndPlace(Cup) on pr2 [1.20-4.50 s]`` for violation messages."""
         end = "still running" if self.end is None else f"{self.end:.2f}"
-        failed = ", failed" if not self.success else ""
-        return f"{self.behavior} on {self.robot} [{self.start:.2f}-{end} s{failed}]"
+        outcome = "" if self.outcome in ("done", "running") else f", {self.outcome}"
+        return f"{self.behavior} on {self.robot} [{self.start:.2f}-{end} s{outcome}]"
 
     def to_dict(self) -> dict:
         data: dict = {
@@ -76,8 +89,8 @@ class Execution:
             "start": self.start,
             "end": self.end,
         }
-        if not self.success:
-            data["success"] = False
+        if self.outcome != "done":
+            data["outcome"] = self.outcome
         return data
 
     @classmethod
@@ -102,10 +115,10 @@ class Execution:
         end = None if end is None else _number(end, file, f"{path}.end")
         if end is not None and end < start - TIME_TOLERANCE_S:
             raise InputError(file, f"{path}.end", f"ends ({end}) before it starts ({start})")
-        success = data.get("success", True)
-        if not isinstance(success, bool):
-            raise InputError(file, f"{path}.success", f"expected true or false, got {success!r}")
-        return cls(robot, behavior, obj, start, end, success)
+        outcome = data.get("outcome", "done")
+        if outcome not in OUTCOMES:
+            raise InputError(file, f"{path}.outcome", f"expected one of {', '.join(OUTCOMES)}, got {outcome!r}")
+        return cls(robot, behavior, obj, start, end, outcome)
 
 
 def _number(value: object, file: str | None, path: str) -> float:
@@ -343,7 +356,7 @@ def execution_table(executions: Iterable[Execution], title: str | None = None) -
             _fmt_time(e.start),
             _fmt_time(e.end) if e.end is not None else "running",
             _fmt_time(e.duration),
-            "" if e.success else "FAILED",
+            "" if e.outcome in ("done", "running") else e.outcome.upper(),
         )
         for e in runs
     ]
@@ -396,7 +409,7 @@ def paper_table(executions: Iterable[Execution]) -> str:
     lines = []
     for number, group in enumerate(groups, start=1):
         cells = ", ".join(
-            f"{e.robot}:{e.object}" + ("" if e.success else " (failed)")
+            f"{e.robot}:{e.object}" + ("" if e.success else f" ({e.outcome})")
             for e in sorted(group, key=lambda x: x.robot)
         )
         lines.append(f"{str(number).rjust(width)} | {cells}")
@@ -436,7 +449,7 @@ def summary(executions: Iterable[Execution], makespan: float, robots: Iterable[s
             "busy": busy,
             "idle": max(0.0, makespan - busy),
             "behaviours": sum(1 for e in mine if e.success),
-            "failed": sum(1 for e in mine if not e.success),
+            "failed": sum(1 for e in mine if e.outcome in ("failed", "interrupted")),
         }
     return {"makespan": makespan, "robots": per_robot}
 

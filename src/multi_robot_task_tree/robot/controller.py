@@ -1,6 +1,6 @@
 """One robot's controller: the update loop, the work mutex, the peer check and Activate.
 
-Per cycle (DESIGN.md section 1), the controller
+Per cycle, the controller
 
 1. folds in what teammates said (claims, grants, done steps, heartbeats, digests);
 2. sets each leaf's team-wide flags from its :class:`~multi_robot_task_tree.robot.claims.ClaimBook`,
@@ -14,7 +14,14 @@ Per cycle (DESIGN.md section 1), the controller
 The controller knows nothing of ROS or sockets: it talks through a ``link`` with ``send(msg, to=None)``
 and ``poll(timeout_s) -> list[dict]`` (a :class:`~multi_robot_task_tree.peers.transport.PeerTransport`
 in practice), runs work through a
-:class:`~multi_robot_task_tree.behaviours.base.BehaviourExecutor`, and reads time from injected clocks.
+:class:`~multi_robot_task_tree.behaviours.base.BehaviourExecutor`, and tells what it did and heard as
+:class:`~multi_robot_task_tree.robot.events.Event` records through ``on_event``.
+
+Two clocks, both injected (:mod:`.clocks`): the *team clock* (simulated seconds: ``/clock`` in pybullet
+mode, the kinematic clock in kinematic mode) paces the loop and stamps every event; *wall time*
+(monotonic) times what protects against real processes and networks: heartbeats, the lease, claim
+timeouts and resends, the digest period. A lease on simulated time at 25x real time would be 80 ms of
+wall time, shorter than a process pause on a loaded machine.
 """
 
 from __future__ import annotations
@@ -30,6 +37,8 @@ from ..tree import activation
 from ..tree.activation import ActivationParams
 from ..tree.nodes import Behaviour, TaskTree
 from .claims import ClaimBook, ClaimEvents, OwnClaim, Priority
+from .clocks import TeamClock
+from .events import Event, EventKind
 
 log = logging.getLogger("multi_robot_task_tree.robot")
 
@@ -46,10 +55,13 @@ class Link(Protocol):
 
 @dataclass
 class ControllerParams:
-    """Tuning of one robot's loop and protocol. Times are wall-clock seconds."""
+    """Tuning of one robot's loop and protocol.
+
+    ``loop_hz`` is in cycles per simulated second (the team clock); every ``*_s`` is wall seconds.
+    """
 
     activation: ActivationParams = field(default_factory=ActivationParams)
-    rate_hz: float = 20.0  # the published implementation's loop rate
+    loop_hz: float = 20.0  # the published implementation's loop rate
     heartbeat_s: float = 0.25  # how often a robot says it is alive
     # A teammate silent this long is presumed gone and its claims are released. Well above the longest
     # pause a healthy process has on a loaded 2-core machine (safety rests on it: docs/claims.md).
@@ -65,10 +77,12 @@ class ControllerParams:
     on_silence: str = "takeover"
 
     def __post_init__(self) -> None:
-        if self.rate_hz <= 0:
-            raise ValueError(f"rate_hz must be > 0, got {self.rate_hz}")
+        if self.loop_hz <= 0:
+            raise ValueError(f"loop_hz must be > 0, got {self.loop_hz}")
         if self.lease_s <= self.heartbeat_s:
             raise ValueError(f"lease_s ({self.lease_s}) must exceed heartbeat_s ({self.heartbeat_s})")
+        if self.max_attempts < 1:
+            raise ValueError(f"max_attempts must be >= 1, got {self.max_attempts}")
         if self.traffic not in TRAFFIC_MODES:
             raise ValueError(f"traffic must be one of {TRAFFIC_MODES}, got {self.traffic!r}")
         if self.on_silence not in SILENCE_POLICIES:
@@ -84,6 +98,7 @@ class Teammate:
     busy: bool = False
     complete: bool = False  # it knows the whole task is done
     synced: bool = False  # we have its digest: we know what it knows is done
+    other_tree: bool = False  # it runs a different task tree: everything it says is ignored
 
 
 class Controller:
@@ -102,9 +117,9 @@ class Controller:
         *,
         can_do: Callable[[Behaviour], bool] = lambda leaf: True,
         work: Callable[[Behaviour], float] | None = None,
-        on_record: Callable[[dict], None] | None = None,
-        clock: Callable[[], float] = time.monotonic,
-        timestamp: Callable[[], float] | None = None,
+        on_event: Callable[[Event], None] | None = None,
+        team_clock: TeamClock,
+        wall_clock: Callable[[], float] = time.monotonic,
         incarnation: int | None = None,
     ):
         self.robot = robot
@@ -119,12 +134,12 @@ class Controller:
         # A robot-independent estimate of a leaf's work (e.g. metres from object to place), in the
         # units of 1 / potential; with it, OR alternatives are weighed by their whole branch.
         self.work = work
-        self.on_record = on_record  # called with an execution record when it starts and when it ends
+        self.on_event = on_event  # every Event, as it happens (the journal, the ROS topic)
         self._detours: dict[str, float] = {}
-        self.clock = clock
-        self.timestamp = timestamp or clock  # what execution records are stamped with
+        self.team_clock = team_clock
+        self.wall_clock = wall_clock
         self.incarnation = incarnation if incarnation is not None else int(time.time() * 1000)
-        now = clock()
+        now = wall_clock()
         self.team = {name: Teammate(name, now) for name in teammates if name != robot}
         self.claims = ClaimBook(robot, tree)
         self.root_inflow = activation.root_inflow(tree, self.params.activation)
@@ -132,7 +147,7 @@ class Controller:
         self.running: Behaviour | None = None  # holding the work mutex
         self.running_claim: OwnClaim | None = None
         self.failures: dict[str, int] = {}
-        self.executions: list[dict] = []
+        self._denied: set[tuple[str, int]] = set()  # (claimant, claim) already denied: one DENY event each
         self.cycle = 0
         self._claim_counter = 0
         self._claim_sent_at = -1e9
@@ -164,7 +179,7 @@ class Controller:
 
     def step(self) -> None:
         """One update cycle."""
-        now = self.clock()
+        now = self.wall_clock()
         self.cycle += 1
         self.handle(self.link.poll(0.0))
         self._check_liveness(now)
@@ -187,7 +202,7 @@ class Controller:
     def keep_alive(self, timeout_s: float = 0.0) -> None:
         """Before the run starts: answer teammates and send heartbeats, but take nothing."""
         self.handle(self.link.poll(timeout_s))
-        now = self.clock()
+        now = self.wall_clock()
         if now - self._last_heartbeat >= self.params.heartbeat_s:
             self._last_heartbeat = now
             self.link.send(self._heartbeat())
@@ -198,9 +213,9 @@ class Controller:
         Returns False if some teammate did not answer within ``timeout_s`` (the run may still start:
         a teammate that never answers is presumed gone after the lease).
         """
-        deadline = self.clock() + timeout_s
+        deadline = self.wall_clock() + timeout_s
         while not all(mate.synced for mate in self.team.values()):
-            if self.clock() > deadline:
+            if self.wall_clock() > deadline:
                 return False
             self.keep_alive(0.02)
             self._last_digest = -1e9  # answer fast while forming: digests repair any lost hello
@@ -214,33 +229,44 @@ class Controller:
                 leaf.state.done = True
                 self.claims.finish(leaf.id, self.robot)
 
-    def farewell(self) -> None:
-        """Last words before leaving: a heartbeat that says whether the task is complete."""
+    def end(self, reason: str) -> None:
+        """Leave the run: INTERRUPTED if a behaviour is under way, END, and a last heartbeat.
+
+        ``reason`` says why ("complete", "stopped", "timeout"). The caller stops the behaviour itself
+        (an executor may or may not be able to cancel it); the heartbeat tells teammates whether the
+        task is complete, so they do not wait a lease for a robot that left as it should.
+        """
+        if self.running is not None:
+            own = self.running_claim
+            self._emit(EventKind.INTERRUPTED, self.running, claim=own.claim if own else 0, reason=reason)
+        self._emit(EventKind.END, reason=reason)
         self.link.send(self._heartbeat())
 
     def begin(self) -> None:
         """Start the run: every teammate gets a full lease from now, heard from yet or not."""
-        now = self.clock()
+        now = self.wall_clock()
         for mate in self.team.values():
             mate.last_heard = max(mate.last_heard, now)
+        self._emit(EventKind.BEGIN)
 
     def run(self, should_stop: Callable[[], bool], after_step: Callable[[], None] | None = None) -> None:
-        """Cycle at ``params.rate_hz`` until ``should_stop()``; between cycles, answer teammates at once.
+        """Cycle at ``params.loop_hz`` of team time until ``should_stop()``; between cycles, answer teammates.
 
         ``after_step`` runs after every cycle (the ROS node publishes the tree's state there).
         """
         self.begin()
-        period = 1.0 / self.params.rate_hz
-        next_tick = self.clock()
+        clock = self.team_clock
+        period = 1.0 / self.params.loop_hz
+        next_tick = clock.now()
         while not should_stop():
             self.step()
             if after_step is not None:
                 after_step()
             next_tick += period
-            while (remaining := next_tick - self.clock()) > 0:
-                self.handle(self.link.poll(remaining))
-            if self.clock() - next_tick > period:  # fell behind: do not try to catch up in a burst
-                next_tick = self.clock()
+            while (remaining := next_tick - clock.now()) > 0:
+                self.handle(self.link.poll(clock.wall_for(remaining)))
+            if clock.now() - next_tick > period:  # fell behind: do not try to catch up in a burst
+                next_tick = clock.now()
 
     # --- incoming -------------------------------------------------------------------------------
     def handle(self, messages: list[dict]) -> None:
@@ -249,29 +275,37 @@ class Controller:
             mate = self.team.get(sender)
             if mate is None:
                 continue  # not on our team: dropped (the transport already checked who sent it)
-            self._heard(mate, msg)
             kind = msg["type"]
-            if kind in ("hello", "heartbeat", "digest") and msg.get("tree") != self.tree_digest:
-                self.stats["rejected_tree"] += 1
-                log.warning("%s: %s runs a different task tree; ignoring it", self.robot, sender)
-                mate.alive = False
+            if kind in ("hello", "heartbeat", "digest"):
+                other_tree = msg.get("tree") != self.tree_digest
+                if other_tree and not mate.other_tree:
+                    self.stats["rejected_tree"] += 1
+                    log.warning("%s: %s runs a different task tree; ignoring it", self.robot, sender)
+                    if mate.alive:
+                        mate.alive = False
+                        self._emit(EventKind.PEER_GONE, peer=sender, reason="runs a different task tree")
+                mate.other_tree = other_tree
+            if mate.other_tree:
                 continue
+            self._heard(mate, msg)
             handler = getattr(self, f"_on_{kind}", None)
             if handler is not None:
                 handler(sender, msg)
 
     def _heard(self, mate: Teammate, msg: dict) -> None:
-        mate.last_heard = self.clock()
+        mate.last_heard = self.wall_clock()
         incarnation = msg.get("incarnation")
         if incarnation is not None and incarnation != mate.incarnation:
             if mate.incarnation != -1:
                 # The teammate restarted: whatever its old process held is void.
                 log.info("%s: %s restarted (incarnation %s)", self.robot, mate.name, incarnation)
+                self._emit(EventKind.PEER_BACK, peer=mate.name, reason=f"restarted (incarnation {incarnation})")
                 self._apply(self.claims.peer_gone(mate.name))
             mate.incarnation = incarnation
         if not mate.alive:
             log.info("%s: %s is back", self.robot, mate.name)
             mate.alive = True
+            self._emit(EventKind.PEER_BACK, peer=mate.name, reason="heard again")
 
     def _on_hello(self, sender: str, msg: dict) -> None:
         # Answer with our digest so a (re)joining robot learns what is done before it takes anything.
@@ -286,18 +320,31 @@ class Controller:
             self.link.send(self._hello(), to=sender)
 
     def _on_claim(self, sender: str, msg: dict) -> None:
-        if self._closer_for(msg["node"], sender, msg["potential"]):
+        node, claim = msg["node"], msg["claim"]
+        if self._closer_for(node, sender, msg["potential"]):
             # We are free and this is our own best step, and we rank higher for it: the claimant
             # (typically a robot that just finished nearby work) should not take it from us.
-            self.link.send({"type": "deny", "node": msg["node"], "claim": msg["claim"], "to": sender,
-                            "reason": f"{self.robot} is free and closer"}, to=sender)
+            self._deny(sender, node, claim, f"{self.robot} is free and closer")
             self.stats["closer"] += 1
-            self._try_claim(self.clock())
+            self._try_claim(self.wall_clock())
             return
-        answer, events = self.claims.on_claim(sender, msg["node"], msg["claim"], msg["potential"])
-        self.link.send({"type": answer.kind, "node": msg["node"], "claim": msg["claim"], "to": sender,
-                        **({"reason": answer.reason} if answer.kind == "deny" else {})}, to=sender)
+        granted_before = (sender, claim) in self.claims.holds
+        answer, events = self.claims.on_claim(sender, node, claim, msg["potential"])
+        if answer.kind == "deny":
+            self._deny(sender, node, claim, answer.reason)
+        else:
+            self.link.send({"type": "grant", "node": node, "claim": claim, "to": sender}, to=sender)
+            if not granted_before:  # a resent claim gets the same answer again, but one event
+                self._emit(EventKind.GRANT, self.leaves.get(node), peer=sender, claim=claim)
         self._apply(events)
+
+    def _deny(self, claimant: str, node: str, claim: int, reason: str) -> None:
+        self.link.send({"type": "deny", "node": node, "claim": claim, "to": claimant, "reason": reason},
+                       to=claimant)
+        if (claimant, claim) not in self._denied:
+            self._denied.add((claimant, claim))
+            self._emit(EventKind.DENY, self.leaves.get(node), node=node, peer=claimant, claim=claim,
+                       reason=reason)
 
     def _on_grant(self, sender: str, msg: dict) -> None:
         if msg.get("to") == self.robot:
@@ -311,7 +358,21 @@ class Controller:
         self.claims.on_release(sender, msg["claim"])
 
     def _on_done(self, sender: str, msg: dict) -> None:
-        self._apply(self.claims.on_done(sender, msg["node"]))
+        self._peer_done(sender, msg["node"])
+
+    def _peer_done(self, robot: str, node: str) -> None:
+        """A teammate says ``robot`` finished ``node`` (its 'done', a digest, a paper-mode 'states')."""
+        leaf = self.leaves.get(node)
+        new = leaf is not None and node not in self.claims.done
+        self._apply(self.claims.on_done(robot, node))
+        if new:
+            self._emit(EventKind.PEER_DONE, leaf, peer=robot)
+
+    def _on_states(self, sender: str, msg: dict) -> None:
+        """The paper's traffic mode: every node's state. What it adds to the claims is what is done."""
+        for status in msg["nodes"]:
+            if status["done"] and status["owner"] == sender and status["node"] in self.leaves:
+                self._peer_done(sender, status["node"])
 
     def _synced(self) -> bool:
         """Take nothing before every live teammate's digest is in (a restarted robot learns what is done).
@@ -323,7 +384,7 @@ class Controller:
     def _on_digest(self, sender: str, msg: dict) -> None:
         self.team[sender].synced = True
         for node, robot in msg.get("done", []):
-            self._apply(self.claims.on_done(robot, node))
+            self._peer_done(robot, node)
         held = {claim for _node, claim in msg.get("held", [])}
         self.claims.on_digest(sender, held, msg.get("last_claim", -1))
 
@@ -351,6 +412,7 @@ class Controller:
         own = self.claims.start_claim(leaf, claim_id, potential, self._live_peers(), now)
         self.stats["claims"] += 1
         self._claim_sent_at = now
+        self._emit(EventKind.CLAIM, leaf, claim=claim_id)
         self.link.send(self._claim_msg(own))
         if own.won:
             self._start(own)
@@ -371,6 +433,7 @@ class Controller:
         leaf = self.leaves[own.node]
         # Someone else works in this part of the tree: cool the leaf so the robot looks elsewhere.
         leaf.state.activation_level = 0.0
+        self._emit(EventKind.LOST, leaf, claim=own.claim, reason=reason)
         self.link.send({"type": "release", "node": own.node, "claim": own.claim})
         log.debug("%s: claim on %s given up: %s", self.robot, leaf.label, reason)
 
@@ -381,14 +444,10 @@ class Controller:
         self.stats["won"] += 1
         self.running, self.running_claim = leaf, own
         leaf.state.active = True
-        self.executions.append({"robot": self.robot, "behavior": leaf.label, "object": leaf.obj,
-                                "start": self.timestamp(), "end": None})
-        if self.on_record is not None:
-            self.on_record(self.executions[-1])
+        self._emit(EventKind.START, leaf, claim=own.claim)
         self.executor.start(leaf, self.place_of(leaf))
         log.info("%s: started %s", self.robot, leaf.label)
         self._refresh_tree()
-        self._send_state(leaf)
 
     def _poll_behaviour(self) -> None:
         if self.running is None:
@@ -398,12 +457,11 @@ class Controller:
             return
         leaf, own = self.running, self.running_claim
         assert own is not None
-        record = self.executions[-1]
-        record["end"], record["success"] = self.timestamp(), result.success
-        if not result.success:
-            record["reason"] = result.reason
-        if self.on_record is not None:
-            self.on_record(record)  # on record before teammates hear of it: a crash now loses nothing
+        # On record before teammates hear of it: a crash after this line loses nothing.
+        if result.success:
+            self._emit(EventKind.DONE, leaf, claim=own.claim)
+        else:
+            self._emit(EventKind.FAILED, leaf, claim=own.claim, reason=result.reason)
         self.running = self.running_claim = None
         leaf.state.active = False
         self.claims.drop_own()
@@ -418,7 +476,6 @@ class Controller:
             log.warning("%s: %s failed (%s), try %d of %d", self.robot, leaf.label, result.reason,
                         self.failures[leaf.id], self.params.max_attempts)
         self._refresh_tree()
-        self._send_state(leaf)
 
     # --- tree state -----------------------------------------------------------------------------
     def _leaf_potential(self, leaf: Behaviour) -> float:
@@ -470,9 +527,6 @@ class Controller:
         return {"node": leaf.id, "level": s.activation_level, "potential": s.activation_potential,
                 "active": s.active, "done": s.done, "owner": s.owner or ""}
 
-    def _send_state(self, leaf: Behaviour) -> None:
-        self.link.send({"type": "state", **self._state_msg(leaf)})
-
     def _announce(self, now: float) -> None:
         if now - self._last_heartbeat >= self.params.heartbeat_s:
             self._last_heartbeat = now
@@ -492,7 +546,7 @@ class Controller:
                 self.link.send({"type": "states", "nodes": [self._state_msg(n) for n in chunk]})
 
     def _send_digest_if_due(self) -> None:
-        now = self.clock()
+        now = self.wall_clock()
         if now - self._last_digest >= self.params.digest_s:
             self._last_digest = now
             self.link.send(self._digest())
@@ -508,4 +562,14 @@ class Controller:
                 else:
                     log.warning("%s: %s silent for %.2f s, presumed gone; its claims are released",
                                 self.robot, mate.name, now - mate.last_heard)
+                reason = "left, task complete" if mate.complete else f"silent for {now - mate.last_heard:.2f} s"
+                self._emit(EventKind.PEER_GONE, peer=mate.name, reason=reason)
                 self._apply(self.claims.peer_gone(mate.name))
+
+    # --- events ---------------------------------------------------------------------------------
+    def _emit(self, kind: EventKind, leaf: Behaviour | None = None, *, node: str = "", peer: str = "",
+              claim: int = 0, reason: str = "") -> None:
+        if self.on_event is None:
+            return
+        self.on_event(Event(self.team_clock.now(), self.robot, kind, node=leaf.id if leaf is not None else node,
+                            label=leaf.label if leaf is not None else "", peer=peer, claim=claim, reason=reason))

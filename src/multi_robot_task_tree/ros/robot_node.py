@@ -32,12 +32,12 @@ import time
 
 import rospy
 
+from ..apps.kinematic_robot import team_links
 from ..behaviours.base import carry_work, inverse_horizontal_distance
 from ..errors import InputError
 from ..msg import NodeState, ObjectPoses, TreeState
 from ..peers.transport import PeerTransport
 from ..robot.controller import Controller, ControllerParams
-from ..robot.standalone import team_links
 from ..scenario import check_task_against_scenario, load_scenario
 from ..srv import ListObjects
 from ..tree.loader import load_task
@@ -110,6 +110,34 @@ class VisionPoseCache:
         return self.looks > 0
 
 
+class RosClock:
+    """The team clock in pybullet mode: ROS time (``/clock`` under ``use_sim_time``).
+
+    How much wall time a stretch of simulated time takes is estimated from the clock's recent pace, so
+    the loop can sleep until its next tick; the estimate is capped, so a sim that speeds up costs at
+    most an early wake-up.
+    """
+
+    MAX_WAIT_S = 0.05
+    SAMPLE_S = 0.25
+
+    def __init__(self) -> None:
+        self._mark = (time.monotonic(), rospy.get_time())
+        self._pace = 1.0  # simulated seconds per wall second, last measured
+
+    def now(self) -> float:
+        return rospy.get_time()
+
+    def wall_for(self, team_s: float) -> float:
+        wall, sim = time.monotonic(), rospy.get_time()
+        if wall - self._mark[0] >= self.SAMPLE_S:
+            self._pace = (sim - self._mark[1]) / (wall - self._mark[0])
+            self._mark = (wall, sim)
+        if self._pace <= 1e-6:  # paused, or not started: look again soon
+            return min(self.MAX_WAIT_S, max(0.0, team_s))
+        return min(self.MAX_WAIT_S, max(0.0, team_s) / self._pace)
+
+
 def reachable_objects(robot: str, scenario) -> set[str]:
     """Objects whose position and place this robot's arm reaches (IK on the robot model)."""
     from ..sim.reach import reach_table  # pybullet only where the check is wanted
@@ -157,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
         me = next((e for e in team if e.robot == robot), None)
         if me is None:
             raise InputError(team_file, "robots", f"robot {robot!r} has no endpoint in the team")
-        params = ControllerParams(rate_hz=float(rospy.get_param("~rate", 20.0)),
+        params = ControllerParams(loop_hz=float(rospy.get_param("~rate", 20.0)),
                                   lease_s=float(rospy.get_param("~lease", ControllerParams.lease_s)))
     except (InputError, ValueError) as err:
         rospy.logfatal(f"{robot}: {err}")
@@ -188,14 +216,13 @@ def main(argv: list[str] | None = None) -> int:
         position = poses.position(leaf.obj)
         return 0.0 if position is None else inverse_horizontal_distance(gripper, position)
 
-    start = rospy.get_time()
     controller = Controller(
         robot, tree, [e.robot for e in team], link, executor, potential,
         place_of=lambda leaf: scenario.objects[leaf.obj].place, params=params,
         can_do=lambda leaf: scenario.can_do(robot, leaf.label, leaf.obj) and (
             reachable is None or leaf.obj in reachable),
         work=lambda leaf: carry_work(scenario.objects[leaf.obj].position, scenario.objects[leaf.obj].place),
-        clock=time.monotonic, timestamp=lambda: rospy.get_time() - start)
+        team_clock=RosClock())
     state_pub = rospy.Publisher("~state", TreeState, queue_size=10)
     rospy.loginfo(f"{robot}: task {tree.name} ({len(tree.nodes)} nodes), team "
                   f"{', '.join(str(e) for e in team)}, {'CURVE' if curve else 'PLAIN'} links")

@@ -2,9 +2,9 @@
 
 ``run_experiment`` starts one of these per robot of the scenario. Each binds its own endpoint, connects
 to its teammates', runs the update loop until the task is done on the team (or ``--timeout``), and
-writes what it did as JSON. Nothing here is ROS: the ROS robot node wraps the same controller.
+writes what it did as JSON; its events go to its journal as they happen. Nothing here is ROS: the ROS robot node wraps the same controller.
 
-    python -m multi_robot_task_tree.robot.standalone --task T.yaml --scenario S.yaml --robot pr2 \\
+    python -m multi_robot_task_tree.apps.kinematic_robot --task T.yaml --scenario S.yaml --robot pr2 \\
         --team pr2@127.0.0.1:5601,baxter@127.0.0.1:5602 --out pr2.json
 """
 
@@ -24,10 +24,13 @@ from ..peers.curve import CurveConfig
 from ..peers.faults import FaultConfig
 from ..peers.team import curve_for, load_team
 from ..peers.transport import Endpoint, PeerTransport, TransportError
+from ..robot.clocks import ScaledClock
+from ..robot.controller import Controller, ControllerParams
+from ..robot.events import Event
 from ..scenario import check_task_against_scenario, load_scenario
 from ..tree.activation import ActivationParams
 from ..tree.loader import load_task
-from .controller import Controller, ControllerParams
+from .journal import Journal
 
 log = logging.getLogger("multi_robot_task_tree.robot")
 
@@ -60,46 +63,9 @@ def team_links(robot: str, team_file: str | None, team_text: str | None, key_fil
     return team.endpoints(), curve_for(team, robot, key_file)
 
 
-class Journal:
-    """Appends each execution record to a file when it starts and again when it ends.
-
-    The controller writes the record before it tells its teammates, so what they know was done is
-    on disk; a restarted robot reads back which steps it finished (:meth:`finished`).
-    """
-
-    def __init__(self, path: str):
-        self.path = path
-        self.file = open(path, "a", buffering=1)  # line-buffered: each record is on disk when written
-
-    def write(self, record: dict) -> None:
-        self.file.write(json.dumps(record) + "\n")
-
-    @staticmethod
-    def records(path: str) -> list[dict]:
-        """The journal's executions, in start order: the last line per attempt wins."""
-        try:
-            lines = open(path).read().splitlines()
-        except OSError:
-            return []
-        latest: dict[tuple, dict] = {}
-        for line in lines:
-            try:
-                record = json.loads(line)
-            except json.JSONDecodeError:
-                continue  # a line cut short by a crash
-            latest[(record["behavior"], record["start"])] = record
-        return sorted(latest.values(), key=lambda r: r["start"])
-
-    @staticmethod
-    def finished(path: str, robot: str) -> set[str]:
-        """Behaviour labels this robot finished successfully according to the journal at ``path``."""
-        return {r["behavior"] for r in Journal.records(path)
-                if r.get("robot") == robot and r.get("end") is not None and r.get("success", True)}
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="multi_robot_task_tree.robot.standalone",
+        prog="multi_robot_task_tree.apps.kinematic_robot",
         description="Run one robot's task-tree controller with kinematic behaviours over ZeroMQ.")
     parser.add_argument("--task", required=True, help="task file (YAML)")
     parser.add_argument("--scenario", required=True, help="scenario file (YAML)")
@@ -113,11 +79,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", help="write this robot's executions and statistics here (JSON)")
     parser.add_argument("--t0", type=float, default=None,
                         help="wall-clock start of the run (UNIX time); times are seconds after it")
-    parser.add_argument("--speed", type=float, default=1.0,
+    parser.add_argument("--real-time-factor", type=float, default=1.0,
                         help="simulated seconds per wall second for the kinematic clock (default 1)")
     parser.add_argument("--robot-speed", type=float, default=0.1,
                         help="gripper speed in m/s of simulated time (default 0.1, as in the paper)")
-    parser.add_argument("--rate", type=float, default=20.0, help="update-loop rate in Hz (default 20)")
+    parser.add_argument("--loop-hz", type=float, default=20.0,
+                        help="update-loop rate, cycles per simulated second (default 20)")
     parser.add_argument("--timeout", type=float, default=120.0,
                         help="give up after this many wall seconds (default 120)")
     parser.add_argument("--traffic", choices=("changes", "paper"), default="changes",
@@ -130,8 +97,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="a teammate silent for the lease: release its claims and carry on (takeover, "
                              "default) or keep waiting for it (wait: never a duplicate)")
     parser.add_argument("--journal",
-                        help="append each execution as a JSON line when it starts and ends, so a killed "
-                             "robot's work is still on record")
+                        help="append each event (claims, starts, dones, ...) as a JSON line as it happens, so "
+                             "a killed robot's work is on record; read back when the robot restarts")
     parser.add_argument("--faults", help="fault injection on this robot's sends, as JSON "
                                          '(e.g. \'{"drop": 0.2, "delay_s": 0.05}\'; see peers/faults.py)')
     parser.add_argument("--log-level", default="WARNING")
@@ -159,19 +126,16 @@ def main(argv: list[str] | None = None) -> int:
                 raise InputError(None, "--faults", f"not JSON: {err}") from None
         params = ControllerParams(
             activation=ActivationParams(threshold=args.threshold, falloff=args.falloff),
-            rate_hz=args.rate, lease_s=args.lease, traffic=args.traffic, on_silence=args.on_silence)
+            loop_hz=args.loop_hz, lease_s=args.lease, traffic=args.traffic, on_silence=args.on_silence)
     except InputError as err:
         exit_on_input_error(err, f"robot {args.robot}")
     except ValueError as err:
         exit_on_input_error(InputError(None, "arguments", str(err)), f"robot {args.robot}")
 
     t0 = args.t0 if args.t0 is not None else time.time()
-
-    def sim_time() -> float:
-        return (time.time() - t0) * args.speed
-
+    clock = ScaledClock(t0, args.real_time_factor)
     objects = {name: obj.position for name, obj in scenario.objects.items()}
-    executor = KinematicPickAndPlace(spec.gripper_start, objects, sim_time, speed=args.robot_speed)
+    executor = KinematicPickAndPlace(spec.gripper_start, objects, clock.now, speed=args.robot_speed)
     try:
         link = PeerTransport(me, [e for e in team if e.robot != args.robot], curve=curve, fault=faults)
     except TransportError as err:
@@ -184,15 +148,25 @@ def main(argv: list[str] | None = None) -> int:
         params=params,
         can_do=lambda leaf: scenario.can_do(args.robot, leaf.label, leaf.obj),
         work=lambda leaf: carry_work(scenario.objects[leaf.obj].position, scenario.objects[leaf.obj].place),
-        timestamp=sim_time)
+        team_clock=clock)
+    events: list[Event] = []
     journal = None
     if args.journal:
-        remembered = Journal.finished(args.journal, args.robot)
+        try:
+            remembered = Journal.done_labels(args.journal, args.robot)
+            journal = Journal(args.journal)
+        except InputError as err:
+            exit_on_input_error(err, f"robot {args.robot}")
         if remembered:  # a restart: what this robot finished before stays done
             controller.remember_done(remembered)
             log.warning("%s: restarted; its journal says it finished %s", args.robot, ", ".join(sorted(remembered)))
-        journal = Journal(args.journal)
-        controller.on_record = journal.write
+
+    def on_event(event: Event) -> None:
+        events.append(event)
+        if journal is not None:
+            journal.write(event)
+
+    controller.on_event = on_event
 
     stop = {"signal": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.update(signal=True))
@@ -205,11 +179,11 @@ def main(argv: list[str] | None = None) -> int:
         return stop["signal"] or time.monotonic() > deadline or controller.finished
 
     controller.run(should_stop)
-    controller.farewell()
+    controller.end("complete" if controller.complete else "stopped" if stop["signal"] else "timeout")
     result = {
         "robot": args.robot,
         "completed": controller.complete,
-        "executions": controller.executions,
+        "events": [e.to_dict() for e in events],
         "done": sorted(controller.tree.by_id[n].label for n in controller.claims.done),
         "stats": controller.stats,
         "cycles": controller.cycle,
@@ -217,6 +191,8 @@ def main(argv: list[str] | None = None) -> int:
                       for key, value in vars(link.stats).items()},
     }
     link.close()
+    if journal is not None:
+        journal.close()
     if args.out:
         with open(args.out, "w") as f:
             json.dump(result, f, indent=1)

@@ -1,0 +1,98 @@
+"""Events, the journal, and executions derived from events."""
+
+import pytest
+
+from multi_robot_task_tree.analysis.executions import executions_from_events, run_start_of
+from multi_robot_task_tree.apps.journal import Journal
+from multi_robot_task_tree.errors import InputError
+from multi_robot_task_tree.robot.events import Event, EventKind
+
+K = EventKind
+CUP, TEA = "PickAndPlace(Cup)", "PickAndPlace(Tea)"
+
+
+def ev(t, robot, kind, label="", claim=0, **kw):
+    node = {"": "", CUP: "0.0", TEA: "0.1"}[label]
+    return Event(t, robot, kind, node=node, label=label, claim=claim, **kw)
+
+
+def test_event_round_trips_and_leaves_out_empty_fields():
+    event = ev(1.5, "pr2", K.DENY, CUP, claim=7, peer="baxter", reason="outbid")
+    data = event.to_dict()
+    assert data == {"time": 1.5, "robot": "pr2", "kind": "deny", "node": "0.0", "label": CUP,
+                    "peer": "baxter", "claim": 7, "reason": "outbid"}
+    assert Event.from_dict(data) == event
+    assert Event(0.0, "pr2", K.BEGIN).to_dict() == {"time": 0.0, "robot": "pr2", "kind": "begin"}
+
+
+@pytest.mark.parametrize("data, where", [
+    ([], "event: expected a mapping"),
+    ({"robot": "pr2", "kind": "begin"}, "event.time: missing"),
+    ({"time": "soon", "robot": "pr2", "kind": "begin"}, "event.time: expected a finite number"),
+    ({"time": float("nan"), "robot": "pr2", "kind": "begin"}, "event.time"),
+    ({"time": 1, "robot": "", "kind": "begin"}, "event.robot"),
+    ({"time": 1, "robot": "pr2", "kind": "teleport"}, "event.kind: 'teleport' is not one of"),
+    ({"time": 1, "robot": "pr2", "kind": "claim", "claim": -1}, "event.claim"),
+    ({"time": 1, "robot": "pr2", "kind": "claim", "claim": True}, "event.claim"),
+    ({"time": 1, "robot": "pr2", "kind": "deny", "peer": 3}, "event.peer: expected a string"),
+    ({"time": 1, "robot": "pr2", "kind": "begin", "colour": "red"}, "event.colour: unknown field"),
+])
+def test_bad_event_data_is_a_located_input_error(data, where):
+    with pytest.raises(InputError) as err:
+        Event.from_dict(data, file="j.jsonl")
+    assert str(err.value).startswith("j.jsonl: ") and where in str(err.value)
+
+
+def test_executions_pair_start_with_the_end_of_the_same_claim():
+    events = [
+        ev(0.5, "pr2", K.BEGIN), ev(0.4, "baxter", K.BEGIN),
+        ev(1.0, "pr2", K.START, CUP, claim=11), ev(1.2, "baxter", K.START, TEA, claim=21),
+        ev(3.0, "baxter", K.FAILED, TEA, claim=21, reason="dropped"),
+        ev(4.0, "pr2", K.DONE, CUP, claim=11),
+        ev(4.5, "baxter", K.START, TEA, claim=22),
+    ]
+    runs = executions_from_events(events)
+    assert run_start_of(events) == 0.4
+    got = [(e.robot, e.behavior, round(e.start, 3), e.end and round(e.end, 3), e.outcome) for e in runs]
+    assert got == [("pr2", CUP, 0.6, 3.6, "done"), ("baxter", TEA, 0.8, 2.6, "failed"),
+                   ("baxter", TEA, 4.1, None, "running")]
+    assert [e.success for e in runs] == [True, False, False]
+
+
+def test_a_start_without_an_end_is_interrupted_once_its_robot_stopped_or_restarted():
+    events = [
+        ev(0.0, "pr2", K.BEGIN), ev(1.0, "pr2", K.START, CUP, claim=11),
+        ev(2.0, "pr2", K.END, reason="killed"),
+        ev(2.5, "baxter", K.PEER_GONE, peer="pr2"),  # presumed gone is no proof: see the next case
+        ev(3.0, "pr2", K.BEGIN), ev(3.5, "pr2", K.START, TEA, claim=31),
+        ev(5.0, "pr2", K.BEGIN),
+        ev(0.0, "baxter", K.BEGIN), ev(1.0, "baxter", K.START, TEA, claim=1), ev(9.0, "baxter", K.PEER_GONE, peer="pr2"),
+    ]
+    runs = {(e.robot, e.start): e for e in executions_from_events(events, run_start=0.0)}
+    assert (runs[("pr2", 1.0)].outcome, runs[("pr2", 1.0)].end) == ("interrupted", 2.0)
+    assert (runs[("pr2", 3.5)].outcome, runs[("pr2", 3.5)].end) == ("interrupted", 5.0)
+    assert runs[("baxter", 1.0)].outcome == "running" and runs[("baxter", 1.0)].end is None
+
+
+def test_the_journal_reads_back_what_it_wrote_and_tolerates_a_cut_last_line(tmp_path):
+    path = str(tmp_path / "pr2.journal")
+    journal = Journal(path)
+    written = [ev(0.0, "pr2", K.BEGIN), ev(1.0, "pr2", K.START, CUP, claim=5), ev(2.0, "pr2", K.DONE, CUP, claim=5)]
+    for event in written:
+        journal.write(event)
+    journal.file.write('{"time": 3.0, "robot": "pr2", "ki')  # the process died mid-line
+    journal.close()
+    assert Journal.read(path) == written
+    assert Journal.done_labels(path, "pr2") == {CUP}
+    assert Journal.done_labels(path, "baxter") == set()
+    assert Journal.read(str(tmp_path / "none")) == []
+
+
+def test_a_bad_line_inside_the_journal_is_named(tmp_path):
+    path = tmp_path / "pr2.journal"
+    path.write_text('{"time": 0, "robot": "pr2", "kind": "begin"}\nnot json\n{"time": 1, "robot": "pr2", "kind": "end"}\n')
+    with pytest.raises(InputError, match="line 2: not JSON"):
+        Journal.read(str(path))
+    path.write_text('{"time": 0, "robot": "pr2", "kind": "fly"}\n')
+    with pytest.raises(InputError, match=r"pr2.journal: line 1.kind"):
+        Journal.read(str(path))
