@@ -16,7 +16,6 @@ STATUS = {"node": "0.1", "level": 0.5, "potential": 2.0, "active": True, "done":
 EXAMPLES: dict[str, dict] = {
     "hello": {"tree": DIGEST, "incarnation": 3},
     "heartbeat": {"tree": DIGEST, "incarnation": 3, "busy": False, "complete": False},
-    "state": dict(STATUS),
     "claim": {"node": "0.1.0", "claim": 17, "potential": 1.25},
     "grant": {"node": "0.1.0", "claim": 17, "to": "baxter"},
     "deny": {"node": "0.1.0", "claim": 17, "to": "baxter", "reason": "pr2 holds it (potential 2.0 > 1.25)"},
@@ -57,17 +56,21 @@ def test_round_trip(kind):
 
 
 def test_ints_in_float_fields_come_back_as_floats():
-    out = decode(raw(message("state", level=1, potential=0, time=3)))
-    assert type(out["level"]) is float and type(out["potential"]) is float and type(out["time"]) is float
+    out = decode(raw(message("claim", potential=0, time=3)))
+    assert type(out["potential"]) is float and type(out["time"]) is float
+    out = decode(raw(message("states", nodes=[{**STATUS, "level": 1}])))
+    assert type(out["nodes"][0]["level"]) is float
 
 
 def test_common_fields_come_first():
     assert list(decode(raw(message("claim"))))[:5] == ["v", "type", "robot", "seq", "time"]
 
 
-def test_state_message_is_small():
-    # The published implementation pickled 216 bytes per state; we must not be fatter.
-    assert len(encode(message("state", node="0.1.2", level=0.123456789, potential=1 / 3))) < 216
+def test_node_status_is_small():
+    # The published implementation pickled 216 bytes per node's state; one more node must cost less.
+    status = {**STATUS, "node": "0.1.2", "level": 0.123456789, "potential": 1 / 3}
+    one, two = (len(encode(message("states", nodes=[status] * n))) for n in (1, 2))
+    assert two - one < 216
 
 
 @pytest.mark.parametrize(
@@ -98,20 +101,20 @@ def test_malformed_bytes(data, reason):
 @pytest.mark.parametrize(
     "kind, changes, reason",
     [
-        ("state", {"seq": -1}, "state.seq: expected an int in 0..2**53"),
-        ("state", {"seq": 1.5}, "state.seq: expected a non-negative int, got float"),
-        ("state", {"seq": True}, "state.seq: expected a non-negative int, got bool"),
-        ("state", {"seq": 2**60}, "state.seq"),
-        ("state", {"time": "now"}, "state.time: expected a number"),
-        ("state", {"level": None}, "state.level: expected a number"),
-        ("state", {"active": 1}, "state.active: expected true or false"),
-        ("state", {"node": "x" * 65}, "state.node: expected a node id of 1-64"),
-        ("state", {"node": ""}, "state.node"),
-        ("state", {"node": "0.1 ; rm -rf"}, "state.node"),
-        ("state", {"owner": "nobody!"}, "state.owner: expected a robot name"),
-        ("state", {"robot": "r" * 33}, "state.robot: expected a robot name of 1-32"),
-        ("state", {"robot": "pr 2"}, "state.robot"),
-        ("state", {"robot": ""}, "state.robot"),
+        ("claim", {"seq": -1}, "claim.seq: expected an int in 0..2**53"),
+        ("claim", {"seq": 1.5}, "claim.seq: expected a non-negative int, got float"),
+        ("claim", {"seq": True}, "claim.seq: expected a non-negative int, got bool"),
+        ("claim", {"seq": 2**60}, "claim.seq"),
+        ("claim", {"time": "now"}, "claim.time: expected a number"),
+        ("states", {"nodes": [{**STATUS, "level": None}]}, "states.nodes[0].level: expected a number"),
+        ("states", {"nodes": [{**STATUS, "active": 1}]}, "states.nodes[0].active: expected true or false"),
+        ("states", {"nodes": [{**STATUS, "node": "x" * 65}]}, "states.nodes[0].node: expected a node id of 1-64"),
+        ("states", {"nodes": [{**STATUS, "node": ""}]}, "states.nodes[0].node"),
+        ("states", {"nodes": [{**STATUS, "node": "0.1 ; rm -rf"}]}, "states.nodes[0].node"),
+        ("states", {"nodes": [{**STATUS, "owner": "nobody!"}]}, "states.nodes[0].owner: expected a robot name"),
+        ("claim", {"robot": "r" * 33}, "claim.robot: expected a robot name of 1-32"),
+        ("claim", {"robot": "pr 2"}, "claim.robot"),
+        ("claim", {"robot": ""}, "claim.robot"),
         ("hello", {"tree": "XYZ"}, "hello.tree: expected a lower-case hex digest"),
         ("hello", {"incarnation": -3}, "hello.incarnation"),
         ("claim", {"extra": 1}, "claim: unknown field 'extra'"),
@@ -145,15 +148,15 @@ def test_missing_each_field(kind):
 
 @pytest.mark.parametrize("constant", [b"NaN", b"Infinity", b"-Infinity"])
 def test_non_finite_numbers(constant):
-    data = raw(message("state")).replace(b'"level": 0.5', b'"level": ' + constant)
+    data = raw(message("states")).replace(b'"level": 0.5', b'"level": ' + constant)
     assert b"level" in data and constant in data
     assert "not a valid number" in refused(data)
     with pytest.raises(WireError, match="finite"):
-        encode(message("state", level=float(constant.decode().replace("Infinity", "inf"))))
+        encode(message("states", nodes=[{**STATUS, "level": float(constant.decode().replace("Infinity", "inf"))}]))
 
 
 def test_overflowing_float_is_refused():
-    data = raw(message("state")).replace(b'"level": 0.5', b'"level": 1e999')
+    data = raw(message("states")).replace(b'"level": 0.5', b'"level": 1e999')
     assert "finite" in refused(data)
 
 
@@ -180,7 +183,7 @@ def test_decode_accepts_bytearray_and_refuses_str():
 
 
 def test_error_messages_stay_short_for_huge_values():
-    text = refused(raw(message("state", node="x" * 5000)))
+    text = refused(raw(message("claim", node="x" * 5000)))
     assert len(text) < 200
 
 

@@ -31,7 +31,6 @@ def node_status(node_id: str) -> dict:
 def message_sizes(node_ids: list[str], digest: str) -> dict[str, int]:
     common = {"v": 1, "robot": "baxter", "seq": 123456, "time": time.time()}
     return {
-        "state": len(encode({**common, "type": "state", **node_status(node_ids[-1])})),
         "claim": len(encode({**common, "type": "claim", "node": node_ids[-1], "claim": 42, "potential": 1 / 3})),
         "heartbeat": len(encode({**common, "type": "heartbeat", "tree": digest, "incarnation": 1712345678901,
                                  "busy": True, "complete": False})),
@@ -41,15 +40,15 @@ def message_sizes(node_ids: list[str], digest: str) -> dict[str, int]:
 
 
 def round_trips(a: PeerTransport, b: PeerTransport, seconds: float, node: str) -> tuple[int, float]:
-    """Ping-pong state messages a -> b -> a for ``seconds``; returns (round trips, elapsed)."""
-    state = {"type": "state", **node_status(node)}
+    """Ping-pong claim messages a -> b -> a for ``seconds``; returns (round trips, elapsed)."""
+    claim = {"type": "claim", "node": node, "claim": 42, "potential": 1 / 3}
     count = 0
     started = time.perf_counter()
     while time.perf_counter() - started < seconds:
-        a.send(state)
+        a.send(claim)
         while not b.poll(1.0):
             pass
-        b.send(state)
+        b.send(claim)
         while not a.poll(1.0):
             pass
         count += 1
@@ -57,13 +56,13 @@ def round_trips(a: PeerTransport, b: PeerTransport, seconds: float, node: str) -
 
 
 def throughput(a: PeerTransport, b: PeerTransport, seconds: float, node: str) -> tuple[int, float]:
-    """a sends state messages as fast as b takes them (in windows of 100); returns (received, elapsed)."""
-    state = {"type": "state", **node_status(node)}
+    """a sends claim messages as fast as b takes them (in windows of 100); returns (received, elapsed)."""
+    claim = {"type": "claim", "node": node, "claim": 42, "potential": 1 / 3}
     received = 0
     started = time.perf_counter()
     while time.perf_counter() - started < seconds:
         for _ in range(100):
-            a.send(state)
+            a.send(claim)
         got = 0
         while got < 100:
             got += len(b.poll(1.0))
@@ -108,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
             print("loopback_bench: links did not come up", file=sys.stderr)
             return 1
         figures[mode] = measured
-        print(f"{mode:>5}: round trip (state a->b->a) {measured['round_trips_per_s']:7.0f} /s "
+        print(f"{mode:>5}: round trip (claim a->b->a) {measured['round_trips_per_s']:7.0f} /s "
               f"({measured['round_trip_ms']:.3f} ms each); one way {measured['one_way_messages_per_s']:7.0f} /s")
     if args.json:
         with open(args.json, "w") as out:

@@ -211,7 +211,6 @@ COMMON: dict[str, Check] = {
 SCHEMA: dict[str, dict[str, Check]] = {
     "hello": {"tree": tree_digest, "incarnation": count},
     "heartbeat": {"tree": tree_digest, "incarnation": count, "busy": flag, "complete": flag},
-    "state": dict(NODE_STATUS),
     "claim": {"node": node_id, "claim": count, "potential": number},
     "grant": {"node": node_id, "claim": count, "to": robot_name},
     "deny": {"node": node_id, "claim": count, "to": robot_name, "reason": reason},
