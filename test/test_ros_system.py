@@ -31,7 +31,7 @@ def horizontal(a, b):
 
 def check_physical_outcome(run, scenario_file):
     scenario = load_scenario(str(ROOT / scenario_file))
-    moved = {e["object"] for e in run["executions"] if e.get("success", True)}
+    moved = {e["object"] for e in run["executions"] if e.get("outcome", "done") == "done"}
     final = run["final_object_positions"]
     assert set(final) == set(scenario.objects)
     for name, spec in scenario.objects.items():

@@ -1,6 +1,6 @@
 """``run_experiment``: a team of robot processes on one task, then the execution table and JSON.
 
-Kinematic mode (the default) starts one :mod:`multi_robot_task_tree.robot.standalone` process per robot
+Kinematic mode (the default) starts one :mod:`multi_robot_task_tree.apps.kinematic_robot` process per robot
 of the scenario, each with its own ZeroMQ endpoint on ``--host`` (loopback by default), waits for them,
 merges what they did into one timeline and checks it (THEN order, no step twice, one OR child, no robot
 doing two things at once, the task complete). The result goes to stdout as a table and to ``--json``.
@@ -20,11 +20,13 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
+from .analysis.executions import executions_from_events
 from .analysis.timeline import check_executions, execution_table, executions_from_dicts, makespan_of
+from .apps.journal import Journal
 from .errors import InputError, exit_on_input_error
 from .peers.team import TEAM_FILE, write_team
 from .peers.transport import Endpoint, free_ports
-from .robot.standalone import Journal
+from .robot.events import Event, EventKind
 from .scenario import check_task_against_scenario, load_scenario
 from .tree.loader import load_task
 
@@ -192,7 +194,7 @@ def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, real
         robots: dict[str, RobotProcess] = {}
         for name in names:
             journal, report = Path(tmp, f"{name}.journal"), Path(tmp, f"{name}.json")
-            cmd = [sys.executable, "-m", "multi_robot_task_tree.robot.standalone",
+            cmd = [sys.executable, "-m", "multi_robot_task_tree.apps.kinematic_robot",
                    "--task", task, "--scenario", scenario_file, "--robot", name, *links,
                    "--out", str(report), "--journal", str(journal), "--t0", repr(t0),
                    "--real-time-factor", str(real_time_factor), "--robot-speed", str(robot_speed),
@@ -214,9 +216,8 @@ def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, real
                     stop_process(robot.proc)
         reports = {name: json.loads(r.report.read_text()) if r.report.exists() else None
                    for name, r in robots.items()}
-        executions = [e for r in robots.values() for e in _journal_records(r)]
-    executions.sort(key=lambda e: (e["start"], e["robot"]))
-    records = executions_from_dicts(executions)
+        events = [e for r in robots.values() for e in _journal_events(r)]
+    records = executions_from_events(events)
     # The run is complete when the robots alive at the end all saw the task done.
     finals = {name: reports[name] for name, r in robots.items() if r.killed_at is None or r.restarts}
     completed = bool(finals) and all(rep is not None and rep["completed"] for rep in finals.values())
@@ -247,7 +248,7 @@ def _supervise(robots: dict[str, RobotProcess], run_time, budget_s: float, kill_
     while time.monotonic() < deadline:
         now = run_time()
         due = [name for name, at in kill_plan.items() if now >= at]
-        due += [name for name, n in kill_at_start.items() if len(Journal.records(str(robots[name].journal))) >= n]
+        due += [name for name, n in kill_at_start.items() if _starts(robots[name]) >= n]
         for name in due:
             robots[name].kill(now)
             kill_plan.pop(name, None)
@@ -269,16 +270,17 @@ def _supervise(robots: dict[str, RobotProcess], run_time, budget_s: float, kill_
         time.sleep(0.02)
 
 
-def _journal_records(robot: RobotProcess) -> list[dict]:
-    """The robot's executions from its journal: the last line per attempt wins.
+def _starts(robot: RobotProcess) -> int:
+    """How many steps the robot's journal shows it has started."""
+    return sum(1 for event in Journal.read(str(robot.journal)) if event.kind is EventKind.START)
 
-    An attempt still open when its process was killed ends at the kill, as a failure.
-    """
-    records = Journal.records(str(robot.journal))
-    for record in records:
-        if record["end"] is None and robot.killed_at is not None and record["start"] <= robot.killed_at:
-            record["end"], record["success"], record["reason"] = robot.killed_at, False, "robot killed"
-    return records
+
+def _journal_events(robot: RobotProcess) -> list[Event]:
+    """The robot's events from its journal, and its kill: a behaviour under way then was interrupted."""
+    events = Journal.read(str(robot.journal))
+    if robot.killed_at is not None:
+        events.append(Event(robot.killed_at, robot.name, EventKind.END, reason="killed"))
+    return events
 
 
 def default_bag(task_name: str, scenario_name: str) -> str:
