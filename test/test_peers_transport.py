@@ -351,24 +351,36 @@ def wait_for(transport: PeerTransport, condition, timeout_s: float = 3.0) -> lis
 
 def test_garbage_is_dropped_and_counted_and_the_receiver_keeps_working(target):
     pr2, raw = target
-    baxter = raw(b"baxter")
     garbage = [
         os.urandom(200),
         b"\xff\xfe\x00",
         json.dumps({"v": 1, "type": "state", "robot": "baxter"}).encode(),  # valid JSON, wrong schema
         json.dumps([1, 2, 3]).encode(),
         json.dumps({"v": 9, "type": "hello"}).encode(),
-        b"[" * 100_000,  # over the 64 KiB wire limit, under ZeroMQ's frame limit
+        b"[" * 60_000,  # under the wire limit, far too deep
         valid("baxter").replace(b'"claim":3', b'"claim":NaN'),
     ]
     for data in garbage:
-        baxter.send(data)
-    baxter.send_multipart([valid("baxter"), b"trailing frame"])
-    baxter.send(valid("baxter", seq=1))
-    received = wait_for(pr2, lambda: pr2.stats.messages_received >= 1)
+        raw(None).send(data)
+    raw(None).send_multipart([valid("baxter"), b"trailing frame"])
+    raw(None).send(valid("baxter", seq=1))
+    received = wait_for(pr2, lambda: pr2.stats.messages_received >= 1 and pr2.stats.malformed >= len(garbage) + 1)
     assert [(m["robot"], m["seq"]) for m in received] == [("baxter", 1)]
     assert pr2.stats.malformed == len(garbage) + 1
-    assert pr2.stats.bytes_received >= 100_000
+    assert pr2.stats.bytes_received >= 60_000
+
+
+def test_a_connection_that_sent_one_invalid_message_is_ignored_from_then_on(target):
+    """Our robots encode with decode's checks: a connection that sends garbage is not one of ours."""
+    pr2, raw = target
+    sock = raw(None)
+    sock.send(b"not json")
+    for seq in range(5):
+        sock.send(valid("baxter", seq))
+    wait_for(pr2, lambda: pr2.stats.bad_connection == 5)
+    assert pr2.stats.malformed == 1 and pr2.stats.messages_received == 0
+    raw(None).send(valid("baxter", 9))  # a new connection starts with a clean slate
+    assert [m["seq"] for m in wait_for(pr2, lambda: pr2.stats.messages_received == 1)] == [9]
 
 
 def test_a_frame_over_zeromqs_limit_disconnects_the_sender_only(target):
@@ -382,38 +394,37 @@ def test_a_frame_over_zeromqs_limit_disconnects_the_sender_only(target):
     assert pr2.stats.bytes_received < 1024 * 1024  # the big frame was never buffered
 
 
-def test_a_sender_cannot_speak_for_another_robot(target):
+def test_plain_links_know_no_identity_only_team_names(target):
+    """Without CURVE nothing ties a connection to a robot: routing ids and names are the sender's word.
+
+    docs/wire.md says so; this pins it down, so that nobody mistakes plain mode for an authenticated one.
+    """
     pr2, raw = target
-    raw(b"baxter").send(valid("youbot"))  # baxter's link, youbot's name
-    raw(None).send(valid("baxter"))  # no routing id: ZeroMQ gives it a random one
-    raw(b"mallory").send(valid("mallory"))  # consistent, but not on the team
-    raw(b"youbot").send(valid("youbot"))
-    received = wait_for(pr2, lambda: pr2.stats.messages_received >= 1 and pr2.stats.rejected >= 3)
-    assert [m["robot"] for m in received] == ["youbot"]
-    assert pr2.stats.spoofed == 2
-    assert pr2.stats.unknown_sender == 1
+    raw(b"baxter").send(valid("youbot"))  # a routing id proves nothing
+    raw(None).send(valid("baxter"))
+    raw(b"mallory").send(valid("mallory"))  # not on the team: dropped
+    received = wait_for(pr2, lambda: pr2.stats.messages_received >= 2 and pr2.stats.rejected >= 1)
+    assert sorted(m["robot"] for m in received) == ["baxter", "youbot"]
+    assert pr2.stats.unknown_sender == 1 and pr2.stats.spoofed == 0
     assert settle(pr2, 0.2) == []
 
 
 def test_a_burst_of_garbage_logs_about_one_line_per_second(target, caplog):
     pr2, raw = target
-    baxter, stranger_1, stranger_2 = raw(b"baxter"), raw(b"eve"), raw(None)
     caplog.set_level(logging.WARNING, logger="multi_robot_task_tree.peers")
     sent = 0
     started = time.monotonic()
-    while time.monotonic() - started < 1.5:
-        for sock in (baxter, stranger_1, stranger_2):
-            sock.send(os.urandom(30))
-            sent += 1
-        pr2.poll(0.001)
-    wait_for(pr2, lambda: pr2.stats.malformed == sent)
+    while time.monotonic() - started < 1.5:  # a new connection for every frame, so none is ignored yet
+        raw(None).send(os.urandom(30))
+        sent += 1
+        pr2.poll(0.005)
+    wait_for(pr2, lambda: pr2.stats.malformed == sent, timeout_s=10)
     lines = [r.getMessage() for r in caplog.records if r.name == "multi_robot_task_tree.peers"]
-    # Two keys (baxter, and everyone outside the team together), at most one line per second each.
-    assert sent > 300
-    assert 2 <= len(lines) <= 2 * 3, lines
-    assert any("from baxter" in line for line in lines)
-    assert any("outside the team" in line for line in lines)
-    assert any("more like it" in line for line in lines)
+    # Plain connections share one log key: at most one line per second for all of them together.
+    assert sent > 50
+    assert 1 <= len(lines) <= 3, lines
+    assert all("plain connection" in line for line in lines)
+    assert len(lines) == 1 or any("more like it" in line for line in lines)
 
 
 # -- fault injection -------------------------------------------------------------------------------------

@@ -17,7 +17,7 @@ import zmq
 from ..errors import InputError, exit_on_input_error
 from ..tree.loader import load_task
 from .curve import CurveConfig
-from .transport import Endpoint, PeerTransport, free_ports
+from .transport import Endpoint, PeerTransport, ReceiveLimits, free_ports
 from .wire import encode
 
 TASK = "config/tasks/tea_time.yaml"
@@ -79,7 +79,9 @@ def measure(mode: str, seconds: float, node: str) -> dict[str, float] | None:
         pairs = [zmq.curve_keypair(), zmq.curve_keypair()]
         team = {"pr2": pairs[0][0], "baxter": pairs[1][0]}
         curves = [CurveConfig(secret, public, team) for public, secret in pairs]
-    with PeerTransport(me_a, [me_b], curve=curves[0]) as a, PeerTransport(me_b, [me_a], curve=curves[1]) as b:
+    unlimited = ReceiveLimits.unlimited()  # the sockets alone, not the flood limits
+    with (PeerTransport(me_a, [me_b], curve=curves[0], limits=unlimited) as a,
+          PeerTransport(me_b, [me_a], curve=curves[1], limits=unlimited) as b):
         if not (a.wait_connected(5.0) and b.wait_connected(5.0)):
             return None
         trips, trip_s = round_trips(a, b, seconds, node)
