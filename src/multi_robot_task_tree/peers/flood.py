@@ -1,0 +1,128 @@
+"""A hostile sender, for the tests and the fault campaign: one connection that floods a robot's ROUTER.
+
+It holds a team key (``--as ROBOT``: that robot's secret key file next to the team file, as a stolen
+key would be used) or none (``--plain``), and sends for ``--seconds`` as fast as ZeroMQ takes it:
+
+* ``junk``: invalid frames of ``--size`` bytes (not JSON);
+* ``spoof``: well-formed messages in another robot's name (``--name``), with a routing id of that name;
+* ``done``: well-formed ``done`` messages for node ids ``0`` .. ``0.N.N`` in the key's own robot's name;
+* ``silent``: connections that say nothing, one after another (``--reconnect-s`` apart), named ``--name``.
+
+    python -m multi_robot_task_tree.peers.flood --team-file keys/team.yaml --as pr2 --target baxter \\
+        --kind junk --size 60000 --seconds 10
+
+Prints one JSON line: what it sent. It is a test tool; robots never run it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import zmq
+
+from ..errors import InputError, exit_on_input_error
+from .team import SECRET_SUFFIX, load_key_pair, load_team
+from .wire import encode
+
+KINDS = ("junk", "spoof", "done", "silent")
+
+
+def connect(context: zmq.Context, url: str, curve: tuple[bytes, bytes, bytes] | None,
+            routing_id: bytes | None) -> zmq.Socket:
+    sock = context.socket(zmq.DEALER)
+    sock.setsockopt(zmq.LINGER, 0)
+    sock.setsockopt(zmq.SNDHWM, 1000)
+    if routing_id:
+        sock.setsockopt(zmq.ROUTING_ID, routing_id)
+    if curve is not None:
+        sock.curve_serverkey, sock.curve_publickey, sock.curve_secretkey = curve
+    sock.connect(url)
+    return sock
+
+
+def node_ids(depth: int = 3, width: int = 8) -> list[str]:
+    """Every dotted pre-order id a tree of this shape could have (covers the campaign's trees)."""
+    ids, level = ["0"], ["0"]
+    for _ in range(depth - 1):
+        level = [f"{parent}.{i}" for parent in level for i in range(width)]
+        ids += level
+    return ids
+
+
+def flood(url: str, curve: tuple[bytes, bytes, bytes] | None, kind: str, seconds: float, *, robot: str = "",
+          name: str = "", size: int = 60_000, reconnect_s: float = 0.06) -> dict:
+    """Send for ``seconds``; returns counts of what was sent and what ZeroMQ refused to queue."""
+    context = zmq.Context()
+    sent = refused = connections = 0
+    deadline = time.monotonic() + seconds
+    try:
+        if kind == "silent":
+            while time.monotonic() < deadline:
+                sock = connect(context, url, curve, name.encode() or None)
+                connections += 1
+                time.sleep(reconnect_s)
+                sock.close(linger=0)
+        else:
+            sock = connect(context, url, curve, name.encode() if kind == "spoof" and name else None)
+            connections = 1
+            if kind == "junk":
+                frames = [os.urandom(size)]
+            else:
+                sender = name if kind == "spoof" else robot
+                mtype = "release" if kind == "spoof" else "done"
+                frames = [encode({"v": 1, "type": mtype, "robot": sender, "seq": seq, "time": 0.0, "node": node,
+                                  "claim": 1}) for seq, node in enumerate(node_ids())]
+            seq = 0
+            while time.monotonic() < deadline:
+                for _ in range(100):
+                    try:
+                        sock.send(frames[seq % len(frames)], zmq.NOBLOCK, copy=False)
+                        sent += 1
+                    except zmq.Again:
+                        refused += 1
+                        time.sleep(0.0005)
+                    seq += 1
+            sock.close(linger=0)
+    finally:
+        context.term()
+    return {"kind": kind, "sent": sent, "not_queued": refused, "connections": connections, "seconds": seconds}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="flood", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--team-file", required=True, help="the team file (keys next to it)")
+    parser.add_argument("--target", required=True, help="the robot whose ROUTER is flooded")
+    who = parser.add_mutually_exclusive_group(required=True)
+    who.add_argument("--as", dest="robot", help="use this robot's secret key (next to the team file)")
+    who.add_argument("--plain", action="store_true", help="no CURVE (for a plain team)")
+    parser.add_argument("--kind", choices=KINDS, default="junk")
+    parser.add_argument("--name", default="", help="spoof/silent: the robot name claimed")
+    parser.add_argument("--size", type=int, default=60_000, help="junk: bytes per frame (default 60000)")
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--reconnect-s", type=float, default=0.06, help="silent: seconds between connections")
+    parser.add_argument("--delay-s", type=float, default=0.0, help="wait this long before starting")
+    args = parser.parse_args(argv)
+    try:
+        team = load_team(args.team_file)
+        url = team.member(args.target).endpoint.url
+        curve = None
+        if not args.plain:
+            team.member(args.robot)
+            key_file = os.path.join(os.path.dirname(os.path.abspath(args.team_file)), args.robot + SECRET_SUFFIX)
+            public, secret = load_key_pair(key_file)
+            curve = (team.public_keys[args.target], public, secret)
+    except InputError as err:
+        exit_on_input_error(err, parser.prog)
+    time.sleep(max(0.0, args.delay_s))
+    result = flood(url, curve, args.kind, args.seconds, robot=args.robot or "", name=args.name, size=args.size,
+                   reconnect_s=args.reconnect_s)
+    print(json.dumps(result), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
