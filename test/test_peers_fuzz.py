@@ -64,7 +64,7 @@ def check_outcome(data: bytes) -> None:
 @FUZZ
 @given(st.binary(max_size=2000))
 @example(b"\x00")
-@example(b'{"v":1,"type":"state"' + b"," * 3000)
+@example(b'{"v":1,"type":"claim"' + b"," * 3000)
 @example(b"[" * 60000)
 @example(b"-" + b"9" * 70000)
 def test_arbitrary_bytes(data):
@@ -106,7 +106,6 @@ def valid_messages(draw) -> dict:
     fields = {
         "hello": {"tree": digest, "incarnation": count},
         "heartbeat": {"tree": digest, "incarnation": count, "busy": st.booleans(), "complete": st.booleans()},
-        "state": status,
         "claim": {"node": node, "claim": count, "potential": finite},
         "grant": {"node": node, "claim": count, "to": robot},
         "deny": {"node": node, "claim": count, "to": robot,
@@ -118,7 +117,7 @@ def valid_messages(draw) -> dict:
                    "tree": digest},
         "states": {"nodes": st.lists(status, max_size=5)},
     }[kind]
-    body = draw(status) if kind == "state" else draw(st.fixed_dictionaries(fields))
+    body = draw(st.fixed_dictionaries(fields))
     return {"v": WIRE_VERSION, "type": kind, "robot": draw(robot), "seq": draw(count), "time": draw(finite), **body}
 
 

@@ -199,8 +199,7 @@ def test_three_robots_all_to_all_in_order(team_of):
     per_robot = 200
     for i in range(per_robot):
         for robot in robots:
-            robot.send({"type": "state", "node": f"0.{i % 7}", "level": i / 10, "potential": 1.0,
-                        "active": False, "done": False, "owner": ""})
+            robot.send({"type": "claim", "node": f"0.{i % 7}", "claim": i, "potential": i / 10})
     for robot in robots:
         received = poll_until(robot, 2 * per_robot)
         assert len(received) == 2 * per_robot
@@ -354,7 +353,7 @@ def test_garbage_is_dropped_and_counted_and_the_receiver_keeps_working(target):
     garbage = [
         os.urandom(200),
         b"\xff\xfe\x00",
-        json.dumps({"v": 1, "type": "state", "robot": "baxter"}).encode(),  # valid JSON, wrong schema
+        json.dumps({"v": 1, "type": "claim", "robot": "baxter"}).encode(),  # valid JSON, wrong schema
         json.dumps([1, 2, 3]).encode(),
         json.dumps({"v": 9, "type": "hello"}).encode(),
         b"[" * 60_000,  # under the wire limit, far too deep
