@@ -4,12 +4,10 @@ from __future__ import annotations
 
 from multi_robot_task_tree.analysis.snapshot import NodeSnapshot, TreeSnapshot
 from multi_robot_task_tree.analysis.step_states import StepEvent, StepState, step_states, task_summary
-from multi_robot_task_tree.tree.nodes import NodeKind
 
 # THEN(PickAndPlace(Cup), OR(PickAndPlace(Tea), PickAndPlace(Sugar)))
-NODES = [("0", "THEN 0", NodeKind.THEN), ("0.0", "PickAndPlace(Cup)", NodeKind.BEHAVIOUR),
-         ("0.1", "OR 0.1", NodeKind.OR), ("0.1.0", "PickAndPlace(Tea)", NodeKind.BEHAVIOUR),
-         ("0.1.1", "PickAndPlace(Sugar)", NodeKind.BEHAVIOUR)]
+NODES = [("0", "THEN 0", "THEN"), ("0.0", "PickAndPlace(Cup)", "BEHAVIOUR"), ("0.1", "OR 0.1", "OR"),
+         ("0.1.0", "PickAndPlace(Tea)", "BEHAVIOUR"), ("0.1.1", "PickAndPlace(Sugar)", "BEHAVIOUR")]
 
 
 def snapshot(robot: str, running: str = "", **flags: dict) -> TreeSnapshot:

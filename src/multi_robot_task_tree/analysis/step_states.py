@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 from multi_robot_task_tree.analysis.snapshot import TreeSnapshot
-from multi_robot_task_tree.tree.nodes import NodeKind
+from multi_robot_task_tree.tree.nodes import Behaviour
 
 
 class StepState(StrEnum):
@@ -73,7 +73,7 @@ def step_states(snapshots: Mapping[str, TreeSnapshot], events: Iterable[StepEven
     leaves: dict[str, str] = {}
     for snap in snapshots.values():
         for n in snap.nodes:
-            if n.kind is NodeKind.BEHAVIOUR:
+            if n.kind == Behaviour.kind:
                 leaves.setdefault(n.id, n.label)
     status: dict[str, StepStatus] = {i: StepStatus(i, label, StepState.WAITING) for i, label in leaves.items()}
     from_events: dict[str, StepStatus] = {}

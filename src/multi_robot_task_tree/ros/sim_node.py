@@ -5,7 +5,7 @@ Parameters (private):
     ~scenario          scenario file (YAML)                                   required
     ~task              task file: its objects must all be in the scenario     optional
     ~gui               open the pybullet window (needs a display)             default false
-    ~real_time_factor  simulated seconds per wall second; <= 0: as fast as it goes   default 1.0
+    ~real_time_factor  simulated seconds per wall second; 0: as fast as it goes   default 1.0
     ~pose_hz           pose, joint-state and TF topics, per simulated second  default 20
     ~vision_rate       head-camera frames per wall second, rendered only while someone subscribes to a
                        camera topic (a TinyRenderer frame costs about a quarter of a second)   default 2
@@ -53,6 +53,7 @@ from ..sim.robots import model_for
 from ..sim.table import TABLE_TOP_Z
 from ..tree.loader import load_task
 from . import frames
+from .cli import init_node, start_node
 from .conversions import camera_info_msg, frustum_marker, image_msg, to_pose, to_transform
 
 CLOCK_PERIOD_S = 0.01
@@ -316,13 +317,18 @@ def show_table(world: World) -> None:
                                  cameraTargetPosition=(0.0, 0.0, TABLE_TOP_Z), physicsClientId=world.client)
 
 
-def main() -> int:
-    rospy.init_node("sim")
+def main(argv: list[str] | None = None) -> int:
+    start_node("sim_node", __doc__, argv)
+    init_node("sim")
     try:
         scenario_file = rospy.get_param("~scenario")
     except KeyError:
-        rospy.logfatal("sim: missing required parameter ~scenario")
         print("sim_node: error: missing required parameter ~scenario", file=sys.stderr)
+        return 2
+    real_time_factor = float(rospy.get_param("~real_time_factor", 1.0))
+    if real_time_factor < 0:
+        print(f"sim_node: error: ~real_time_factor: must be >= 0 (0: as fast as it goes), got "
+              f"{real_time_factor:g}", file=sys.stderr)
         return 2
     gui = bool(rospy.get_param("~gui", False))
     try:
@@ -333,12 +339,10 @@ def main() -> int:
         check_scenario_reach(scenario)
         world = World(scenario, gui=gui)
     except InputError as err:
-        rospy.logfatal(f"sim: {err}")
         print(f"sim_node: error: {err}", file=sys.stderr)
         return 2
     if gui:
         show_table(world)
-    real_time_factor = float(rospy.get_param("~real_time_factor", 1.0))
     places = {name: tuple(spec.place) for name, spec in scenario.objects.items()}
     node = SimNode(world, places, real_time_factor, float(rospy.get_param("~pose_hz", 20.0)),
                    float(rospy.get_param("~vision_rate", 2.0)))

@@ -53,6 +53,7 @@ from ..vision.self_filter import DEFAULT_PADDING_M, SelfFilter, visual_shapes
 from ..vision.service import VisionService
 from ..vision.table import TableTop
 from . import frames
+from .cli import init_node, start_node
 from .conversions import image_array, image_msg, to_pose, transform_to_tuple
 
 DEFAULT_TABLE_SIZE = (0.9, 1.2)  # the sim's table (sim/table.py); a test keeps the two equal
@@ -281,8 +282,8 @@ def _table_size(value) -> tuple[float, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(rospy.myargv(sys.argv if argv is None else argv)[1:])
-    rospy.init_node("vision")
+    args = start_node("vision_node", __doc__, None if argv is None else argv[1:], parser())
+    init_node("vision")
     try:
         camera_ns = args.camera or rospy.get_param("~camera", "/pr2/head_camera")
         world_frame = rospy.get_param("~world_frame", frames.WORLD)
