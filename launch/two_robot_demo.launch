@@ -51,7 +51,12 @@
     <param name="vision_rate" value="$(arg vision_rate)"/>
   </node>
 
+  <!-- Each robot's URDF and its TF frames (<robot>/<link>), from the joint states the sim publishes. -->
   <group ns="pr2">
+    <param name="robot_description" textfile="$(find multi_robot_task_tree)/urdf/pr2.urdf"/>
+    <node name="robot_state_publisher" pkg="robot_state_publisher" type="robot_state_publisher" required="true">
+      <param name="tf_prefix" value="pr2"/>
+    </node>
     <node name="task_tree" pkg="multi_robot_task_tree" type="robot_node" output="screen" required="true">
       <param if="$(arg vision)" name="object_source" value="vision"/>
       <param name="task" value="$(arg task_path)"/>
@@ -65,6 +70,10 @@
     </node>
   </group>
   <group ns="baxter">
+    <param name="robot_description" textfile="$(find multi_robot_task_tree)/urdf/baxter.urdf"/>
+    <node name="robot_state_publisher" pkg="robot_state_publisher" type="robot_state_publisher" required="true">
+      <param name="tf_prefix" value="baxter"/>
+    </node>
     <node name="task_tree" pkg="multi_robot_task_tree" type="robot_node" output="screen" required="true">
       <param if="$(arg baxter_vision)" name="object_source" value="vision"/>
       <param name="task" value="$(arg task_path)"/>
