@@ -21,7 +21,7 @@
   <arg name="baxter_port" default="5602" doc="the Baxter's ZeroMQ port (without team_file)"/>
   <arg name="vision" default="false" doc="the PR2 finds objects with the head camera (vision service)"/>
   <arg name="baxter_vision" default="false" doc="the Baxter uses the vision service too"/>
-  <arg name="vision_rate" default="2" doc="camera looks per wall second"/>
+  <arg name="vision_rate" default="2" doc="head-camera frames per wall second, rendered while someone subscribes"/>
   <arg name="json" default="none" doc="write the run's JSON to this file; none: do not write it"/>
   <arg name="timeout" default="300" doc="wall seconds after which the run monitor stops an unfinished run"/>
 
@@ -47,8 +47,14 @@
     <param name="task" value="$(arg task_path)"/>
     <param name="gui" value="$(arg gui)"/>
     <param name="real_time_factor" value="$(arg real_time_factor)"/>
-    <param name="vision" value="$(arg vision)"/>
     <param name="vision_rate" value="$(arg vision_rate)"/>
+  </node>
+
+  <!-- The vision node: the PR2's head camera topics and TF in, /vision/* out. -->
+  <node if="$(arg vision)" name="vision" pkg="multi_robot_task_tree" type="vision_node" output="screen"
+        required="true">
+    <param name="camera" value="/pr2/head_camera"/>
+    <param name="robots" value="pr2,baxter"/>
   </node>
 
   <!-- Each robot's URDF and its TF frames (<robot>/<link>), from the joint states the sim publishes. -->

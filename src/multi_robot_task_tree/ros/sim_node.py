@@ -348,26 +348,9 @@ def main(argv: list[str] | None = None) -> int:
                    float(rospy.get_param("~vision_rate", 2.0)))
     rospy.loginfo(f"sim: {scenario.name} with {', '.join(world.robot_names)}; "
                   f"{len(world.object_names)} objects; real-time factor {real_time_factor:g}")
-    vision = None
-    if rospy.get_param("~vision", False):  # the detections served from this process (until the launch runs vision_node)
-        from ..sim.camera import world_render_fn
-        from ..vision.service import VisionService
-        from .vision_node import VisionNode
-
-        try:
-            service = VisionService(world_render_fn(world), rospy.get_param("~vision_model", "") or None)
-            vision = VisionNode(service, rate=float(rospy.get_param("~vision_rate", 2.0)),
-                                optical_frame=node.cameras[0].frame_id if node.cameras else "")
-        except InputError as err:
-            rospy.logfatal(f"sim: vision: {err}")
-            print(f"sim_node: error: {err}", file=sys.stderr)
-            world.close()
-            return 2
     try:
         node.spin()
     finally:
-        if vision is not None:
-            vision.shutdown()
         world.close()
     return 0
 
