@@ -1,14 +1,16 @@
-"""A bench robot process: the product's :class:`Controller` over real ZeroMQ, measured from inside.
+"""A bench robot process: the product's robot (:func:`~multi_robot_task_tree.apps.assembly.build_robot`)
+over real ZeroMQ, measured from inside.
 
-It is ``robot/standalone.py`` (same controller, transport, kinematic behaviour, potential, OR work
-estimate and clocks)
-plus a meter, and without the scenario file's 64-object limit, so trees of 1,000 nodes can run. What it
-measures, per *phase* of the run (cycle-aligned, so a phase holds whole cycles):
+The same assembly, controller, transport, kinematic behaviour, potential, OR work estimate and clocks as
+the kinematic robot process, plus a meter, and reading a case file (``bench/cases.py``: task, robots and
+objects in one JSON) instead of a task and a scenario file, so trees of 1,000 nodes can run (a scenario
+file holds at most 64 objects). What it measures, per *phase* of the run (cycle-aligned, so a phase
+holds whole cycles):
 
 * cycles, hence the achieved loop rate;
 * the CPU time of each ``step()`` (``time.thread_time``: the cycle's own work, whatever else the machine
   does) and its wall time;
-* the process's CPU time (``time.process_time``: every thread, ZeroMQ's I/O thread included, and the
+* the process's CPU time (``time.process_time``: every thread, ZeroMQ's I/O threads included, and the
   message handling ``Controller.run`` does between cycles);
 * messages and bytes sent and received (the transport's counters);
 * at the end, the process's resident memory (``VmRSS``, peak ``VmHWM``).
@@ -18,11 +20,11 @@ Phases: ``--mode window`` runs ``warmup`` then ``window`` wall seconds from the 
 seconds more with nothing to do (``idle``).
 
 One process may host several robots (``--robots a,b``) when a team is larger than the processes the
-machine should run: they are stepped one after the other in one loop (``Controller.run``'s loop, written
-out for several controllers). With one robot the process runs ``Controller.run`` itself.
+machine should run: each runs its own loop (``Controller.run``) in its own thread, as it would in its
+own process.
 
     python -m bench.robot --case case.json --robots r0 --team r0@127.0.0.1:5601,r1@127.0.0.1:5602 \\
-        --t0 1712345678.5 --rate 100 --mode window --warmup 0.25 --window 3 --out r0.json
+        --t0 1712345678.5 --loop-hz 100 --mode window --warmup 0.25 --window 3 --out r0.json
 """
 
 from __future__ import annotations
@@ -30,79 +32,58 @@ from __future__ import annotations
 import argparse
 import contextlib
 import cProfile
+import dataclasses
 import json
-import math
+import os
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
-import zmq
-
 from multi_robot_task_tree.analysis.executions import executions_from_events
-from multi_robot_task_tree.apps.kinematic_robot import parse_team
-from multi_robot_task_tree.behaviours.base import carry_work, inverse_horizontal_distance
+from multi_robot_task_tree.apps.assembly import Layout, Robot, build_robot, run_in_threads
+from multi_robot_task_tree.apps.params import PROCESS, RobotConfig
 from multi_robot_task_tree.behaviours.kinematic import KinematicPickAndPlace
-from multi_robot_task_tree.peers.transport import PeerTransport
-from multi_robot_task_tree.peers.wire import MAX_MESSAGE_BYTES
 from multi_robot_task_tree.robot.clocks import ScaledClock
-from multi_robot_task_tree.robot.controller import Controller, ControllerParams
+from multi_robot_task_tree.robot.controller import Controller
 from multi_robot_task_tree.tree import activation
-from multi_robot_task_tree.tree.activation import ActivationParams
 from multi_robot_task_tree.tree.loader import parse_task
 
 SETTLE_S = 0.5  # after the task is complete, before the idle window: late 'done's and answers arrive
-STATES_PER_MESSAGE = 400  # nodes per 'states' message, so each stays under the wire's 64 KiB limit
 
 
-class ChunkedStates:
-    """A link that splits the paper scheme's ``states`` message into parts under the wire limit.
+class StepMeter:
+    """Times each ``step()`` of one controller (CPU of its thread, and wall); optionally profiles it."""
 
-    ``Controller`` sends every node in one ``states`` message, which is over 64 KiB for trees of more
-    than about 600 nodes (``encode`` then raises). The published implementation sent one message per
-    node anyway, so splitting keeps the scheme and its byte count honest.
-    """
+    def __init__(self, controller: Controller, profiler: cProfile.Profile | None):
+        self.controller = controller
+        self.step_cpu: list[float] = []
+        self.step_wall: list[float] = []
+        self.step_start: list[float] = []
+        self.profiler = profiler
+        self._profiling = False
+        step, handle = controller.step, controller.handle
 
-    def __init__(self, link: PeerTransport):
-        self.link = link
-        self.stats = link.stats
+        def timed_step() -> None:
+            cpu, wall = time.thread_time(), time.perf_counter()
+            self.step_start.append(wall)
+            with self._profiled():
+                step()
+            self.step_cpu.append(time.thread_time() - cpu)
+            self.step_wall.append(time.perf_counter() - wall)
 
-    def send(self, msg: dict, to: str | None = None) -> None:
-        nodes = msg.get("nodes") if msg.get("type") == "states" else None
-        if nodes is None or len(nodes) <= STATES_PER_MESSAGE:
-            self.link.send(msg, to)
-            return
-        for i in range(0, len(nodes), STATES_PER_MESSAGE):
-            self.link.send({**msg, "nodes": nodes[i:i + STATES_PER_MESSAGE]}, to)
+        def profiled_handle(messages: list[dict]) -> None:
+            with self._profiled():
+                handle(messages)
 
-    def poll(self, timeout_s: float = 0.0) -> list[dict]:
-        return self.link.poll(timeout_s)
-
-
-class MeasuredController(Controller):
-    """The controller with each ``step()`` timed (CPU of this thread, and wall)."""
-
-    step_cpu: list[float]
-    step_wall: list[float]
-    step_start: list[float]
-    profiler: cProfile.Profile | None = None
-
-    def step(self) -> None:
-        cpu, wall = time.thread_time(), time.perf_counter()
-        self.step_start.append(wall)
-        with self._profiled():
-            super().step()
-        self.step_cpu.append(time.thread_time() - cpu)
-        self.step_wall.append(time.perf_counter() - wall)
-
-    def handle(self, messages: list[dict]) -> None:
-        with self._profiled():
-            super().handle(messages)
+        controller.step = timed_step  # the instance's loop calls these: the product's run, metered
+        controller.handle = profiled_handle
 
     @contextlib.contextmanager
     def _profiled(self):
         """Profile the outermost call only (step() calls handle(): a nested disable would cut it short)."""
-        outer = self.profiler is not None and not getattr(self, "_profiling", False)
+        outer = self.profiler is not None and not self._profiling
         if outer:
             self._profiling = True
             self.profiler.enable()
@@ -123,11 +104,12 @@ def _transport_counts(stats) -> dict:
 class Meter:
     """Per-phase figures of the robots hosted in this process."""
 
-    def __init__(self, controllers: list[MeasuredController], transports: list[PeerTransport]):
-        self.controllers, self.transports = controllers, transports
+    def __init__(self, meters: list[StepMeter], transports: list):
+        self.meters, self.transports = meters, transports
+        self.lock = threading.Lock()  # robots in threads switch phases
         self.phase: str | None = None
         self.phases: dict[str, dict] = {}
-        self.robot_phases: dict[str, dict[str, dict]] = {c.robot: {} for c in controllers}
+        self.robot_phases: dict[str, dict[str, dict]] = {m.controller.robot: {} for m in meters}
         self._mark: dict = {}
 
     def switch(self, phase: str | None) -> None:
@@ -135,13 +117,14 @@ class Meter:
         wall, cpu = time.perf_counter(), time.process_time()
         if self.phase is not None:
             self.phases[self.phase] = {"wall_s": wall - self._mark["wall"], "process_cpu_s": cpu - self._mark["cpu"]}
-            for c, t in zip(self.controllers, self.transports, strict=True):
+            for m, t in zip(self.meters, self.transports, strict=True):
+                c = m.controller
                 before = self._mark[c.robot]
                 now = _transport_counts(t.stats)
                 by_type = {k: v - before["transport"]["sent_by_type"].get(k, 0) for k, v in now["sent_by_type"].items()}
-                steps_cpu = c.step_cpu[before["steps"]:]
-                steps_wall = c.step_wall[before["steps"]:]
-                starts = c.step_start[before["steps"]:]
+                steps_cpu = m.step_cpu[before["steps"]:]
+                steps_wall = m.step_wall[before["steps"]:]
+                starts = m.step_start[before["steps"]:]
                 self.robot_phases[c.robot][self.phase] = {
                     "cycles": c.cycle - before["cycles"],
                     "step_cpu_s": summary(steps_cpu),
@@ -152,8 +135,9 @@ class Meter:
                 }
         self.phase = phase
         self._mark = {"wall": wall, "cpu": cpu}
-        for c, t in zip(self.controllers, self.transports, strict=True):
-            self._mark[c.robot] = {"cycles": c.cycle, "steps": len(c.step_cpu), "transport": _transport_counts(t.stats)}
+        for m, t in zip(self.meters, self.transports, strict=True):
+            self._mark[m.controller.robot] = {"cycles": m.controller.cycle, "steps": len(m.step_cpu),
+                                              "transport": _transport_counts(t.stats)}
 
 
 def summary(values: list[float]) -> dict:
@@ -200,155 +184,121 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bench.robot", description=__doc__.split("\n\n")[0])
     parser.add_argument("--case", required=True, help="case JSON: task, robots, objects (bench/cases.py)")
     parser.add_argument("--robots", required=True, help="the robots this process runs, comma-separated")
-    parser.add_argument("--team", required=True, help="every robot's endpoint: name@host:port,...")
-    parser.add_argument("--t0", type=float, required=True, help="common start, UNIX time")
-    parser.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second")
-    parser.add_argument("--robot-speed", type=float, default=0.1, help="gripper speed, m/s")
-    parser.add_argument("--rate", type=float, default=20.0, help="update-loop rate, Hz")
-    parser.add_argument("--traffic", choices=("changes", "paper"), default="changes")
-    parser.add_argument("--threshold", type=float, default=ActivationParams.threshold)
-    parser.add_argument("--falloff", type=float, default=ActivationParams.falloff)
     parser.add_argument("--mode", choices=("window", "complete"), default="window")
     parser.add_argument("--warmup", type=float, default=0.25, help="window mode: seconds before the window")
     parser.add_argument("--window", type=float, default=3.0, help="window mode: seconds measured")
     parser.add_argument("--idle", type=float, default=2.0, help="complete mode: idle seconds measured")
-    parser.add_argument("--timeout", type=float, default=120.0, help="wall seconds after t0 at most")
     parser.add_argument("--profile", help="write cProfile statistics of this process's loop here")
     parser.add_argument("--profile-scope", choices=("controller", "loop"), default="controller",
                         help="controller: steps and message handling only; loop: the whole loop, waits included")
     parser.add_argument("--out", required=True, help="this process's report (JSON)")
+    # The robot's own parameters, as the kinematic robot process takes them (the case replaces the
+    # task and scenario files; --team lists every endpoint, on plain links).
+    RobotConfig.add_arguments(parser, PROCESS, skip=("task", "scenario", "robot", "team_file", "key", "plain",
+                                                     "journal", "out"))
     return parser
+
+
+def build_robots(args: argparse.Namespace, case: dict) -> tuple[list[Robot], ScaledClock]:
+    base = RobotConfig.from_args(argparse.Namespace(
+        **vars(args), task=args.case, scenario=args.case, robot="-", plain=True), PROCESS)
+    clock = ScaledClock(base.t0 or time.time(), base.real_time_factor)
+    objects = {name: tuple(obj["position"]) for name, obj in case["objects"].items()}
+    places = {name: tuple(obj["place"]) for name, obj in case["objects"].items()}
+    robots = []
+    for name in filter(None, args.robots.split(",")):
+        config = dataclasses.replace(base, robot=name)
+        layout = Layout(objects, places, tuple(case["robots"][name]["gripper_start"]))
+        executor = KinematicPickAndPlace(layout.gripper_start, objects, clock.now, speed=config.robot_speed)
+        tree = parse_task(case["task"], file=args.case)  # every robot its own copy, as on separate machines
+        robots.append(build_robot(config, tree=tree, layout=layout, executor=executor, world=executor,
+                                  team_clock=clock))
+    return robots, clock
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     case = json.loads(Path(args.case).read_text())
-    tree_doc = case["task"]
-    team = parse_team(args.team)
-    names = [n for n in args.robots.split(",") if n]
-    t0 = args.t0
-
-    clock = ScaledClock(t0, args.speed)
-
-    objects = {name: tuple(obj["position"]) for name, obj in case["objects"].items()}
-    places = {name: tuple(obj["place"]) for name, obj in case["objects"].items()}
-    params = ControllerParams(activation=ActivationParams(threshold=args.threshold, falloff=args.falloff),
-                              loop_hz=args.rate, traffic=args.traffic)
-    controllers: list[MeasuredController] = []
-    transports: list[PeerTransport] = []
-    for name in names:
-        tree = parse_task(tree_doc, file=args.case)  # every robot its own copy, as on separate machines
-        me = next(e for e in team if e.robot == name)
-        transport = PeerTransport(me, [e for e in team if e.robot != name])
-        executor = KinematicPickAndPlace(tuple(case["robots"][name]["gripper_start"]), objects, clock.now,
-                                         speed=args.robot_speed)
-        controller = MeasuredController(
-            name, tree, [e.robot for e in team], ChunkedStates(transport), executor,
-            potential=lambda leaf, gripper, ex=executor: inverse_horizontal_distance(gripper, ex.object_position(leaf.obj)),
-            place_of=lambda leaf: places[leaf.obj], params=params, team_clock=clock,
-            work=lambda leaf: carry_work(objects[leaf.obj], places[leaf.obj]))
-        controller.step_cpu, controller.step_wall, controller.step_start = [], [], []
-        controller.events = []
-        controller.on_event = controller.events.append
-        controllers.append(controller)
-        transports.append(transport)
-    meter = Meter(controllers, transports)
-    poller = zmq.Poller()
-    for transport in transports:
-        poller.register(transport._router, zmq.POLLIN)  # bench only: wait on every hosted robot's socket
+    robots, clock = build_robots(args, case)
+    config = robots[0].config
+    profiler = cProfile.Profile() if args.profile else None
+    whole_loop = profiler is not None and args.profile_scope == "loop"
+    meters = [StepMeter(r.controller, None if whole_loop else profiler) for r in robots]
+    meter = Meter(meters, [r.link for r in robots])
 
     stop = {"signal": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.update(signal=True))
-    while time.time() < t0 and not stop["signal"]:
-        for controller in controllers:
-            controller.keep_alive(0.0)
-        poller.poll(max(1, min(20, int((t0 - time.time()) * 1000))))
+    if len(robots) == 1:
+        robots[0].wait_for_start(clock.t0, lambda: stop["signal"])
+    else:
+        _wait_all(robots, clock.t0, stop)
 
     start = time.monotonic()
     schedule = {"completed_at": None, "window_at": None}
     meter.switch("warmup" if args.mode == "window" else "run")
 
     def all_complete() -> bool:
-        return all(c.complete and not c.busy for c in controllers)
+        return all(r.controller.complete and not r.controller.busy for r in robots)
 
-    def after_step() -> None:
+    def after_step(_robot: Robot) -> None:
         elapsed = time.monotonic() - start
-        if args.mode == "window":
-            if meter.phase == "warmup" and elapsed >= args.warmup:
-                schedule["window_at"] = elapsed
-                meter.switch("window")
-            return
-        if meter.phase == "run" and all_complete():
-            schedule["completed_at"] = elapsed
-            meter.switch("settle")
-        elif meter.phase == "settle" and elapsed >= schedule["completed_at"] + SETTLE_S:
-            meter.switch("idle")
+        with meter.lock:
+            if args.mode == "window":
+                if meter.phase == "warmup" and elapsed >= args.warmup:
+                    schedule["window_at"] = elapsed
+                    meter.switch("window")
+                return
+            if meter.phase == "run" and all_complete():
+                schedule["completed_at"] = elapsed
+                meter.switch("settle")
+            elif meter.phase == "settle" and elapsed >= schedule["completed_at"] + SETTLE_S:
+                meter.switch("idle")
 
     def should_stop() -> bool:
         elapsed = time.monotonic() - start
-        if stop["signal"] or elapsed > args.timeout:
+        if stop["signal"] or elapsed > config.timeout:
             return True
         if args.mode == "window":
             # A full window for every robot, even one whose slow cycles opened it late.
             return meter.phase == "window" and elapsed >= schedule["window_at"] + args.window
         return meter.phase == "idle" and elapsed >= schedule["completed_at"] + SETTLE_S + args.idle
 
-    # Profile the controller's own work (steps and message handling), not the waits between cycles.
-    profiler = cProfile.Profile() if args.profile else None
-    whole_loop = profiler is not None and args.profile_scope == "loop"
-    for controller in controllers:
-        controller.profiler = None if whole_loop else profiler
     if whole_loop:
         profiler.enable()
-    if len(controllers) == 1:
-        controllers[0].run(should_stop, after_step)
-    else:
-        run_several(controllers, poller, should_stop, after_step)
+    run_in_threads(robots, should_stop, after_step)
     if whole_loop:
         profiler.disable()
     if profiler is not None:
         profiler.dump_stats(args.profile)
     meter.switch(None)
 
-    report = {
-        "robots": names,
-        "pid": __import__("os").getpid(),
+    out = {
+        "robots": [r.name for r in robots],
+        "pid": os.getpid(),
         **memory_kb(),
         "phases": meter.phases,
         "completed_at_s": schedule["completed_at"],
-        "robot": {c.robot: {"completed": c.complete,
-                            "executions": [e.to_dict() for e in executions_from_events(c.events, run_start=0.0)],
-                            "stats": c.stats,
-                            "cycles": c.cycle, "phases": meter.robot_phases[c.robot], **leaf_census(c)}
-                  for c in controllers},
+        "robot": {r.name: {"completed": r.controller.complete,
+                           "executions": [e.to_dict() for e in executions_from_events(r.events, run_start=0.0)],
+                           "stats": r.controller.stats, "cycles": r.controller.cycle,
+                           "phases": meter.robot_phases[r.name], **leaf_census(r.controller)}
+                  for r in robots},
     }
-    for transport in transports:
-        transport.close()
-    Path(args.out).write_text(json.dumps(report))
+    for robot in robots:
+        robot.close("complete" if robot.controller.complete else "stopped")
+    Path(args.out).write_text(json.dumps(out))
     return 0
 
 
-def run_several(controllers: list[Controller], poller: zmq.Poller, should_stop, after_step) -> None:
-    """``Controller.run`` for several robots in one process: step each, answer teammates between cycles."""
-    for controller in controllers:
-        controller.begin()
-    period = 1.0 / controllers[0].params.loop_hz
-    clock = controllers[0].wall_clock
-    next_tick = clock()
-    while not should_stop():
-        for controller in controllers:
-            controller.step()
-        after_step()
-        next_tick += period
-        while (remaining := next_tick - clock()) > 0:
-            poller.poll(max(1, math.ceil(remaining * 1000)))
-            for controller in controllers:
-                controller.handle(controller.link.poll(0.0))
-        if clock() - next_tick > period:
-            next_tick = clock()
+def _wait_all(robots: list[Robot], t0: float, stop: dict) -> None:
+    """Until the common start, keep every hosted robot answering (each from its own thread; a ZeroMQ socket
+    may move to another thread after a join, which is where its loop then runs)."""
+    threads = [threading.Thread(target=r.wait_for_start, args=(t0, lambda: stop["signal"])) for r in robots]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
 
-
-assert STATES_PER_MESSAGE * 160 < MAX_MESSAGE_BYTES  # a node's status is about 110 bytes on the wire
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -1,20 +1,22 @@
 """Start a team of bench robot processes on one case and gather what they measured.
 
-At most :data:`MAX_PROCESSES` processes run at once (the machine has 2 cores); a larger team shares them,
-several robots to a process (see :mod:`bench.robot`). Each robot gets its own endpoint on loopback.
+The product's team launcher (:func:`multi_robot_task_tree.apps.team.launch`) starts the processes. At
+most :data:`MAX_PROCESSES` run at once (the machine has 2 cores); a larger team shares them, several
+robots to a process (see :mod:`bench.robot`). Each robot gets its own endpoint on loopback.
 """
 
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 from multi_robot_task_tree.analysis.timeline import check_executions, executions_from_dicts, makespan_of
+from multi_robot_task_tree.apps.team import Member, launch
 from multi_robot_task_tree.peers.transport import free_ports
+from multi_robot_task_tree.robot.clocks import ScaledClock
 from multi_robot_task_tree.tree.loader import parse_task
 
 from .common import REPO
@@ -38,45 +40,43 @@ def run_team(case: dict, *, rate: float = 20.0, traffic: str = "changes", speed:
              timeout: float = 120.0, threshold: float | None = None, falloff: float | None = None,
              max_processes: int = MAX_PROCESSES, profile: Path | None = None,
              profile_scope: str = "controller") -> dict:
-    """Run ``case`` once; returns the processes' reports merged (see :func:`merge`)."""
+    """Run ``case`` once; returns the processes' reports merged (see :func:`merge`).
+
+    ``rate`` is the loop's target in cycles per *wall* second, as the figures report it: the robots run
+    ``loop_hz = rate / speed`` cycles per simulated second on a clock ``speed`` times real time.
+    """
     names = list(case["robots"])
     groups = groups_of(names, max_processes)
     ports = free_ports(len(names), HOST)
     team = ",".join(f"{name}@{HOST}:{port}" for name, port in zip(names, ports, strict=True))
     startup = 0.8 + 0.15 * len(groups)
+    clock = ScaledClock(time.time() + startup, speed)
     with tempfile.TemporaryDirectory(prefix="mrtt_bench_") as tmp:
         case_file = Path(tmp, "case.json")
         case_file.write_text(json.dumps(case))
-        t0 = time.time() + startup
-        procs = []
+        members = []
         for i, group in enumerate(groups):
             cmd = [sys.executable, "-m", "bench.robot", "--case", str(case_file), "--robots", ",".join(group),
-                   "--team", team, "--t0", repr(t0), "--speed", str(speed), "--rate", str(rate),
-                   "--traffic", traffic, "--mode", mode, "--warmup", str(warmup), "--window", str(window),
-                   "--idle", str(idle), "--timeout", str(timeout), "--out", str(Path(tmp, f"p{i}.json"))]
+                   "--team", team, "--t0", repr(clock.t0), "--real-time-factor", str(speed),
+                   "--loop-hz", repr(rate / speed), "--traffic", traffic, "--mode", mode, "--warmup", str(warmup),
+                   "--window", str(window), "--idle", str(idle), "--timeout", str(timeout),
+                   "--out", str(Path(tmp, f"p{i}.json"))]
             if threshold is not None:
                 cmd += ["--threshold", str(threshold)]
             if falloff is not None:
                 cmd += ["--falloff", str(falloff)]
             if profile is not None and i == 0:
                 cmd += ["--profile", str(profile), "--profile-scope", profile_scope]
-            err = open(Path(tmp, f"p{i}.err"), "wb")  # noqa: SIM115 - closed below, after the wait
-            procs.append((subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=err), err))
-        deadline = time.monotonic() + startup + timeout + 15.0
-        for proc, err in procs:
-            try:
-                proc.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-            err.close()
+            members.append(Member(",".join(group), cmd, Path(tmp, f"p{i}.json"), stderr=Path(tmp, f"p{i}.err"),
+                                  cwd=str(REPO)))
+        launch(members, clock, startup + timeout + 15.0)
         reports = []
-        for i, (proc, _) in enumerate(procs):
-            out = Path(tmp, f"p{i}.json")
-            if proc.returncode != 0 or not out.exists():
-                tail = Path(tmp, f"p{i}.err").read_text(errors="replace")[-2000:]
-                raise TeamError(f"bench robot process {groups[i]} exited with {proc.returncode}:\n{tail}")
-            reports.append(json.loads(out.read_text()))
+        for member in members:
+            report = member.read_report()
+            if member.proc.returncode != 0 or report is None:
+                raise TeamError(f"bench robot process {member.name} exited with {member.proc.returncode}:\n"
+                                f"{member.stderr_tail()}")
+            reports.append(report)
     return merge(case, reports, speed=speed)
 
 

@@ -39,7 +39,7 @@
       <param name="team_file" value="$(arg team_file)"/>
       <param name="plain" value="$(arg plain)"/>
       <param name="team" value="$(arg team)"/>
-      <param name="rate" value="$(arg loop_rate)"/>
+      <param name="loop_hz" value="$(arg loop_rate)"/>
       <param name="min_subscribers" value="$(eval 2 if arg('record') else 1)"/>
     </node>
   </group>
@@ -51,7 +51,7 @@
       <param name="team_file" value="$(arg team_file)"/>
       <param name="plain" value="$(arg plain)"/>
       <param name="team" value="$(arg team)"/>
-      <param name="rate" value="$(arg loop_rate)"/>
+      <param name="loop_hz" value="$(arg loop_rate)"/>
       <param name="min_subscribers" value="$(eval 2 if arg('record') else 1)"/>
     </node>
   </group>

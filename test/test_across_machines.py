@@ -58,9 +58,9 @@ def test_two_robots_on_two_hosts_share_the_tea_time_task(two_hosts, tmp_path):
     t0 = time.time() + 2.0
     procs = {}
     for robot, ns in two_hosts.items():
-        cmd = ["ip", "netns", "exec", ns, sys.executable, "-m", "multi_robot_task_tree.robot.standalone",
+        cmd = ["ip", "netns", "exec", ns, sys.executable, "-m", "multi_robot_task_tree.apps.kinematic_robot",
                "--task", str(task), "--scenario", str(scenario), "--robot", robot,
-               "--team-file", str(tmp_path / TEAM_FILE), "--t0", repr(t0), "--speed", "20",
+               "--team-file", str(tmp_path / TEAM_FILE), "--t0", repr(t0), "--real-time-factor", "20",
                "--out", str(tmp_path / f"{robot}.json"), "--timeout", "60"]
         procs[robot] = subprocess.Popen(cmd, env=dict(os.environ), stderr=subprocess.PIPE, text=True)
     errors = {robot: proc.communicate(timeout=90)[1] for robot, proc in procs.items()}

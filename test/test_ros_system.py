@@ -31,7 +31,7 @@ def horizontal(a, b):
 
 def check_physical_outcome(run, scenario_file):
     scenario = load_scenario(str(ROOT / scenario_file))
-    moved = {e["object"] for e in run["executions"] if e.get("success", True)}
+    moved = {e["object"] for e in run["executions"] if e.get("outcome", "done") == "done"}
     final = run["final_object_positions"]
     assert set(final) == set(scenario.objects)
     for name, spec in scenario.objects.items():
@@ -167,9 +167,9 @@ def test_teammate_that_never_answers_warns_and_the_robot_goes_on(tmp_path):
     write_team(tmp_path, [Endpoint("pr2", "127.0.0.1", ports[0]), Endpoint("baxter", "127.0.0.1", ports[1])])
     with tempfile.NamedTemporaryFile(suffix=".json") as out:
         result = subprocess.run(
-            [sys.executable, "-m", "multi_robot_task_tree.robot.standalone", "--task",
+            [sys.executable, "-m", "multi_robot_task_tree.apps.kinematic_robot", "--task",
              str(ROOT / "config/tasks/and.yaml"), "--scenario", str(ROOT / "config/scenarios/simple_1.yaml"),
-             "--robot", "pr2", "--team-file", str(tmp_path / TEAM_FILE), "--speed", "20", "--out", out.name,
+             "--robot", "pr2", "--team-file", str(tmp_path / TEAM_FILE), "--real-time-factor", "20", "--out", out.name,
              "--timeout", "60"], capture_output=True, text=True, timeout=90)
         assert result.returncode == 0, result.stderr
         assert "baxter silent" in result.stderr and "presumed gone" in result.stderr

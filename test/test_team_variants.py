@@ -55,11 +55,11 @@ def test_killed_robot_step_is_taken_over_and_what_it_finished_stays_done():
     assert run["completed"] and run["violations"] == [], run["violations"]
     killed_at = run["killed"]["baxter"]
     finished_before = {e["behavior"] for e in run["executions"]
-                       if e["robot"] == "baxter" and e.get("success", True) and e["end"] <= killed_at}
+                       if e["robot"] == "baxter" and e.get("outcome", "done") == "done" and e["end"] <= killed_at}
     assert finished_before, "the baxter should have finished a step before it was killed"
     redone = [e for e in run["executions"] if e["robot"] == "pr2" and e["behavior"] in finished_before]
     assert redone == []
-    cut = [e for e in run["executions"] if e["robot"] == "baxter" and e.get("success") is False]
+    cut = [e for e in run["executions"] if e["robot"] == "baxter" and e.get("outcome") == "interrupted"]
     if cut:  # its half-done step went to the PR2
         assert any(e["robot"] == "pr2" and e["behavior"] == cut[0]["behavior"] for e in run["executions"])
 

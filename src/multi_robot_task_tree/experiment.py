@@ -1,9 +1,10 @@
 """``run_experiment``: a team of robot processes on one task, then the execution table and JSON.
 
-Kinematic mode (the default) starts one :mod:`multi_robot_task_tree.apps.kinematic_robot` process per robot
-of the scenario, each with its own ZeroMQ endpoint on ``--host`` (loopback by default), waits for them,
-merges what they did into one timeline and checks it (THEN order, no step twice, one OR child, no robot
-doing two things at once, the task complete). The result goes to stdout as a table and to ``--json``.
+Kinematic mode (the default) is the team launcher's (:mod:`multi_robot_task_tree.apps.team`): one
+:mod:`multi_robot_task_tree.apps.kinematic_robot` process per robot of the scenario, each with its own
+ZeroMQ endpoint on ``--host`` (loopback by default); what they did, from their journals of events, is
+merged into one timeline and checked (THEN order, no step twice, one OR child, no robot doing two things
+at once, the task complete). The result goes to stdout as a table and to ``--json``.
 """
 
 from __future__ import annotations
@@ -11,26 +12,21 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
-from .analysis.executions import executions_from_events
-from .analysis.timeline import check_executions, execution_table, executions_from_dicts, makespan_of
-from .apps.journal import Journal
+from .analysis.timeline import execution_table, executions_from_dicts
+from .apps.team import STARTUP_S, kinematic_run
 from .errors import InputError, exit_on_input_error
 from .peers.team import TEAM_FILE, write_team
 from .peers.transport import Endpoint, free_ports
-from .robot.events import Event, EventKind
 from .scenario import check_task_against_scenario, load_scenario
 from .tree.loader import load_task
 
-# Time the robot processes get to import and bind before the run's clock starts.
-STARTUP_S = 1.0
+__all__ = ["STARTUP_S", "build_parser", "main", "run_kinematic", "run_pybullet"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -68,29 +64,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-@dataclass
-class RobotProcess:
-    """One robot's OS process (and its earlier incarnations, if it was restarted)."""
-
-    name: str
-    cmd: list[str]
-    journal: Path
-    report: Path
-    proc: subprocess.Popen | None = None
-    killed_at: float | None = None  # run time (simulated seconds) of the SIGKILL
-    restart_at: float | None = None
-    restarts: int = 0
-
-    def start(self) -> None:
-        self.proc = subprocess.Popen(self.cmd)
-
-    def kill(self, now: float) -> None:
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGKILL)
-            self.proc.wait()
-            self.killed_at = now
-
-
 def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, speed: float = 1.0,
                   robot_speed: float = 0.1, rate: float = 20.0, traffic: str = "changes",
                   host: str = "127.0.0.1", log_level: str = "WARNING", extra_args: dict | None = None,
@@ -98,104 +71,16 @@ def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, spee
                   restart: dict[str, float] | None = None, plain: bool = False) -> dict:
     """Run the team once and return the run's JSON document (see README).
 
-    ``faults``: fault injection for every robot's sends (peers/faults.py fields). ``kill``: robot ->
-    run time (simulated seconds) at which its process gets SIGKILL; ``restart``: robot -> seconds after
-    its kill at which a new process takes its place (same endpoint, new incarnation). Links are
-    CURVE-authenticated with keys made for this run, unless ``plain``.
+    The team launcher's kinematic run (:func:`~multi_robot_task_tree.apps.team.kinematic_run`):
+    ``speed`` is the kinematic clock's real-time factor, ``rate`` the loop rate (cycles per simulated
+    second). ``faults``: fault injection for every robot's sends (peers/faults.py fields). ``kill``:
+    robot -> run time (simulated seconds) at which its process gets SIGKILL; ``restart``: robot ->
+    seconds after its kill at which a new process takes its place (same endpoint, new incarnation).
+    Links are CURVE-authenticated with keys made for this run, unless ``plain``.
     """
-    tree = load_task(task)
-    scenario = load_scenario(scenario_file)
-    check_task_against_scenario(tree, scenario)
-    names = [robot.name for robot in scenario.robots]
-    for name in (*(kill or {}), *(restart or {})):
-        scenario.robot(name)  # an unknown robot name is an InputError
-    team = [Endpoint(name, host, port) for name, port in zip(names, free_ports(len(names)), strict=True)]
-    t0 = time.time() + STARTUP_S
-
-    def run_time() -> float:
-        return (time.time() - t0) * speed
-
-    with tempfile.TemporaryDirectory(prefix="mrtt_run_") as tmp:
-        if plain:
-            links = ["--plain", "--team", ",".join(f"{e.robot}@{e.host}:{e.port}" for e in team)]
-        else:
-            write_team(Path(tmp, "keys"), team)
-            links = ["--team-file", str(Path(tmp, "keys", TEAM_FILE))]
-        robots: dict[str, RobotProcess] = {}
-        for name in names:
-            journal, report = Path(tmp, f"{name}.journal"), Path(tmp, f"{name}.json")
-            cmd = [sys.executable, "-m", "multi_robot_task_tree.apps.kinematic_robot",
-                   "--task", task, "--scenario", scenario_file, "--robot", name, *links,
-                   "--out", str(report), "--journal", str(journal), "--t0", repr(t0),
-                   "--real-time-factor", str(speed), "--robot-speed", str(robot_speed), "--loop-hz", str(rate),
-                   "--timeout", str(timeout),
-                   "--traffic", traffic, "--log-level", log_level]
-            if faults:
-                cmd += ["--faults", json.dumps(faults)]
-            for flag, value in (extra_args or {}).get(name, {}).items():
-                cmd += [flag, str(value)]
-            robots[name] = RobotProcess(name, cmd, journal, report)
-            robots[name].start()
-        deadline = time.monotonic() + STARTUP_S + timeout + 10.0
-        kill_plan = dict(kill or {})
-        while time.monotonic() < deadline:
-            now = run_time()
-            for name, at in list(kill_plan.items()):
-                if now >= at:
-                    robots[name].kill(now)
-                    del kill_plan[name]
-                    # A robot that had already finished and left is not brought back: alone, with
-                    # nobody left to tell it what was done, it would do the whole task again.
-                    if restart and name in restart and robots[name].killed_at is not None:
-                        robots[name].restart_at = now + restart[name]
-            for robot in robots.values():
-                if robot.restart_at is not None and now >= robot.restart_at:
-                    robot.restart_at = None
-                    if all(r.proc.poll() is not None for r in robots.values() if r is not robot):
-                        continue  # the rest of the team has finished and left: nobody to rejoin
-                    robot.restarts += 1
-                    robot.start()
-            pending = kill_plan or any(r.restart_at is not None for r in robots.values())
-            if not pending and all(r.proc.poll() is not None for r in robots.values()):
-                break
-            time.sleep(0.02)
-        for robot in robots.values():
-            if robot.proc.poll() is None:
-                robot.proc.kill()
-                robot.proc.wait()
-        reports = {name: json.loads(r.report.read_text()) if r.report.exists() else None
-                   for name, r in robots.items()}
-        events = [e for r in robots.values() for e in _journal_events(r)]
-    records = executions_from_events(events)
-    # The run is complete when the robots alive at the end all saw the task done.
-    finals = {name: reports[name] for name, r in robots.items() if r.killed_at is None or r.restarts}
-    completed = bool(finals) and all(rep is not None and rep["completed"] for rep in finals.values())
-    violations = check_executions(tree, records, completed=completed)
-    lost = [name for name in finals if reports[name] is None]
-    if lost:
-        violations.append(f"no report from robot(s) {', '.join(lost)} (crashed)")
-    return {
-        "task": tree.name,
-        "scenario": scenario.name,
-        "robots": names,
-        "executions": [e.to_dict() for e in records],
-        "makespan": round(makespan_of(records), 3),
-        "completed": completed,
-        "violations": violations,
-        "killed": {name: round(r.killed_at, 3) for name, r in robots.items() if r.killed_at is not None},
-        "restarted": sorted(name for name, r in robots.items() if r.restarts),
-        "robot_stats": {name: rep and {k: rep[k] for k in ("stats", "transport", "cycles")}
-                        for name, rep in reports.items()},
-        "robot_done": {name: rep["done"] for name, rep in reports.items() if rep is not None},
-    }
-
-
-def _journal_events(robot: RobotProcess) -> list[Event]:
-    """The robot's events from its journal, and its kill: a behaviour under way then was interrupted."""
-    events = Journal.read(str(robot.journal))
-    if robot.killed_at is not None:
-        events.append(Event(robot.killed_at, robot.name, EventKind.END, reason="killed"))
-    return events
+    return kinematic_run(task, scenario_file, timeout=timeout, real_time_factor=speed, robot_speed=robot_speed,
+                         loop_hz=rate, traffic=traffic, host=host, log_level=log_level, extra_args=extra_args,
+                         faults=faults, kill=kill, restart=restart, plain=plain)
 
 
 def run_pybullet(task: str, scenario_file: str, *, timeout: float = 300.0, speed: float = 1.0,

@@ -1,27 +1,17 @@
 """The robot node: one robot's task-tree controller as a rospy node in the robot's namespace.
 
-Parameters (private):
-    ~task          task file (YAML)                                        required
-    ~scenario      scenario file (YAML): place poses, abilities            required
-    ~robot         this robot's name                                       default: the namespace
-    ~team_file     team file from make_team_keys (endpoints, public keys)  required unless ~plain
-    ~key           this robot's secret key file               default: <team dir>/<robot>.key_secret
-    ~plain         plain ZeroMQ links, no authentication (logged)          default false
-    ~team          with ~plain: every robot's endpoint, name@host:port,...
-    ~rate          update-loop rate, Hz (wall clock)                       default 20
-    ~lease         seconds of silence before a teammate is presumed gone   default 2.0
-    ~object_source where object poses come from: "vision" (the /vision/list_objects service, as the
-                   PR2 did in the paper) or "ground_truth" (the sim's /sim/object_poses)   default ground_truth
-    ~vision_period seconds between two looks through the vision service                  default 0.5
-    ~check_reach   leave to teammates what this arm cannot reach (pybullet IK)   default true
-    ~min_subscribers  start work only once this many nodes listen to ~state (the run monitor, the
-                   recorder), so the record of the run has its first steps             default 0
+Parameters (private): the robot's parameter table, ``~name`` for each row
+(:class:`~multi_robot_task_tree.apps.params.RobotConfig`; the table is in docs/api.md). ``~task`` and
+``~scenario`` are required, ``~robot`` defaults to the namespace; an unknown private parameter is
+refused, naming it.
 Topics:
     ~state (= /<robot>/task_tree/state)  multi_robot_task_tree/TreeState, every cycle
 Uses:
     /<robot>/pick_and_place (action), /<robot>/gripper_pose (geometry_msgs/PoseStamped)
 
-The node is a thin adapter: the decisions are :class:`~multi_robot_task_tree.robot.controller.Controller`'s.
+The node is a thin adapter: it gives :func:`~multi_robot_task_tree.apps.assembly.build_robot` the ROS
+parts (the ``/clock`` team clock, the action executor, object poses from the sim or the vision service);
+the decisions are :class:`~multi_robot_task_tree.robot.controller.Controller`'s.
 """
 
 from __future__ import annotations
@@ -32,16 +22,13 @@ import time
 
 import rospy
 
-from ..apps.kinematic_robot import team_links
-from ..behaviours.base import carry_work, inverse_horizontal_distance
+from ..apps.assembly import Layout, build_robot, load_files
+from ..apps.params import RobotConfig
 from ..errors import InputError
 from ..msg import NodeState, ObjectPoses, TreeState
-from ..peers.transport import PeerTransport
-from ..robot.controller import Controller, ControllerParams
-from ..scenario import check_task_against_scenario, load_scenario
+from ..peers.transport import TransportError
+from ..robot.controller import Controller
 from ..srv import ListObjects
-from ..tree.loader import load_task
-from ..tree.nodes import Behaviour
 from .action_executor import ActionExecutor
 
 
@@ -58,7 +45,7 @@ class ObjectPoseCache:
             for name, pose in zip(msg.names, msg.poses, strict=False):
                 self._positions[name] = (pose.position.x, pose.position.y, pose.position.z)
 
-    def position(self, name: str) -> tuple[float, float, float] | None:
+    def object_position(self, name: str) -> tuple[float, float, float] | None:
         with self._lock:
             return self._positions.get(name)
 
@@ -98,7 +85,7 @@ class VisionPoseCache:
             except rospy.ROSInterruptException:
                 return
 
-    def position(self, name: str) -> tuple[float, float, float] | None:
+    def object_position(self, name: str) -> tuple[float, float, float] | None:
         with self._lock:
             return self._positions.get(name)
 
@@ -167,67 +154,44 @@ def tree_state_msg(controller: Controller, stamp: rospy.Time) -> TreeState:
 
 def main(argv: list[str] | None = None) -> int:
     rospy.init_node("task_tree")
-    robot = rospy.get_param("~robot", rospy.get_namespace().strip("/"))
+    namespace_robot = rospy.get_namespace().strip("/")
     try:
-        task_file = rospy.get_param("~task")
-        scenario_file = rospy.get_param("~scenario")
-    except KeyError as err:
-        rospy.logfatal(f"{robot}: missing required parameter {err}")
+        config = RobotConfig.from_ros(rospy.get_param("~", {}), namespace_robot)
+        tree, scenario = load_files(config)
+    except InputError as err:
+        rospy.logfatal(f"{namespace_robot}: {err}")
+        print(f"robot_node {namespace_robot}: error: {err}", file=sys.stderr)
         return 2
-    try:
-        tree = load_task(task_file)
-        scenario = load_scenario(scenario_file)
-        check_task_against_scenario(tree, scenario)
-        scenario.robot(robot)
-        team_file = rospy.get_param("~team_file", "") or None
-        team, curve = team_links(robot, team_file, rospy.get_param("~team", "") or None,
-                                 rospy.get_param("~key", "") or None, bool(rospy.get_param("~plain", False)))
-        me = next((e for e in team if e.robot == robot), None)
-        if me is None:
-            raise InputError(team_file, "robots", f"robot {robot!r} has no endpoint in the team")
-        params = ControllerParams(loop_hz=float(rospy.get_param("~rate", 20.0)),
-                                  lease_s=float(rospy.get_param("~lease", ControllerParams.lease_s)))
-    except (InputError, ValueError) as err:
-        rospy.logfatal(f"{robot}: {err}")
-        print(f"robot_node {robot}: error: {err}", file=sys.stderr)
-        return 2
+    robot = config.robot
 
-    reachable = reachable_objects(robot, scenario) if rospy.get_param("~check_reach", True) else None
+    reachable = reachable_objects(robot, scenario) if config.check_reach else None
     if reachable is not None:
         rospy.loginfo(f"{robot}: can reach {', '.join(sorted(reachable)) or 'nothing'}")
-    source = rospy.get_param("~object_source", "ground_truth")
-    if source == "vision":
-        poses = VisionPoseCache(float(rospy.get_param("~vision_period", 0.5)))
-    elif source == "ground_truth":
-        poses = ObjectPoseCache("/sim/object_poses")
+    if config.object_source == "vision":
+        poses = VisionPoseCache(config.vision_period)
     else:
-        rospy.logfatal(f"{robot}: ~object_source must be 'vision' or 'ground_truth', not {source!r}")
-        return 2
-    rospy.loginfo(f"{robot}: object poses from {source}")
+        poses = ObjectPoseCache("/sim/object_poses")
+    rospy.loginfo(f"{robot}: object poses from {config.object_source}")
     if isinstance(poses, VisionPoseCache) and not poses.wait_first_look():
         rospy.logwarn(f"{robot}: no answer from the vision service yet; starting without object poses")
     executor = ActionExecutor(f"/{robot}/pick_and_place", f"/{robot}/gripper_pose")
     if not executor.wait_for_gripper():
         rospy.logfatal(f"{robot}: no gripper pose on /{robot}/gripper_pose")
         return 1
-    link = PeerTransport(me, [e for e in team if e.robot != robot], curve=curve)
-
-    def potential(leaf: Behaviour, gripper) -> float:
-        position = poses.position(leaf.obj)
-        return 0.0 if position is None else inverse_horizontal_distance(gripper, position)
-
-    controller = Controller(
-        robot, tree, [e.robot for e in team], link, executor, potential,
-        place_of=lambda leaf: scenario.objects[leaf.obj].place, params=params,
-        can_do=lambda leaf: scenario.can_do(robot, leaf.label, leaf.obj) and (
-            reachable is None or leaf.obj in reachable),
-        work=lambda leaf: carry_work(scenario.objects[leaf.obj].position, scenario.objects[leaf.obj].place),
-        team_clock=RosClock())
+    try:
+        assembled = build_robot(
+            config, tree=tree, layout=Layout.from_scenario(scenario, robot), executor=executor, world=poses,
+            team_clock=RosClock(), can_do=None if reachable is None else (lambda leaf: leaf.obj in reachable))
+    except (InputError, TransportError) as err:
+        rospy.logfatal(f"{robot}: {err}")
+        print(f"robot_node {robot}: error: {err}", file=sys.stderr)
+        return 2
+    controller = assembled.controller
     state_pub = rospy.Publisher("~state", TreeState, queue_size=10)
-    rospy.loginfo(f"{robot}: task {tree.name} ({len(tree.nodes)} nodes), team "
-                  f"{', '.join(str(e) for e in team)}, {'CURVE' if curve else 'PLAIN'} links")
+    rospy.loginfo(f"{robot}: task {tree.name} ({len(tree.nodes)} nodes), "
+                  f"{'PLAIN' if config.plain else 'CURVE'} links")
 
-    wanted = int(rospy.get_param("~min_subscribers", 0))
+    wanted = config.min_subscribers
     deadline = time.monotonic() + 30.0
     while state_pub.get_num_connections() < wanted and time.monotonic() < deadline and not rospy.is_shutdown():
         controller.keep_alive(0.05)
@@ -241,10 +205,9 @@ def main(argv: list[str] | None = None) -> int:
         state_pub.publish(tree_state_msg(controller, rospy.Time.now()))
 
     try:
-        controller.run(rospy.is_shutdown, after_step=publish)
+        assembled.run(rospy.is_shutdown, after_step=publish)
     finally:
-        executor.cancel()
-        link.close()
+        assembled.close("complete" if controller.complete else "stopped")
     return 0
 
 

@@ -1,0 +1,196 @@
+"""The team launcher: robot processes on one machine, started together, watched, killed on plan.
+
+:func:`launch` starts one OS process per :class:`Member` (a robot, or for a benchmark a group of
+robots), kills and restarts them at planned run times (the fault campaign), and waits until every one
+has ended or the deadline passed. :func:`kinematic_run` is ``run_experiment``'s kinematic mode on top of
+it: one :mod:`~multi_robot_task_tree.apps.kinematic_robot` process per robot of the scenario, each with
+its own ZeroMQ endpoint, then one timeline from their journals of events, checked against the tree.
+The benchmarks' team (``bench/team.py``) launches its measured robot processes with :func:`launch` too.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..analysis.executions import executions_from_events, run_start_of
+from ..analysis.timeline import check_executions, makespan_of
+from ..peers.team import TEAM_FILE, write_team
+from ..peers.transport import Endpoint, free_ports
+from ..robot.clocks import ScaledClock
+from ..robot.events import Event, EventKind
+from ..scenario import check_task_against_scenario, load_scenario
+from ..tree.loader import load_task
+from .journal import Journal
+from .params import PROCESS, RobotConfig
+
+STARTUP_S = 1.0
+"""Wall time the robot processes get to import and bind before the run's clock starts."""
+EXTRA_WAIT_S = 10.0
+"""After a run's timeout, how long processes get to write their reports before they are killed."""
+
+
+@dataclass
+class Member:
+    """One process of a team (and its earlier incarnations, if it was restarted)."""
+
+    name: str  # the robot (or, for a benchmark, the group of robots) it runs
+    cmd: list[str]
+    report: Path
+    journal: Path | None = None
+    stderr: Path | None = None  # None: the launcher's own stderr
+    cwd: str | None = None
+    proc: subprocess.Popen | None = None
+    killed_at: float | None = None  # run time (simulated seconds) of the SIGKILL
+    restart_at: float | None = None
+    restarts: int = 0
+    _err: object = field(default=None, repr=False)
+
+    def start(self) -> None:
+        if self.stderr is not None:
+            self._err = open(self.stderr, "ab")  # noqa: SIM115 - closed in wait_ended
+        self.proc = subprocess.Popen(self.cmd, cwd=self.cwd, stderr=self._err or None,
+                                     stdout=subprocess.DEVNULL if self.stderr is not None else None)
+
+    @property
+    def running(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def kill(self, now: float) -> None:
+        if self.running:
+            self.proc.send_signal(signal.SIGKILL)
+            self.proc.wait()
+            self.killed_at = now
+
+    def wait_ended(self) -> None:
+        if self.running:
+            self.proc.kill()
+            self.proc.wait()
+        if self._err is not None:
+            self._err.close()
+            self._err = None
+
+    def read_report(self) -> dict | None:
+        return json.loads(self.report.read_text()) if self.report.exists() else None
+
+    def stderr_tail(self, chars: int = 2000) -> str:
+        return self.stderr.read_text(errors="replace")[-chars:] if self.stderr and self.stderr.exists() else ""
+
+
+def launch(members: list[Member], clock: ScaledClock, deadline_s: float, *,
+           kill: Mapping[str, float] | None = None, restart: Mapping[str, float] | None = None) -> None:
+    """Start every member, carry out the kill and restart plans, return when all have ended.
+
+    ``kill``: member -> run time (``clock``, simulated seconds) at which its process gets SIGKILL;
+    ``restart``: member -> seconds after its kill at which a new process takes its place (same endpoint,
+    new incarnation). ``deadline_s``: wall seconds from now after which whatever still runs is killed.
+    """
+    by_name = {member.name: member for member in members}
+    for member in members:
+        member.start()
+    deadline = time.monotonic() + deadline_s
+    kill_plan = dict(kill or {})
+    try:
+        while time.monotonic() < deadline:
+            now = clock.now()
+            for name, at in list(kill_plan.items()):
+                if now >= at:
+                    by_name[name].kill(now)
+                    del kill_plan[name]
+                    # A robot that had already finished and left is not brought back: alone, with
+                    # nobody left to tell it what was done, it would do the whole task again.
+                    if restart and name in restart and by_name[name].killed_at is not None:
+                        by_name[name].restart_at = now + restart[name]
+            for member in members:
+                if member.restart_at is not None and now >= member.restart_at:
+                    member.restart_at = None
+                    if not any(other.running for other in members if other is not member):
+                        continue  # the rest of the team has finished and left: nobody to rejoin
+                    member.restarts += 1
+                    member.start()
+            pending = kill_plan or any(m.restart_at is not None for m in members)
+            if not pending and not any(m.running for m in members):
+                break
+            time.sleep(0.02)
+    finally:
+        for member in members:
+            member.wait_ended()
+
+
+def journal_events(member: Member) -> list[Event]:
+    """A robot's events from its journal, and its kill: a behaviour under way then was interrupted."""
+    events = Journal.read(str(member.journal)) if member.journal is not None else []
+    if member.killed_at is not None:
+        events.append(Event(member.killed_at, member.name, EventKind.END, reason="killed"))
+    return events
+
+
+def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real_time_factor: float = 1.0,
+                  robot_speed: float = 0.1, loop_hz: float = 20.0, traffic: str = "changes",
+                  host: str = "127.0.0.1", log_level: str = "WARNING", extra_args: dict | None = None,
+                  faults: dict | None = None, kill: dict[str, float] | None = None,
+                  restart: dict[str, float] | None = None, plain: bool = False) -> dict:
+    """Run the team once, kinematically, and return the run's JSON document (see README).
+
+    ``faults``: fault injection for every robot's sends (peers/faults.py fields). ``kill`` and
+    ``restart``: as :func:`launch`, by robot. ``extra_args``: robot -> {flag: value} added to its
+    command line. Links are CURVE-authenticated with keys made for this run, unless ``plain``.
+    """
+    tree = load_task(task)
+    scenario = load_scenario(scenario_file)
+    check_task_against_scenario(tree, scenario)
+    names = [robot.name for robot in scenario.robots]
+    for name in (*(kill or {}), *(restart or {})):
+        scenario.robot(name)  # an unknown robot name is an InputError
+    team = [Endpoint(name, host, port) for name, port in zip(names, free_ports(len(names)), strict=True)]
+    clock = ScaledClock(time.time() + STARTUP_S, real_time_factor)
+    with tempfile.TemporaryDirectory(prefix="mrtt_run_") as tmp:
+        if plain:
+            links = {"plain": True, "team": ",".join(str(e) for e in team)}
+        else:
+            write_team(Path(tmp, "keys"), team)
+            links = {"team_file": str(Path(tmp, "keys", TEAM_FILE))}
+        members = []
+        for name in names:
+            journal, report = Path(tmp, f"{name}.journal"), Path(tmp, f"{name}.json")
+            config = RobotConfig(task=task, scenario=scenario_file, robot=name, **links, loop_hz=loop_hz,
+                                 traffic=traffic, journal=str(journal), faults=json.dumps(faults) if faults else "",
+                                 real_time_factor=real_time_factor, robot_speed=robot_speed, t0=clock.t0,
+                                 timeout=timeout, out=str(report), log_level=log_level)
+            cmd = [sys.executable, "-m", "multi_robot_task_tree.apps.kinematic_robot", *config.to_argv(PROCESS)]
+            for flag, value in (extra_args or {}).get(name, {}).items():
+                cmd += [flag, str(value)]
+            members.append(Member(name, cmd, report, journal))
+        launch(members, clock, STARTUP_S + timeout + EXTRA_WAIT_S, kill=kill, restart=restart)
+        reports = {m.name: m.read_report() for m in members}
+        events = [e for m in members for e in journal_events(m)]
+    run_start = run_start_of(events)  # time 0 of the tables: the team's earliest BEGIN
+    records = executions_from_events(events, run_start)
+    # The run is complete when the robots alive at the end all saw the task done.
+    finals = {m.name: reports[m.name] for m in members if m.killed_at is None or m.restarts}
+    completed = bool(finals) and all(rep is not None and rep["completed"] for rep in finals.values())
+    violations = check_executions(tree, records, completed=completed)
+    lost = [name for name in finals if reports[name] is None]
+    if lost:
+        violations.append(f"no report from robot(s) {', '.join(lost)} (crashed)")
+    return {
+        "task": tree.name,
+        "scenario": scenario.name,
+        "robots": names,
+        "executions": [e.to_dict() for e in records],
+        "makespan": round(makespan_of(records), 3),
+        "completed": completed,
+        "violations": violations,
+        "killed": {m.name: round(m.killed_at - run_start, 3) for m in members if m.killed_at is not None},
+        "restarted": sorted(m.name for m in members if m.restarts),
+        "robot_stats": {name: rep and {k: rep[k] for k in ("stats", "transport", "cycles")}
+                        for name, rep in reports.items()},
+        "robot_done": {name: rep["done"] for name, rep in reports.items() if rep is not None},
+    }

@@ -1,0 +1,384 @@
+"""The controller on a fake link and fake clocks: leases, silence policies, attempts, digests, claims.
+
+Deterministic: no processes, no sockets, no sleeps. A :class:`FakeNet` carries messages between
+controllers only when the test delivers them (and drops what the test says is lost); the wall clock
+and the team clock move only when the test advances them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import pytest
+
+from multi_robot_task_tree.behaviours.base import BehaviourResult
+from multi_robot_task_tree.robot.clocks import FakeClock
+from multi_robot_task_tree.robot.controller import Controller, ControllerParams
+from multi_robot_task_tree.robot.events import Event, EventKind
+from multi_robot_task_tree.tree.loader import parse_task
+
+K = EventKind
+ONE_CUP = {"name": "one", "root": {"AND": ["PickAndPlace(Cup)"]}}
+TWO = {"name": "two", "root": {"AND": ["PickAndPlace(Cup)", "PickAndPlace(Tea)"]}}
+CHAIN = {"name": "chain", "root": {"THEN": ["PickAndPlace(Cup)", "PickAndPlace(Tea)"]}}
+
+
+class FakeNet:
+    """Messages between robots, delivered when the test says; ``lose`` decides which are dropped."""
+
+    def __init__(self) -> None:
+        self.queues: dict[str, list[dict]] = {}
+        self.sent: list[tuple[str, str, dict]] = []  # (sender, receiver, message), everything ever sent
+        self.lose: Callable[[str, str, dict], bool] = lambda sender, to, msg: False
+        self.up: dict[str, bool] = {}
+
+    def link(self, robot: str, team: list[str]) -> FakeLink:
+        self.queues[robot] = []
+        self.up[robot] = True
+        return FakeLink(self, robot, [r for r in team if r != robot])
+
+    def carry(self, sender: str, to: str, msg: dict) -> None:
+        full = {**msg, "robot": sender}
+        self.sent.append((sender, to, full))
+        if self.up.get(sender) and self.up.get(to) and not self.lose(sender, to, full):
+            self.queues[to].append(full)
+
+
+class FakeLink:
+    def __init__(self, net: FakeNet, robot: str, peers: list[str]):
+        self.net, self.robot, self.peers = net, robot, peers
+
+    def send(self, msg: dict, to: str | None = None) -> None:
+        for peer in ([to] if to is not None else self.peers):
+            self.net.carry(self.robot, peer, msg)
+
+    def poll(self, timeout_s: float = 0.0) -> list[dict]:
+        out, self.net.queues[self.robot] = self.net.queues[self.robot], []
+        return out
+
+
+class FakeExecutor:
+    """A behaviour that ends when the test says so, with the result the test chooses."""
+
+    def __init__(self, gripper=(0.0, 0.0, 0.8)):
+        self.gripper = gripper
+        self.started: list[str] = []
+        self.result: BehaviourResult | None = None
+        self.running = False
+
+    def start(self, leaf, place) -> None:
+        assert not self.running
+        self.started.append(leaf.label)
+        self.running, self.result = True, None
+
+    def poll(self) -> BehaviourResult | None:
+        if self.running and self.result is not None:
+            self.running = False
+            return self.result
+        return None
+
+    def finish(self, success: bool = True, reason: str = "") -> None:
+        self.result = BehaviourResult(success, reason)
+
+    def gripper_position(self):
+        return self.gripper
+
+
+class Team:
+    """Robots on one fake net, one wall clock, one team clock."""
+
+    def __init__(self, task: dict, potentials: dict[str, dict[str, float]], **params):
+        self.net = FakeNet()
+        self.wall = FakeClock(100.0)
+        self.sim = FakeClock(0.0)
+        self.events: dict[str, list[Event]] = {}
+        self.executors: dict[str, FakeExecutor] = {}
+        self.robots: dict[str, Controller] = {}
+        self.potentials = potentials  # the robots read these: a test may change them on the way
+        names = list(potentials)
+        for name in names:
+            self.add(name, task, potentials[name], names, **params)
+
+    def add(self, name: str, task: dict, potential: dict[str, float], names: list[str], incarnation: int = 1,
+            **params) -> Controller:
+        tree = parse_task(task)
+        executor = FakeExecutor()
+        events: list[Event] = []
+        controller = Controller(
+            name, tree, names, self.net.link(name, names), executor,
+            potential=lambda leaf, gripper, p=potential: p.get(leaf.obj, 0.0),
+            place_of=lambda leaf: (0.0, 0.0, 0.65), params=ControllerParams(**params),
+            on_event=events.append, team_clock=self.sim, wall_clock=self.wall, incarnation=incarnation)
+        self.robots[name], self.executors[name], self.events[name] = controller, executor, events
+        return controller
+
+    def deliver(self) -> None:
+        """Hand every queued message to its robot, until nothing more is said."""
+        for _ in range(100):
+            if not any(self.net.queues.values()):
+                return
+            for name, robot in self.robots.items():
+                if self.net.up[name]:
+                    robot.handle(robot.link.poll())
+        raise AssertionError("the robots kept talking")
+
+    def cycle(self, n: int = 1, wall_s: float = 0.05, sim_s: float = 0.05, only: list[str] | None = None) -> None:
+        """``n`` cycles: every (live, or listed) robot steps, then messages are delivered; clocks advance."""
+        for _ in range(n):
+            for name, robot in self.robots.items():
+                if (only is None or name in only) and self.net.up[name]:
+                    robot.step()
+            self.deliver()
+            self.wall.advance(wall_s)
+            self.sim.advance(sim_s)
+
+    def start(self) -> None:
+        """Form the team: hellos and digests, then BEGIN on every robot."""
+        self.deliver()
+        for robot in self.robots.values():
+            robot.keep_alive()
+        self.deliver()
+        assert all(m.synced for r in self.robots.values() for m in r.team.values()), "team did not form"
+        for robot in self.robots.values():
+            robot.begin()
+
+    def kinds(self, name: str) -> list[EventKind]:
+        return [e.kind for e in self.events[name]]
+
+    def of(self, name: str, kind: EventKind) -> list[Event]:
+        return [e for e in self.events[name] if e.kind is kind]
+
+    def sent(self, kind: str, sender: str | None = None) -> list[dict]:
+        return [m for s, _, m in self.net.sent if m["type"] == kind and (sender is None or s == sender)]
+
+
+def run_until(team: Team, predicate: Callable[[], bool], cycles: int = 200, **kw) -> None:
+    for _ in range(cycles):
+        if predicate():
+            return
+        team.cycle(**kw)
+    raise AssertionError("condition not reached")
+
+
+# --- the basics -----------------------------------------------------------------------------------
+def test_events_follow_a_step_from_claim_to_done_and_done_is_recorded_before_it_is_sent():
+    team = Team(ONE_CUP, {"pr2": {"Cup": 2.0}, "baxter": {"Cup": 1.0}})
+    team.start()
+    run_until(team, lambda: team.executors["pr2"].running)
+    assert team.executors["baxter"].started == []
+    sent_before = len(team.sent("done"))
+    seen_at_done = []
+    pr2, record = team.robots["pr2"], team.robots["pr2"].on_event
+
+    def watching(event: Event) -> None:
+        if event.kind is K.DONE:
+            seen_at_done.append(len(team.sent("done")))
+        record(event)
+
+    pr2.on_event = watching
+    team.executors["pr2"].finish()
+    team.cycle()
+    assert seen_at_done == [sent_before]  # DONE was emitted while the 'done' had not left yet
+    assert len(team.sent("done", "pr2")) == 1
+    kinds = team.kinds("pr2")
+    assert kinds[:4] == [K.BEGIN, K.CLAIM, K.START, K.DONE]
+    claim, start, done = (team.of("pr2", k)[0] for k in (K.CLAIM, K.START, K.DONE))
+    assert claim.claim == start.claim == done.claim and done.label == "PickAndPlace(Cup)" and done.node == "0.0"
+    assert team.of("baxter", K.GRANT)[0].peer == "pr2" and team.of("baxter", K.PEER_DONE)[0].peer == "pr2"
+    run_until(team, lambda: all(r.finished for r in team.robots.values()))
+
+
+def test_event_times_are_the_team_clock_not_the_wall():
+    team = Team(ONE_CUP, {"pr2": {"Cup": 1.0}})
+    team.sim.t = 42.0
+    team.start()
+    assert team.of("pr2", K.BEGIN)[0].time == 42.0
+    run_until(team, lambda: team.executors["pr2"].running, sim_s=0.5)
+    assert team.of("pr2", K.START)[0].time == team.sim.t - 0.5  # stamped in the cycle before the advance
+
+
+def test_stopping_with_a_behaviour_under_way_is_interrupted_then_end():
+    team = Team(ONE_CUP, {"pr2": {"Cup": 1.0}})
+    team.start()
+    run_until(team, lambda: team.executors["pr2"].running)
+    team.robots["pr2"].end("stopped")
+    assert team.kinds("pr2")[-2:] == [K.INTERRUPTED, K.END]
+    assert team.of("pr2", K.INTERRUPTED)[0].claim == team.of("pr2", K.START)[0].claim
+
+
+# --- leases and silence -----------------------------------------------------------------------------
+def take_cup_then_silence(on_silence: str) -> Team:
+    # baxter cannot do the Tea yet (potential 0): it stays free, so what it does after the silence shows.
+    team = Team(TWO, {"pr2": {"Cup": 2.0, "Tea": 0.1}, "baxter": {"Cup": 1.0, "Tea": 0.0}},
+                on_silence=on_silence)
+    team.start()
+    run_until(team, lambda: team.executors["pr2"].running)
+    assert team.executors["pr2"].started == ["PickAndPlace(Cup)"]
+    team.net.up["pr2"] = False  # pr2 dies (or is cut off) with the Cup under way
+    return team
+
+
+def test_lease_expiry_presumes_a_silent_teammate_gone_and_takes_over_its_step():
+    team = take_cup_then_silence("takeover")
+    baxter = team.robots["baxter"]
+    lease = baxter.params.lease_s
+    # The lease is wall time: a minute of simulated time inside it changes nothing...
+    team.cycle(int(lease / 0.05) - 2, only=["baxter"], sim_s=60.0)
+    assert baxter.team["pr2"].alive and team.of("baxter", K.PEER_GONE) == []
+    assert baxter.claims.holder_of("0.0") == "pr2"
+    # ...and it runs out with the simulated clock standing still.
+    run_until(team, lambda: "PickAndPlace(Cup)" in team.executors["baxter"].started, only=["baxter"], sim_s=0.0)
+    gone = team.of("baxter", K.PEER_GONE)
+    assert [e.peer for e in gone] == ["pr2"] and "silent" in gone[0].reason
+    assert team.of("baxter", K.START)[0].label == "PickAndPlace(Cup)"
+
+
+def test_on_silence_wait_never_takes_over_and_never_claims_without_the_silent_grant():
+    team = take_cup_then_silence("wait")
+    baxter = team.robots["baxter"]
+    team.potentials["baxter"]["Tea"] = 0.5  # now it could do the Tea, with pr2's grant
+    team.cycle(int(10 * baxter.params.lease_s / 0.05), only=["baxter"])
+    assert team.of("baxter", K.PEER_GONE) == []
+    assert "PickAndPlace(Cup)" not in team.executors["baxter"].started
+    # Its own claims on the other step go out, wait for pr2's grant, time out and are retried.
+    lost = team.of("baxter", K.LOST)
+    assert lost and all(e.label == "PickAndPlace(Tea)" and "timed out" in e.reason for e in lost)
+    assert team.executors["baxter"].started == []
+
+
+def test_a_teammate_heard_again_after_the_lease_is_back():
+    team = take_cup_then_silence("takeover")
+    run_until(team, lambda: team.of("baxter", K.PEER_GONE), only=["baxter"])
+    team.net.up["pr2"] = True
+    team.cycle(10)
+    assert [e.peer for e in team.of("baxter", K.PEER_BACK)] == ["pr2"]
+
+
+# --- attempts ---------------------------------------------------------------------------------------
+def test_after_max_attempts_failures_the_robot_leaves_the_step_to_its_teammates():
+    team = Team(ONE_CUP, {"pr2": {"Cup": 2.0}, "baxter": {"Cup": 1.0}}, max_attempts=2)
+    team.start()
+    for attempt in (1, 2):
+        run_until(team, lambda: team.executors["pr2"].running)
+        team.executors["pr2"].finish(False, f"dropped it ({attempt})")
+        team.cycle()
+    assert [e.reason for e in team.of("pr2", K.FAILED)] == ["dropped it (1)", "dropped it (2)"]
+    run_until(team, lambda: team.executors["baxter"].running)
+    assert team.executors["pr2"].started == ["PickAndPlace(Cup)"] * 2 and not team.executors["pr2"].running
+    team.executors["baxter"].finish()
+    run_until(team, lambda: all(r.finished for r in team.robots.values()))
+    assert len(team.of("pr2", K.START)) == 2
+
+
+def test_max_attempts_must_be_at_least_one():
+    with pytest.raises(ValueError, match="max_attempts"):
+        ControllerParams(max_attempts=0)
+
+
+# --- claims: resend, timeout, the 'closer' deny -------------------------------------------------------
+def test_a_lost_grant_is_answered_again_on_resend_and_granted_only_once():
+    team = Team(ONE_CUP, {"pr2": {"Cup": 2.0}, "baxter": {"Cup": 0.0}})
+    team.start()
+    dropped = []
+
+    def lose_first_grant(sender, to, msg):
+        if msg["type"] == "grant" and not dropped:
+            dropped.append(msg)
+            return True
+        return False
+
+    team.net.lose = lose_first_grant
+    run_until(team, lambda: team.executors["pr2"].running)
+    assert dropped, "the first grant should have been lost"
+    claims = [m for m in team.sent("claim", "pr2")]
+    assert len(claims) >= 2 and len({m["claim"] for m in claims}) == 1  # the same claim, sent again
+    assert len(team.of("baxter", K.GRANT)) == 1 and len(team.sent("grant", "baxter")) >= 2
+    assert team.of("pr2", K.LOST) == []
+
+
+def test_an_unanswered_claim_times_out_is_released_and_is_retried():
+    team = Team(ONE_CUP, {"pr2": {"Cup": 2.0}, "baxter": {"Cup": 0.0}})
+    team.start()
+    team.net.lose = lambda sender, to, msg: msg["type"] == "claim"  # baxter never hears the claim
+    timeout = team.robots["pr2"].params.claim_timeout_s
+    team.cycle(int(timeout / 0.05) + 3, only=["pr2"])
+    lost = team.of("pr2", K.LOST)
+    assert lost and lost[0].reason == "timed out"
+    assert team.sent("release", "pr2")[0]["claim"] == lost[0].claim
+    team.net.lose = lambda sender, to, msg: False
+    run_until(team, lambda: team.executors["pr2"].running)
+    assert team.of("pr2", K.CLAIM)[-1].claim != lost[0].claim  # a new claim won
+
+
+def test_a_free_robot_that_ranks_higher_denies_a_claim_on_its_own_best_step_and_takes_it():
+    team = Team(CHAIN, {"pr2": {"Cup": 5.0, "Tea": 5.0}, "baxter": {"Cup": 1.0, "Tea": 1.0}})
+    team.start()
+    pr2, baxter = team.robots["pr2"], team.robots["baxter"]
+    for _ in range(3):
+        pr2._refresh_tree()  # pr2's tree warms up (its Cup over the threshold), but it has not claimed yet
+    baxter.step()  # baxter claims the Cup first: the claim waits in pr2's queue
+    assert baxter.claims.own is not None and baxter.claims.own.node == "0.0"
+    pr2.handle(pr2.link.poll())
+    deny = team.of("pr2", K.DENY)
+    assert deny and deny[0].peer == "baxter" and "free and closer" in deny[0].reason
+    assert pr2.stats["closer"] == 1
+    assert team.of("pr2", K.CLAIM)[-1].label == "PickAndPlace(Cup)"  # and claimed it at once
+    team.deliver()
+    run_until(team, lambda: team.executors["pr2"].running)
+    assert team.executors["baxter"].started == []
+    assert "denied by pr2" in team.of("baxter", K.LOST)[0].reason
+
+
+# --- digests ----------------------------------------------------------------------------------------
+def test_a_lost_done_is_repaired_by_the_next_digest():
+    team = Team(TWO, {"pr2": {"Cup": 2.0, "Tea": 0.0}, "baxter": {"Cup": 0.0, "Tea": 0.0}})
+    team.start()
+    run_until(team, lambda: team.executors["pr2"].running)
+    team.net.lose = lambda sender, to, msg: msg["type"] == "done"
+    team.executors["pr2"].finish()
+    team.cycle()
+    baxter = team.robots["baxter"]
+    cup = baxter.tree.by_label["PickAndPlace(Cup)"].id
+    assert cup not in baxter.claims.done and baxter.claims.holder_of(cup) == "pr2"  # still held, as far as it knows
+    team.net.lose = lambda sender, to, msg: False
+    run_until(team, lambda: cup in baxter.claims.done)
+    assert team.of("baxter", K.PEER_DONE)[0].label == "PickAndPlace(Cup)"
+    assert baxter.claims.holder_of(cup) is None
+
+
+# --- restarts ---------------------------------------------------------------------------------------
+def test_a_restarted_teammate_voids_what_its_old_process_held():
+    team = Team(TWO, {"pr2": {"Cup": 2.0, "Tea": 0.1}, "baxter": {"Cup": 1.0, "Tea": 0.5}})
+    team.start()
+    run_until(team, lambda: team.executors["pr2"].running)
+    baxter = team.robots["baxter"]
+    cup = baxter.tree.by_label["PickAndPlace(Cup)"].id
+    assert baxter.claims.holder_of(cup) == "pr2"
+    # pr2's process dies and a new one starts (new incarnation), well inside the lease.
+    team.add("pr2", TWO, {"Cup": 2.0, "Tea": 0.1}, ["pr2", "baxter"], incarnation=2)
+    team.deliver()
+    back = team.of("baxter", K.PEER_BACK)
+    assert back and "restarted" in back[0].reason and team.of("baxter", K.PEER_GONE) == []
+    assert baxter.claims.holder_of(cup) is None  # the old process's claim is void
+
+
+def test_a_robot_restarted_with_its_journal_keeps_its_done_steps_done():
+    team = Team(TWO, {"pr2": {"Cup": 2.0, "Tea": 1.0}})
+    team.robots["pr2"].remember_done({"PickAndPlace(Cup)"})
+    team.start()
+    run_until(team, lambda: team.executors["pr2"].running)
+    assert team.executors["pr2"].started == ["PickAndPlace(Tea)"]
+
+
+def test_a_teammate_on_another_tree_is_ignored_and_reported_once():
+    team = Team(ONE_CUP, {})
+    pr2 = team.add("pr2", ONE_CUP, {"Cup": 1.0}, ["pr2", "nao"])
+    team.add("nao", TWO, {"Cup": 1.0}, ["pr2", "nao"])
+    team.deliver()
+    for _ in range(3):
+        team.robots["nao"].keep_alive()
+        team.wall.advance(1.0)
+        team.deliver()
+    assert pr2.stats["rejected_tree"] == 1
+    assert [(e.kind, e.peer) for e in team.events["pr2"]] == [(K.PEER_GONE, "nao")]
+    assert not pr2.team["nao"].alive and not pr2.team["nao"].synced
