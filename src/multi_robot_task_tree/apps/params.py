@@ -17,6 +17,7 @@ import argparse
 import dataclasses
 import json
 import math
+import textwrap
 import typing
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
@@ -112,6 +113,8 @@ class RobotConfig:
     log_level: str = param("WARNING", "log level", where=frozenset({PROCESS}),
                            choices=("DEBUG", "INFO", "WARNING", "ERROR"))
     # The ROS robot node only.
+    run_keys: str = param("", "without a team file: the node that makes this run's keys (ros/run_keys.py), "
+                          "whose team file the robot waits for", where=frozenset({ROS}))
     object_source: str = param("ground_truth", "where object poses come from: the sim's /sim/object_poses "
                                "(ground_truth) or the /vision/list_objects service (vision)",
                                where=frozenset({ROS}), choices=OBJECT_SOURCES)
@@ -273,6 +276,23 @@ def _help(f: dataclasses.Field) -> str:
     if f.default in ("", False):
         return meta["help"]
     return f"{meta['help']} (default {f.default})"
+
+
+def text_table(where: str) -> str:
+    """The parameters for ``where`` as plain text, for a program's ``--help``."""
+    types = typing.get_type_hints(RobotConfig)
+    name_of = RobotConfig.flag if where == PROCESS else RobotConfig.ros_name
+    rows = []
+    for f in RobotConfig.params(where):
+        meta = f.metadata
+        kind = "|".join(meta["choices"]) if meta["choices"] else types[f.name].__name__
+        default = "required" if meta["required"] else f"default {f.default!r}" if f.default != "" else ""
+        rows.append((name_of(f.name), kind, default, meta["help"]))
+    lines = []
+    for name, kind, default, text in rows:
+        lines.append(f"    {name} ({kind}{', ' + default if default else ''})")
+        lines += textwrap.wrap(text, width=100, initial_indent=" " * 8, subsequent_indent=" " * 8)
+    return "\n".join(lines)
 
 
 def markdown_table(where: str) -> str:

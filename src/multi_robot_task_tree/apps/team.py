@@ -11,6 +11,7 @@ The benchmarks' team (``bench/team.py``) launches its measured robot processes w
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -54,9 +55,11 @@ class Member:
     _err: object = field(default=None, repr=False)
 
     def start(self) -> None:
-        if self.stderr is not None:
-            self._err = open(self.stderr, "ab")  # noqa: SIM115 - closed in wait_ended
-        self.proc = subprocess.Popen(self.cmd, cwd=self.cwd, stderr=self._err or None,
+        if self.stderr is not None and self._err is None:
+            self._err = open(self.stderr, "ab")  # noqa: SIM115 - closed in stop
+        # Its own process group: a Ctrl-C in the terminal reaches the launcher only, which stops the
+        # robots itself (stop) and then removes what it made.
+        self.proc = subprocess.Popen(self.cmd, cwd=self.cwd, stderr=self._err or None, start_new_session=True,
                                      stdout=subprocess.DEVNULL if self.stderr is not None else None)
 
     @property
@@ -69,10 +72,16 @@ class Member:
             self.proc.wait()
             self.killed_at = now
 
-    def wait_ended(self) -> None:
-        if self.running:
-            self.proc.kill()
-            self.proc.wait()
+    def starts(self) -> int:
+        """How many steps the member's journal shows it has started."""
+        if self.journal is None:
+            return 0
+        return sum(1 for event in Journal.read(str(self.journal)) if event.kind is EventKind.START)
+
+    def stop(self) -> None:
+        """SIGTERM (the process writes its report), SIGKILL if it does not end soon after."""
+        if self.proc is not None:
+            stop_process(self.proc)
         if self._err is not None:
             self._err.close()
             self._err = None
@@ -84,30 +93,50 @@ class Member:
         return self.stderr.read_text(errors="replace")[-chars:] if self.stderr and self.stderr.exists() else ""
 
 
+def stop_process(proc: subprocess.Popen, first: int = signal.SIGTERM, grace_s: float = 5.0) -> None:
+    """Signal ``proc``'s process group, then SIGKILL it if it has not ended within ``grace_s``."""
+    if proc.poll() is not None:
+        return
+    try:
+        os.killpg(proc.pid, first)
+        proc.wait(timeout=grace_s)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    except ProcessLookupError:
+        proc.wait()
+
+
 def launch(members: list[Member], clock: ScaledClock, deadline_s: float, *,
-           kill: Mapping[str, float] | None = None, restart: Mapping[str, float] | None = None) -> None:
+           kill: Mapping[str, float] | None = None, kill_at_start: Mapping[str, int] | None = None,
+           restart: Mapping[str, float] | None = None) -> None:
     """Start every member, carry out the kill and restart plans, return when all have ended.
 
     ``kill``: member -> run time (``clock``, simulated seconds) at which its process gets SIGKILL;
-    ``restart``: member -> seconds after its kill at which a new process takes its place (same endpoint,
-    new incarnation). ``deadline_s``: wall seconds from now after which whatever still runs is killed.
+    ``kill_at_start``: member -> n, SIGKILL as soon as its journal shows it started its n-th step (an
+    event, not a time: the same moment of the run however loaded the machine); ``restart``: member ->
+    seconds after its kill at which a new process takes its place (same endpoint, new incarnation).
+    ``deadline_s``: wall seconds from now after which whatever still runs is stopped. The processes
+    never outlive the call, also when it is interrupted.
     """
     by_name = {member.name: member for member in members}
-    for member in members:
-        member.start()
     deadline = time.monotonic() + deadline_s
-    kill_plan = dict(kill or {})
+    kill_plan, kill_on_start = dict(kill or {}), dict(kill_at_start or {})
     try:
+        for member in members:
+            member.start()
         while time.monotonic() < deadline:
             now = clock.now()
-            for name, at in list(kill_plan.items()):
-                if now >= at:
-                    by_name[name].kill(now)
-                    del kill_plan[name]
-                    # A robot that had already finished and left is not brought back: alone, with
-                    # nobody left to tell it what was done, it would do the whole task again.
-                    if restart and name in restart and by_name[name].killed_at is not None:
-                        by_name[name].restart_at = now + restart[name]
+            due = [name for name, at in kill_plan.items() if now >= at]
+            due += [name for name, n in kill_on_start.items() if by_name[name].starts() >= n]
+            for name in due:
+                by_name[name].kill(now)
+                kill_plan.pop(name, None)
+                kill_on_start.pop(name, None)
+                # A robot that had already finished and left is not brought back: alone, with
+                # nobody left to tell it what was done, it would do the whole task again.
+                if restart and name in restart and by_name[name].killed_at is not None:
+                    by_name[name].restart_at = now + restart[name]
             for member in members:
                 if member.restart_at is not None and now >= member.restart_at:
                     member.restart_at = None
@@ -115,13 +144,13 @@ def launch(members: list[Member], clock: ScaledClock, deadline_s: float, *,
                         continue  # the rest of the team has finished and left: nobody to rejoin
                     member.restarts += 1
                     member.start()
-            pending = kill_plan or any(m.restart_at is not None for m in members)
+            pending = kill_plan or kill_on_start or any(m.restart_at is not None for m in members)
             if not pending and not any(m.running for m in members):
                 break
             time.sleep(0.02)
-    finally:
+    finally:  # past the time budget, or interrupted: SIGTERM lets a robot write its report
         for member in members:
-            member.wait_ended()
+            member.stop()
 
 
 def journal_events(member: Member) -> list[Event]:
@@ -136,18 +165,19 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real
                   robot_speed: float = 0.1, loop_hz: float = 20.0, traffic: str = "changes",
                   host: str = "127.0.0.1", log_level: str = "WARNING", extra_args: dict | None = None,
                   faults: dict | None = None, kill: dict[str, float] | None = None,
-                  restart: dict[str, float] | None = None, plain: bool = False) -> dict:
+                  kill_at_start: dict[str, int] | None = None, restart: dict[str, float] | None = None,
+                  plain: bool = False) -> dict:
     """Run the team once, kinematically, and return the run's JSON document (see README).
 
-    ``faults``: fault injection for every robot's sends (peers/faults.py fields). ``kill`` and
-    ``restart``: as :func:`launch`, by robot. ``extra_args``: robot -> {flag: value} added to its
+    ``faults``: fault injection for every robot's sends (peers/faults.py fields). ``kill``,
+    ``kill_at_start`` and ``restart``: as :func:`launch`, by robot. ``extra_args``: robot -> {flag: value} added to its
     command line. Links are CURVE-authenticated with keys made for this run, unless ``plain``.
     """
     tree = load_task(task)
     scenario = load_scenario(scenario_file)
     check_task_against_scenario(tree, scenario)
     names = [robot.name for robot in scenario.robots]
-    for name in (*(kill or {}), *(restart or {})):
+    for name in (*(kill or {}), *(kill_at_start or {}), *(restart or {})):
         scenario.robot(name)  # an unknown robot name is an InputError
     team = [Endpoint(name, host, port) for name, port in zip(names, free_ports(len(names)), strict=True)]
     clock = ScaledClock(time.time() + STARTUP_S, real_time_factor)
@@ -168,7 +198,8 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real
             for flag, value in (extra_args or {}).get(name, {}).items():
                 cmd += [flag, str(value)]
             members.append(Member(name, cmd, report, journal))
-        launch(members, clock, STARTUP_S + timeout + EXTRA_WAIT_S, kill=kill, restart=restart)
+        launch(members, clock, STARTUP_S + timeout + EXTRA_WAIT_S, kill=kill, kill_at_start=kill_at_start,
+               restart=restart)
         reports = {m.name: m.read_report() for m in members}
         events = [e for m in members for e in journal_events(m)]
     run_start = run_start_of(events)  # time 0 of the tables: the team's earliest BEGIN

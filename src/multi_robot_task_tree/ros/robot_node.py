@@ -1,17 +1,14 @@
 """The robot node: one robot's task-tree controller as a rospy node in the robot's namespace.
 
-Parameters (private): the robot's parameter table, ``~name`` for each row
-(:class:`~multi_robot_task_tree.apps.params.RobotConfig`; the table is in docs/api.md). ``~task`` and
-``~scenario`` are required, ``~robot`` defaults to the namespace; an unknown private parameter is
-refused, naming it.
 Topics:
     ~state (= /<robot>/task_tree/state)  multi_robot_task_tree/TreeState, every cycle
 Uses:
     /<robot>/pick_and_place (action), /<robot>/gripper_pose (geometry_msgs/PoseStamped)
 
-The node is a thin adapter: it gives :func:`~multi_robot_task_tree.apps.assembly.build_robot` the ROS
-parts (the ``/clock`` team clock, the action executor, object poses from the sim or the vision service);
-the decisions are :class:`~multi_robot_task_tree.robot.controller.Controller`'s.
+A thin adapter: it builds the robot (apps/assembly.py) from its private parameters (the robot's
+parameter table, below and in docs/api.md; an unknown one is refused, naming it) with the ROS parts:
+the /clock team clock, the PickAndPlace action executor, object poses from the sim or the vision
+service. The decisions are the controller's (robot/controller.py).
 """
 
 from __future__ import annotations
@@ -23,13 +20,17 @@ import time
 import rospy
 
 from ..apps.assembly import Layout, build_robot, load_files
-from ..apps.params import RobotConfig
+from ..apps.params import ROS, RobotConfig, text_table
 from ..errors import InputError
 from ..msg import NodeState, ObjectPoses, TreeState
 from ..peers.transport import TransportError
 from ..robot.controller import Controller
 from ..srv import ListObjects
 from .action_executor import ActionExecutor
+from .cli import init_node, start_node
+from .run_keys import use_run_keys
+
+PROG = "robot_node"
 
 
 class ObjectPoseCache:
@@ -153,14 +154,15 @@ def tree_state_msg(controller: Controller, stamp: rospy.Time) -> TreeState:
 
 
 def main(argv: list[str] | None = None) -> int:
-    rospy.init_node("task_tree")
+    start_node(PROG, __doc__ + "\nParameters:\n" + text_table(ROS), argv)
+    init_node("task_tree")
     namespace_robot = rospy.get_namespace().strip("/")
     try:
+        use_run_keys()  # sets ~team_file from the run's key node, when that is where the keys come from
         config = RobotConfig.from_ros(rospy.get_param("~", {}), namespace_robot)
         tree, scenario = load_files(config)
     except InputError as err:
-        rospy.logfatal(f"{namespace_robot}: {err}")
-        print(f"robot_node {namespace_robot}: error: {err}", file=sys.stderr)
+        print(f"{PROG} {namespace_robot}: error: {err}", file=sys.stderr)
         return 2
     robot = config.robot
 
@@ -183,8 +185,7 @@ def main(argv: list[str] | None = None) -> int:
             config, tree=tree, layout=Layout.from_scenario(scenario, robot), executor=executor, world=poses,
             team_clock=RosClock(), can_do=None if reachable is None else (lambda leaf: leaf.obj in reachable))
     except (InputError, TransportError) as err:
-        rospy.logfatal(f"{robot}: {err}")
-        print(f"robot_node {robot}: error: {err}", file=sys.stderr)
+        print(f"{PROG} {robot}: error: {err}", file=sys.stderr)
         return 2
     controller = assembled.controller
     state_pub = rospy.Publisher("~state", TreeState, queue_size=10)
