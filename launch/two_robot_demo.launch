@@ -88,5 +88,5 @@
 
   <!-- The recorder starts once /clock ticks, so its first message has a simulated time. -->
   <node if="$(arg record)" name="recorder" pkg="multi_robot_task_tree" type="after_clock" required="true"
-        args="rosbag record -O $(arg bag_path) /clock /pr2/task_tree/state /baxter/task_tree/state /pr2/gripper_pose /baxter/gripper_pose /sim/object_poses /vision/object_poses /pr2/pick_and_place/status /baxter/pick_and_place/status /pr2/pick_and_place/feedback /baxter/pick_and_place/feedback"/>
+        args="rosbag record -O $(arg bag_path) /clock /pr2/task_tree/state /baxter/task_tree/state /pr2/task_tree/events /baxter/task_tree/events /pr2/gripper_pose /baxter/gripper_pose /sim/object_poses /vision/object_poses /pr2/pick_and_place/status /baxter/pick_and_place/status /pr2/pick_and_place/feedback /baxter/pick_and_place/feedback"/>
 </launch>

@@ -122,8 +122,8 @@ class RobotConfig:
                                  where=frozenset({ROS}), check=_positive)
     check_reach: bool = param(True, "leave to teammates what this arm cannot reach (IK at start)",
                               where=frozenset({ROS}))
-    min_subscribers: int = param(0, "start work only once this many nodes listen to ~state (the run "
-                                 "monitor, the recorder), so the record has the first steps",
+    min_subscribers: int = param(0, "start work only once this many nodes listen to ~state and ~events "
+                                 "(the run monitor, the recorder), so the record has the first steps",
                                  where=frozenset({ROS}), check=lambda v: None if v >= 0 else "must be >= 0")
 
     # --- the table ------------------------------------------------------------------------------

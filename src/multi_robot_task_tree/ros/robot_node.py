@@ -1,7 +1,8 @@
 """The robot node: one robot's task-tree controller as a rospy node in the robot's namespace.
 
 Topics:
-    ~state (= /<robot>/task_tree/state)  multi_robot_task_tree/TreeState, every cycle
+    ~state (= /<robot>/task_tree/state)    multi_robot_task_tree/TreeState, every cycle
+    ~events (= /<robot>/task_tree/events)  multi_robot_task_tree/TaskEvent, each event as it happens
 Uses:
     /<robot>/pick_and_place (action), /<robot>/gripper_pose (geometry_msgs/PoseStamped)
 
@@ -22,9 +23,10 @@ import rospy
 from ..apps.assembly import Layout, build_robot, load_files
 from ..apps.params import ROS, RobotConfig, text_table
 from ..errors import InputError
-from ..msg import NodeState, ObjectPoses, TreeState
+from ..msg import NodeState, ObjectPoses, TaskEvent, TreeState
 from ..peers.transport import TransportError
 from ..robot.controller import Controller
+from ..robot.events import Event
 from ..srv import ListObjects
 from .action_executor import ActionExecutor
 from .cli import init_node, start_node
@@ -146,10 +148,18 @@ def tree_state_msg(controller: Controller, stamp: rospy.Time) -> TreeState:
     for node in controller.tree.nodes:
         s = node.state
         msg.nodes.append(NodeState(
-            id=node.id, label=node.label, kind=node.kind.value,
+            id=node.id, label=node.label, kind=node.kind,
             activation_level=s.activation_level, activation_potential=s.activation_potential,
             active=s.active, done=s.done, peer_active=s.peer_active, peer_done=s.peer_done,
             owner=s.owner or ""))
+    return msg
+
+
+def task_event_msg(event: Event) -> TaskEvent:
+    """An event as its ROS message; the header's stamp is the event's time (the team clock)."""
+    msg = TaskEvent(robot=event.robot, kind=event.kind.value, node=event.node, label=event.label,
+                    peer=event.peer, claim=event.claim, reason=event.reason)
+    msg.header.stamp = rospy.Time.from_sec(max(0.0, event.time))
     return msg
 
 
@@ -189,16 +199,23 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     controller = assembled.controller
     state_pub = rospy.Publisher("~state", TreeState, queue_size=10)
+    # Events are few and each matters (the run monitor builds the executions from them): a deep queue.
+    events_pub = rospy.Publisher("~events", TaskEvent, queue_size=1000)
+    assembled.on_event(lambda event: events_pub.publish(task_event_msg(event)))
     rospy.loginfo(f"{robot}: task {tree.name} ({len(tree.nodes)} nodes), "
                   f"{'PLAIN' if config.plain else 'CURVE'} links")
 
     wanted = config.min_subscribers
     deadline = time.monotonic() + 30.0
-    while state_pub.get_num_connections() < wanted and time.monotonic() < deadline and not rospy.is_shutdown():
+
+    def listeners() -> int:
+        return min(state_pub.get_num_connections(), events_pub.get_num_connections())
+
+    while listeners() < wanted and time.monotonic() < deadline and not rospy.is_shutdown():
         controller.keep_alive(0.05)
-    if state_pub.get_num_connections() < wanted:
-        rospy.logwarn(f"{robot}: only {state_pub.get_num_connections()} of {wanted} listeners on "
-                      f"{state_pub.resolved_name} after 30 s; starting anyway")
+    if listeners() < wanted:
+        rospy.logwarn(f"{robot}: only {listeners()} of {wanted} listeners on {state_pub.resolved_name} and "
+                      f"{events_pub.resolved_name} after 30 s; starting anyway")
     if not controller.form_team(timeout_s=30.0):
         rospy.logwarn(f"{robot}: not every teammate answered within 30 s; starting anyway")
 

@@ -1,7 +1,8 @@
-"""The run monitor: watches every robot's tree state and ends the launch when the task is done.
+"""The run monitor: watches every robot's events and tree state and ends the launch when the task is done.
 
-When every robot reports the root done and nobody is busy (or ``~timeout`` passes), it prints the
-execution table and writes the run's JSON (the same document as ``run_experiment``). A completed run
+When every robot still in the run reports the root done and nobody is busy (or ``~timeout`` passes),
+it prints the execution table, built from the robots' events, and writes the run's JSON (the same
+document as ``run_experiment``). A completed run
 then ends the launch the way Ctrl-C does (SIGINT to the roslaunch that started this node), so a success
 ends quietly; an unfinished run makes the monitor exit with status 1, and since it is ``required``,
 roslaunch reports that and brings the rest of the system down.
@@ -27,11 +28,12 @@ from pathlib import Path
 
 import rospy
 
-from ..analysis.bag import executions_from_samples
+from ..analysis.executions import executions_from_events
 from ..analysis.snapshot import TreeSnapshot
 from ..analysis.timeline import check_executions, execution_table, executions_from_dicts, makespan_of
 from ..errors import InputError
-from ..msg import ObjectPoses, TreeState
+from ..msg import ObjectPoses, TaskEvent, TreeState
+from ..robot.events import Event, EventKind
 from ..scenario import load_scenario
 from ..tree.loader import load_task
 from .cli import init_node, start_node
@@ -41,44 +43,98 @@ PROG = "run_monitor"
 STOP_WAIT_S = 30.0
 
 
+def event_from_msg(msg: TaskEvent) -> Event:
+    """A ``TaskEvent`` message as the controller's :class:`Event` (InputError on a bad one)."""
+    return Event.from_dict({"time": msg.header.stamp.to_sec(), "robot": msg.robot, "kind": msg.kind,
+                            "node": msg.node, "label": msg.label, "peer": msg.peer, "claim": msg.claim,
+                            "reason": msg.reason}, path="task_tree/events")
+
+
 class RunMonitor:
+    """What the robots said, gathered: their events (for the executions) and their tree states (done?).
+
+    Executions come from the robots' own events (``/<robot>/task_tree/events``), derived as everywhere
+    else (:func:`~multi_robot_task_tree.analysis.executions.executions_from_events`); time 0 is the
+    team's earliest BEGIN. The tree states say when the task is done. A robot whose node is gone (its
+    publishers vanished from the monitor's subscriptions after having been there: on one machine, the
+    process died) gets an END on its behalf, so a step it had under way is interrupted, not running.
+    """
+
     def __init__(self, robots: list[str], task_file: str, scenario_file: str):
         self.tree = load_task(task_file)
         self.scenario = load_scenario(scenario_file)
         self.robots = robots
         self._lock = threading.Lock()
-        self.samples: dict[str, list[tuple[float, TreeSnapshot]]] = {r: [] for r in robots}
+        self.events: list[Event] = []
+        self.bad_events = 0
         self.latest: dict[str, TreeSnapshot] = {}
         self.final_poses: dict[str, tuple[float, float, float]] = {}
+        self._seen_publisher: set[str] = set()
+        self.gone: set[str] = set()  # robots whose node is gone
         self._subs = [rospy.Subscriber(f"/{r}/task_tree/state", TreeState, self._on_state, callback_args=r,
                                        queue_size=100) for r in robots]
+        self._event_subs = {r: rospy.Subscriber(f"/{r}/task_tree/events", TaskEvent, self._on_event,
+                                                callback_args=r, queue_size=1000) for r in robots}
         self._pose_sub = rospy.Subscriber("/sim/object_poses", ObjectPoses, self._on_poses, queue_size=1)
 
     def _on_state(self, msg: TreeState, robot: str) -> None:
         snapshot = TreeSnapshot.from_msg(msg)
         with self._lock:
-            self.samples[robot].append((msg.header.stamp.to_sec(), snapshot))
             self.latest[robot] = snapshot
+
+    def _on_event(self, msg: TaskEvent, robot: str) -> None:
+        try:
+            event = event_from_msg(msg)
+        except InputError as err:
+            with self._lock:
+                self.bad_events += 1
+            rospy.logwarn_throttle(5.0, f"{PROG}: /{robot}/task_tree/events: {err}; ignored")
+            return
+        with self._lock:
+            self.events.append(event)
 
     def _on_poses(self, msg: ObjectPoses) -> None:
         with self._lock:
             for name, pose in zip(msg.names, msg.poses, strict=False):
                 self.final_poses[name] = (pose.position.x, pose.position.y, pose.position.z)
 
+    def _check_nodes(self) -> None:
+        """Note robots whose event publisher was there and is gone (the node died or ended)."""
+        for robot, sub in self._event_subs.items():
+            if sub.get_num_connections() > 0:
+                self._seen_publisher.add(robot)
+            elif robot in self._seen_publisher and robot not in self.gone:
+                self.gone.add(robot)
+                with self._lock:
+                    self.events.append(Event(rospy.get_time(), robot, EventKind.END, reason="node gone"))
+
+    def _left(self, robot: str) -> bool:
+        """The robot is out of the run: its node is gone, it ended, or a teammate presumes it gone."""
+        if robot in self.gone:
+            return True
+        state: dict[str, bool] = {}
+        for event in self.events:
+            if event.robot == robot and event.kind is EventKind.END:
+                return True
+            if event.kind is EventKind.PEER_GONE and event.peer == robot:
+                state[event.robot] = True
+            elif event.kind is EventKind.PEER_BACK and event.peer == robot:
+                state[event.robot] = False
+        return any(state.values())
+
     def complete(self) -> bool:
+        """Every robot still in the run reports the task done and is idle (and at least one does)."""
+        self._check_nodes()
         with self._lock:
-            if set(self.latest) != set(self.robots):
-                return False
-            return all(s.by_id["0"].peer_done and not s.busy for s in self.latest.values())
+            live = [r for r in self.robots if not self._left(r)]
+            done = [r for r in live if r in self.latest and self.latest[r].by_id["0"].peer_done
+                    and not self.latest[r].busy]
+            return bool(done) and len(done) == len(live)
 
     def report(self, completed: bool) -> dict:
         with self._lock:
-            # Times count from the first state any robot published (a robot publishes once its team formed).
-            start = min((samples[0][0] for samples in self.samples.values() if samples), default=0.0)
-            records = [e for r in self.robots for e in executions_from_samples(
-                r, [(t - start, snap) for t, snap in self.samples[r]], self.tree)]
+            records = executions_from_events(self.events)
             poses = dict(self.final_poses)
-        records.sort(key=lambda e: (e.start, e.robot))
         return {
             "task": self.tree.name,
             "scenario": self.scenario.name,
