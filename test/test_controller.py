@@ -315,7 +315,7 @@ def test_a_free_robot_that_ranks_higher_denies_a_claim_on_its_own_best_step_and_
     team.start()
     pr2, baxter = team.robots["pr2"], team.robots["baxter"]
     for _ in range(3):
-        pr2._refresh_tree()  # pr2's tree warms up (its Cup over the threshold), but it has not claimed yet
+        pr2._refresh_tree(cycles=1)  # pr2's tree warms up (its Cup over the threshold), but it has not claimed yet
     baxter.step()  # baxter claims the Cup first: the claim waits in pr2's queue
     assert baxter.claims.own is not None and baxter.claims.own.node == "0.0"
     pr2.handle(pr2.link.poll())
@@ -382,3 +382,19 @@ def test_a_teammate_on_another_tree_is_ignored_and_reported_once():
     assert pr2.stats["rejected_tree"] == 1
     assert [(e.kind, e.peer) for e in team.events["pr2"]] == [(K.PEER_GONE, "nao")]
     assert not pr2.team["nao"].alive and not pr2.team["nao"].synced
+
+
+# --- the two clocks -------------------------------------------------------------------------------
+@pytest.mark.parametrize("sim_per_step", [0.025, 0.15, 0.4])
+def test_activation_moves_per_period_of_team_time_however_the_loop_is_paced(sim_per_step):
+    """A loop stepped twice per period, or one that fell behind, has the curves of one on time."""
+    def levels_after(step_s: float, until: float = 2.4) -> dict[str, float]:
+        team = Team(CHAIN, {"pr2": {"Cup": 0.0, "Tea": 0.0}}, loop_hz=20.0)  # nothing to take: pure spreading
+        team.start()
+        while team.sim.t <= until + 1e-9:  # the last step at ``until`` itself, whatever the pace
+            team.cycle(sim_s=step_s)
+        return {n.id: n.state.activation_level for n in team.robots["pr2"].tree.nodes}
+
+    on_time, paced = levels_after(0.05), levels_after(sim_per_step)
+    assert on_time["0.0"] > 1.0
+    assert paced == pytest.approx(on_time, rel=1e-9)

@@ -45,6 +45,9 @@ log = logging.getLogger("multi_robot_task_tree.robot")
 TRAFFIC_MODES = ("changes", "paper")
 SILENCE_POLICIES = ("takeover", "wait")
 STATES_PER_MESSAGE = 200  # a node's status is ~110 bytes of JSON: 200 stay well under the 64 KiB limit
+# After a stall, activation catches up at most this much team time at once (levels are near their
+# steady state by then, and a long pause should not cost a long burst of spreading).
+MAX_CATCH_UP_S = 1.0
 
 
 class Link(Protocol):
@@ -147,6 +150,7 @@ class Controller:
         self.running: Behaviour | None = None  # holding the work mutex
         self.running_claim: OwnClaim | None = None
         self.failures: dict[str, int] = {}
+        self._spread_at: float | None = None  # team time up to which activation has been spread
         self._denied: set[tuple[str, int]] = set()  # (claimant, claim) already denied: one DENY event each
         self.cycle = 0
         self._claim_counter = 0
@@ -184,7 +188,7 @@ class Controller:
         self.handle(self.link.poll(0.0))
         self._check_liveness(now)
         self._poll_behaviour()
-        self._refresh_tree()
+        self._refresh_tree(cycles=self._due_cycles())
         own = self.claims.own
         if own is not None and not own.won:
             if now - own.since > self.params.claim_timeout_s:
@@ -247,6 +251,7 @@ class Controller:
         now = self.wall_clock()
         for mate in self.team.values():
             mate.last_heard = max(mate.last_heard, now)
+        self._spread_at = self.team_clock.now() - 1.0 / self.params.loop_hz  # the first step spreads once
         self._emit(EventKind.BEGIN)
 
     def run(self, should_stop: Callable[[], bool], after_step: Callable[[], None] | None = None) -> None:
@@ -489,7 +494,27 @@ class Controller:
             return potential
         return 1.0 / (1.0 / potential + detour)  # the branch's extra work, added to this leaf's cost
 
-    def _refresh_tree(self) -> None:
+    def _due_cycles(self) -> int:
+        """Loop periods of team time since activation last spread: what this step must spread.
+
+        Activation moves per period of *team* time, not per call: a loop that fell behind (a loaded
+        machine, a sim running many times faster than real time) spreads the periods it missed, and
+        one woken early spreads none, so the curves per simulated second do not depend on the pace.
+        """
+        period = 1.0 / self.params.loop_hz
+        now = self.team_clock.now()
+        if self._spread_at is None:
+            self._spread_at = now - period
+        due = int((now - self._spread_at) / period + 1e-6)
+        cap = max(1, round(MAX_CATCH_UP_S * self.params.loop_hz))
+        if due > cap:
+            self._spread_at, due = now, cap
+        else:
+            self._spread_at += due * period
+        return due
+
+    def _refresh_tree(self, cycles: int = 0) -> None:
+        """Team flags from the claim book, goals, potentials; then ``cycles`` periods of spreading."""
         book = self.claims
         for leaf in self.tree.leaves:
             state = leaf.state
@@ -502,7 +527,8 @@ class Controller:
         if self.work is not None:
             self._detours = activation.or_detours(self.tree, self.work)
         activation.update_potentials(self.tree, self._leaf_potential)
-        activation.spread_activation(self.tree, self.params.activation, self.root_inflow)
+        for _ in range(cycles):
+            activation.spread_activation(self.tree, self.params.activation, self.root_inflow)
 
     # --- outgoing -------------------------------------------------------------------------------
     def _hello(self) -> dict:

@@ -155,6 +155,43 @@ def tree_state_msg(controller: Controller, stamp: rospy.Time) -> TreeState:
     return msg
 
 
+BEGIN_MARGIN_S = 1.0
+"""Simulated seconds between a robot proposing the team's start and the start: time for every robot to
+read the proposals (at a real-time factor of 8, an eighth of a wall second)."""
+BEGIN_WAIT_S = 10.0
+"""Wall seconds a robot waits for its teammates' proposals before it starts on its own."""
+
+
+def agree_on_begin(controller: Controller) -> float:
+    """The simulated time at which the team begins: the same for every robot, whatever the sim's pace.
+
+    In kinematic mode every robot starts at the run's common ``t0``; here the sim's clock runs from
+    launch, and robots form their team at wall times that differ by a few tens of milliseconds, which
+    at a real-time factor of 4 is a fifth of a simulated second. So each robot, once its team has
+    formed, proposes "now + margin" on the parameter server (``/<robot>/team_begin``: its incarnation
+    and the time), and every robot begins at the latest proposal of its live teammates. A proposal
+    counts only from the incarnation the robot has heard from, so a value an earlier run left on the
+    same master is ignored; a teammate that proposes nothing within ``BEGIN_WAIT_S`` is not waited for.
+    """
+    mine = rospy.get_time() + BEGIN_MARGIN_S
+    rospy.set_param(f"/{controller.robot}/team_begin", [str(controller.incarnation), mine])
+    deadline = time.monotonic() + BEGIN_WAIT_S
+    while True:
+        proposals, missing = [mine], []
+        for mate in controller.team.values():
+            value = rospy.get_param(f"/{mate.name}/team_begin", None)
+            if (isinstance(value, list) and len(value) == 2 and value[0] == str(mate.incarnation)
+                    and isinstance(value[1], int | float)):
+                proposals.append(float(value[1]))
+            elif mate.alive:
+                missing.append(mate.name)
+        if not missing or time.monotonic() > deadline or rospy.is_shutdown():
+            if missing:
+                rospy.logwarn(f"{controller.robot}: no start proposal from {', '.join(missing)}; starting anyway")
+            return max(proposals)
+        controller.keep_alive(0.02)
+
+
 def task_event_msg(event: Event) -> TaskEvent:
     """An event as its ROS message; the header's stamp is the event's time (the team clock)."""
     msg = TaskEvent(robot=event.robot, kind=event.kind.value, node=event.node, label=event.label,
@@ -218,6 +255,9 @@ def main(argv: list[str] | None = None) -> int:
                       f"{events_pub.resolved_name} after 30 s; starting anyway")
     if not controller.form_team(timeout_s=30.0):
         rospy.logwarn(f"{robot}: not every teammate answered within 30 s; starting anyway")
+    begin_at = agree_on_begin(controller)
+    while rospy.get_time() < begin_at and not rospy.is_shutdown():
+        controller.keep_alive(0.01)
 
     def publish() -> None:
         state_pub.publish(tree_state_msg(controller, rospy.Time.now()))
