@@ -17,6 +17,8 @@ Topics:
     /sim/object_poses                    multi_robot_task_tree/ObjectPoses, ground truth (tests and analysis)
     /tf, /tf_static                      world -> <robot>/base_link, table, place/<object> (static) and
                                          object/<object> (ros/frames.py names them)
+    /sim/scene                           visualization_msgs/MarkerArray, latched: the table, for rviz
+    /<robot>/head_camera/frustum         visualization_msgs/Marker, latched: the camera's view pyramid
     /<robot>/head_camera/rgb/image_raw   sensor_msgs/Image rgb8         } as a Kinect driver publishes
     /<robot>/head_camera/depth/image_raw sensor_msgs/Image 32FC1 metres } them, stamped in the optical
     /<robot>/head_camera/{rgb,depth}/camera_info  sensor_msgs/CameraInfo } frame <robot>/head_camera_optical_frame
@@ -43,14 +45,15 @@ from actionlib_msgs.msg import GoalStatus
 from geometry_msgs.msg import PoseStamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from visualization_msgs.msg import Marker
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
 
 from ..errors import InputError
 from ..msg import ObjectPoses, PickAndPlaceAction, PickAndPlaceFeedback, PickAndPlaceResult
 from ..scenario import check_task_against_scenario, load_scenario
 from ..sim import PickAndPlaceMotion, World, check_scenario_reach
 from ..sim.robots import model_for
-from ..sim.table import TABLE_TOP_Z
+from ..sim.table import LEG_SIZE, TABLE_COLOUR, TABLE_SIZE, TABLE_THICKNESS, TABLE_TOP_Z
 from ..tree.loader import load_task
 from . import frames
 from .cli import init_node, start_node
@@ -228,6 +231,8 @@ class SimNode:
                            for robot in world.robot_names}
         self.tf = tf2_ros.TransformBroadcaster()
         self.tf_static = tf2_ros.StaticTransformBroadcaster()
+        self.scene_pub = rospy.Publisher("/sim/scene", MarkerArray, queue_size=1, latch=True)
+        self.scene_pub.publish(scene_markers())
         self.servers = [PickAndPlaceServer(world, robot) for robot in world.robot_names]
         self.cameras = [HeadCameraPublisher(world, robot, vision_rate) for robot in world.robot_names
                         if (m := model_for(robot)) is not None and m.camera_optical_frame is not None]
@@ -306,6 +311,27 @@ class SimNode:
             with self.world.lock:
                 self.world.step()
             self.publish()
+
+
+def scene_markers() -> MarkerArray:
+    """The table (top and legs) for rviz, in the ``table`` frame: what no URDF describes."""
+    array = MarkerArray()
+    half_x, half_y = TABLE_SIZE[0] / 2, TABLE_SIZE[1] / 2
+    leg = TABLE_TOP_Z - TABLE_THICKNESS
+    boxes = [((0.0, 0.0, -TABLE_THICKNESS / 2), (TABLE_SIZE[0], TABLE_SIZE[1], TABLE_THICKNESS))]
+    boxes += [((sx * (half_x - LEG_SIZE), sy * (half_y - LEG_SIZE), -TABLE_THICKNESS - leg / 2),
+               (LEG_SIZE, LEG_SIZE, leg)) for sx in (-1, 1) for sy in (-1, 1)]
+    for k, (centre, size) in enumerate(boxes):
+        m = Marker()
+        m.header.frame_id = frames.TABLE
+        m.ns, m.id, m.type, m.action = "table", k, Marker.CUBE, Marker.ADD
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = centre
+        m.pose.orientation.w = 1.0
+        m.scale.x, m.scale.y, m.scale.z = size
+        m.color = ColorRGBA(*TABLE_COLOUR)
+        m.frame_locked = True
+        array.markers.append(m)
+    return array
 
 
 def show_table(world: World) -> None:

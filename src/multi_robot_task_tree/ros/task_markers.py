@@ -29,6 +29,7 @@ from ..errors import InputError
 from ..msg import ObjectPoses, TreeState
 from ..objects import OBJECTS, ObjectShape
 from . import frames
+from .cli import init_node, start_node
 
 STATE_COLOURS = {  # the timing diagram's palette (analysis/snapshot.py), so rviz and the figures agree
     StepState.WAITING: (0.90, 0.90, 0.90, 1.0),
@@ -40,6 +41,7 @@ STATE_COLOURS = {  # the timing diagram's palette (analysis/snapshot.py), so rvi
 NO_STEP = (0.75, 0.55, 0.85, 1.0)  # an object the task has no step for
 PLACE_ALPHA = 0.45
 LABEL_COLOUR = (1.0, 1.0, 1.0, 1.0)
+LABEL_STEP = 0.04  # m between the three label heights
 
 
 def _colour(rgba) -> ColorRGBA:
@@ -67,8 +69,9 @@ def object_markers(index: int, name: str, shape: ObjectShape, status: StepStatus
         m.color = _colour(rgba)
         out.append(m)
     label = _marker("labels", index, frames.object_frame(name), Marker.TEXT_VIEW_FACING, stamp)
-    label.pose.position.z = shape.half_height + 0.05
-    label.scale.z = 0.028
+    # neighbours stand 9 cm apart: labels at three heights, so that theirs do not print over each other
+    label.pose.position.z = shape.half_height + 0.05 + LABEL_STEP * (index % 3)
+    label.scale.z = 0.035
     label.color = _colour(LABEL_COLOUR)
     label.text = status.describe() if status is not None else f"{name}: no step"
     out.append(label)
@@ -92,7 +95,7 @@ def task_markers(objects: list[str], statuses: dict[str, StepStatus], stamp) -> 
         if shape is not None:
             array.markers += object_markers(index, name, shape, by_object.get(name), stamp)
     summary = _marker("task", 0, frames.TABLE, Marker.TEXT_VIEW_FACING, stamp)
-    summary.pose.position.z = 0.75
+    summary.pose.position.z = 1.0  # over the robots' heads, clear of the arms
     summary.scale.z = 0.045
     summary.color = _colour(LABEL_COLOUR)
     summary.text = task_summary(statuses) if statuses else "no task state yet"
@@ -137,8 +140,9 @@ class TaskMarkers:
             time.sleep(self.period)
 
 
-def main() -> int:
-    rospy.init_node("task_markers")
+def main(argv: list[str] | None = None) -> int:
+    start_node("task_markers", __doc__, argv)
+    init_node("task_markers")
     robots = [r.strip() for r in str(rospy.get_param("~robots", "pr2,baxter")).split(",") if r.strip()]
     rate = float(rospy.get_param("~rate", 4.0))
     if not robots or rate <= 0:
