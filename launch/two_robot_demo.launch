@@ -22,6 +22,9 @@
   <arg name="vision" default="false" doc="the PR2 finds objects with the head camera (vision service)"/>
   <arg name="baxter_vision" default="false" doc="the Baxter uses the vision service too"/>
   <arg name="vision_rate" default="2" doc="head-camera frames per wall second, rendered while someone subscribes"/>
+  <arg name="rviz" default="false"
+       doc="open rviz (needs a display) with config/rviz/two_robot_demo.rviz: robots, TF, table, objects in their steps' states, places, the camera's view"/>
+  <arg name="markers" default="true" doc="publish /task_markers: each object coloured by its step's state, with the robot's name"/>
   <arg name="json" default="none" doc="write the run's JSON to this file; none: do not write it"/>
   <arg name="timeout" default="300" doc="wall seconds after which the run monitor stops an unfinished run"/>
 
@@ -92,6 +95,14 @@
       <param name="min_subscribers" value="$(eval 2 if arg('record') else 1)"/>
     </node>
   </group>
+
+  <node if="$(eval arg('markers') or arg('rviz'))" name="task_markers" pkg="multi_robot_task_tree"
+        type="task_markers">
+    <param name="robots" value="pr2,baxter"/>
+  </node>
+  <!-- Not required: closing the window leaves the run going. -->
+  <node if="$(arg rviz)" name="rviz" pkg="rviz" type="rviz"
+        args="-d $(find multi_robot_task_tree)/config/rviz/two_robot_demo.rviz"/>
 
   <node name="run_monitor" pkg="multi_robot_task_tree" type="run_monitor" output="screen" required="true">
     <param name="robots" value="pr2,baxter"/>
