@@ -335,11 +335,10 @@ def scene_markers() -> MarkerArray:
 
 
 def show_table(world: World) -> None:
-    """In the pybullet window: the side panels off, the camera over the PR2's shoulder onto the table."""
+    """In the pybullet window (its side panels are off): from the PR2's right, the table filling the view."""
     import pybullet as p
 
-    p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=world.client)
-    p.resetDebugVisualizerCamera(cameraDistance=1.45, cameraYaw=-90.0, cameraPitch=-52.0,
+    p.resetDebugVisualizerCamera(cameraDistance=1.2, cameraYaw=0.0, cameraPitch=-52.0,
                                  cameraTargetPosition=(0.0, 0.0, TABLE_TOP_Z), physicsClientId=world.client)
 
 

@@ -84,6 +84,9 @@ class World:
             # pybullet's GUI would print "cannot connect to X server" and end the whole process
             raise RuntimeError("the pybullet GUI needs a display (DISPLAY is not set); run with gui=False")
         self.client = p.connect(p.GUI if gui else p.DIRECT)
+        if gui:  # no side panels; nothing drawn while the world is built (each new body would redraw it)
+            p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=self.client)
+            p.configureDebugVisualizer(p.COV_ENABLE_RENDERING, 0, physicsClientId=self.client)
         self._arms: dict[str, Arm] = {}
         self._bases: dict[str, tuple[Vec3, float]] = {}
         self._homes: dict[str, Vec3] = {}
@@ -100,6 +103,8 @@ class World:
         except BaseException:
             self.close()
             raise
+        if gui:
+            p.configureDebugVisualizer(p.COV_ENABLE_RENDERING, 1, physicsClientId=self.client)
 
     # -- construction ------------------------------------------------------------------------------------
     def _build(self, scenario: Any, settle_time: float) -> None:
