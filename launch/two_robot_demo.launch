@@ -10,6 +10,8 @@
   <arg name="gui" default="false" doc="open the pybullet window (needs a display)"/>
   <arg name="record" default="false" doc="record the run to a bag (see bag)"/>
   <arg name="bag" default="runs/run.bag" doc="with record:=true, the bag file to write"/>
+  <arg name="record_images" default="false"
+       doc="with record:=true, also the head camera (rgb, depth, camera_info), TF and the vision node's annotated image: analyze_bag --frames draws from them (about 2 MB a frame)"/>
   <arg name="real_time_factor" default="1.0"
        doc="simulated seconds per wall second; 0: as fast as the machine goes"/>
   <arg name="loop_hz" default="20" doc="task-tree update loop, cycles per simulated second"/>
@@ -113,6 +115,7 @@
   </node>
 
   <!-- The recorder starts once /clock ticks, so its first message has a simulated time. -->
+  <arg name="image_topics" value="$(eval '/pr2/head_camera/rgb/image_raw /pr2/head_camera/depth/image_raw /pr2/head_camera/rgb/camera_info /vision/detections /tf /tf_static' if arg('record_images') else '')"/>
   <node if="$(arg record)" name="recorder" pkg="multi_robot_task_tree" type="after_clock" required="true"
-        args="rosbag record -O $(arg bag_path) /clock /pr2/task_tree/state /baxter/task_tree/state /pr2/task_tree/events /baxter/task_tree/events /pr2/gripper_pose /baxter/gripper_pose /sim/object_poses /vision/object_poses /pr2/pick_and_place/status /baxter/pick_and_place/status /pr2/pick_and_place/feedback /baxter/pick_and_place/feedback"/>
+        args="rosbag record -O $(arg bag_path) /clock /pr2/task_tree/state /baxter/task_tree/state /pr2/task_tree/events /baxter/task_tree/events /pr2/gripper_pose /baxter/gripper_pose /sim/object_poses /vision/object_poses /pr2/pick_and_place/status /baxter/pick_and_place/status /pr2/pick_and_place/feedback /baxter/pick_and_place/feedback $(arg image_topics)"/>
 </launch>
