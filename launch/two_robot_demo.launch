@@ -23,7 +23,7 @@
   <arg name="baxter_port" default="5602" doc="the Baxter's ZeroMQ port (without team_file)"/>
   <arg name="vision" default="false" doc="the PR2 finds objects with the head camera (vision service)"/>
   <arg name="baxter_vision" default="false" doc="the Baxter uses the vision service too"/>
-  <arg name="vision_rate" default="2" doc="head-camera frames per wall second, rendered while someone subscribes"/>
+  <arg name="vision_rate" default="2" doc="head-camera frames per second (at most, of the wall and the simulated clock), rendered while someone subscribes"/>
   <arg name="rviz" default="false"
        doc="open rviz (needs a display) with config/rviz/two_robot_demo.rviz: robots, TF, table, objects in their steps' states, places, the camera's view"/>
   <arg name="markers" default="true" doc="publish /task_markers: each object coloured by its step's state, with the robot's name"/>

@@ -7,8 +7,9 @@ Parameters (private):
     ~gui               open the pybullet window (needs a display)             default false
     ~real_time_factor  simulated seconds per wall second; 0: as fast as it goes   default 1.0
     ~pose_hz           pose, joint-state and TF topics, per simulated second  default 20
-    ~vision_rate       head-camera frames per wall second, rendered only while someone subscribes to a
-                       camera topic (a TinyRenderer frame costs about a quarter of a second)   default 2
+    ~vision_rate       head-camera frames per second (at most, of the wall and of the simulated clock),
+                       rendered only while someone subscribes to a camera topic (a TinyRenderer frame
+                       costs about a quarter of a second)   default 2
 Topics:
     /clock                               rosgraph_msgs/Clock (every 10 ms of simulated time)
     /<robot>/joint_states                sensor_msgs/JointState: every movable joint of the robot's URDF
@@ -177,8 +178,11 @@ class PickAndPlaceServer:
 class HeadCameraPublisher:
     """A robot's head Kinect as its driver would publish it: RGB, depth and both CameraInfos, one stamp.
 
-    Renders only while a camera topic has a subscriber, at most ``rate`` frames per wall second: a
-    TinyRenderer frame holds the world for about a quarter of a second.
+    Renders only while a camera topic has a subscriber, at most ``rate`` frames per second of either
+    clock: per wall second, because a TinyRenderer frame holds the world for about a quarter of a
+    second (a fast sim would otherwise spend itself rendering); per simulated second, because a sim
+    slowed down (a busy machine) would otherwise render many frames per simulated second and slow
+    itself down further.
     """
 
     def __init__(self, world: World, robot: str, rate: float):
@@ -194,7 +198,8 @@ class HeadCameraPublisher:
         self.rgb_info_pub = rospy.Publisher(f"{ns}/rgb/camera_info", CameraInfo, queue_size=1)
         self.depth_info_pub = rospy.Publisher(f"{ns}/depth/camera_info", CameraInfo, queue_size=1)
         self._pubs = (self.rgb_pub, self.depth_pub, self.rgb_info_pub, self.depth_info_pub)
-        self._next = 0.0
+        self._next = 0.0  # wall clock
+        self._next_sim = 0.0
         self.frames = 0
         # what the camera sees, for rviz: latched once, drawn in the optical frame (no rendering needed)
         self.frustum_pub = rospy.Publisher(f"{ns}/frustum", Marker, queue_size=1, latch=True)
@@ -203,10 +208,12 @@ class HeadCameraPublisher:
                                                 FRUSTUM_DEPTH_M))
 
     def due(self) -> bool:
-        return time.monotonic() >= self._next and any(pub.get_num_connections() for pub in self._pubs)
+        return (time.monotonic() >= self._next and self.world.sim_time >= self._next_sim
+                and any(pub.get_num_connections() for pub in self._pubs))
 
     def publish(self, stamp) -> None:
         self._next = time.monotonic() + self.period
+        self._next_sim = self.world.sim_time + self.period
         frame = self.world.render_head_camera(robot=self.robot, segmentation=False)
         k = frame.intrinsics
         self.rgb_pub.publish(image_msg(frame.rgb, "rgb8", stamp, self.frame_id))
