@@ -14,7 +14,12 @@ from multi_robot_task_tree.analysis import msgtypes
 from multi_robot_task_tree.analysis.bag import NodePhase, read_bag
 from multi_robot_task_tree.analysis.bagfile import open_bag
 from multi_robot_task_tree.analysis.snapshot import TreeSnapshot, tree_from_snapshot
-from multi_robot_task_tree.analysis.synthetic import scripted_states, unfinished_copy, write_bag
+from multi_robot_task_tree.analysis.synthetic import (
+    scripted_events,
+    scripted_states,
+    unfinished_copy,
+    write_bag,
+)
 from multi_robot_task_tree.analysis.timeline import Execution, paper_table
 from multi_robot_task_tree.errors import InputError
 from multi_robot_task_tree.tree.loader import load_task
@@ -57,11 +62,12 @@ def assert_same_executions(got: list[Execution], want: list[Execution]):
             assert g.end is not None and abs(g.end - w.end) <= CYCLE + 1e-6, (g, w)
 
 
-def clean_bag(tree, path, **kwargs):
+def clean_bag(tree, path, events=True, **kwargs):
     states = scripted_states(tree, CLEAN, ["pr2", "baxter"], rate_hz=RATE)
     return write_bag(
         path,
         states,
+        events=scripted_events(tree, CLEAN, ["pr2", "baxter"]) if events else (),
         gripper={"pr2": [(0.0, -0.45, -0.2, 0.9), (1.0, -0.3, -0.1, 0.8)], "baxter": [(0.0, 0.45, 0.2, 0.9)]},
         object_poses={
             "sim": [(0.0, {"Cup": (0.1, 0.2, 0.65), "Tea": (0.2, 0.2, 0.65)})],
@@ -100,6 +106,27 @@ def test_clean_two_robot_run(tea_time, tmp_path):
     data = run.to_json()
     assert set(data) >= {"executions", "makespan", "violations", "completed", "state_messages"}
     assert data["executions"][0].keys() == {"robot", "behavior", "object", "start", "end"}
+
+
+def test_the_executions_are_the_robots_own_events_and_the_conversation_is_kept(tea_time, tmp_path):
+    path, _ = clean_bag(tea_time, tmp_path / "clean.bag")
+    run = read_bag(path)
+    # from the events exactly, not within a cycle: the robots said when they started and ended
+    assert sorted((e.robot, e.behavior, round(e.start, 6), round(e.end, 6)) for e in run.executions) == sorted(
+        (e.robot, e.behavior, e.start, e.end) for e in CLEAN)
+    kinds = [e.kind.value for e in run.events]
+    assert kinds.count("claim") == kinds.count("start") == len(CLEAN) and kinds.count("grant") == len(CLEAN)
+    assert run.events[0].time == 0.0 and kinds[:2] == ["begin", "begin"] and kinds[-1] == "end"
+    grant = next(e for e in run.events if e.kind.value == "grant")
+    assert grant.peer != grant.robot and grant.label.startswith("PickAndPlace(")
+
+
+def test_a_bag_without_events_is_read_from_its_tree_states_and_says_so(tea_time, tmp_path):
+    path, _ = clean_bag(tea_time, tmp_path / "old.bag", events=False)
+    run = read_bag(path)
+    assert run.events == []
+    assert any("no /<robot>/task_tree/events" in w for w in run.warnings), run.warnings
+    assert_same_executions(run.executions, CLEAN)
 
 
 def test_node_timelines_follow_the_run(tea_time, tmp_path):

@@ -1,29 +1,35 @@
-"""A run, reconstructed from its bag alone: executions, per-node timelines, poses, action status.
+"""A run, reconstructed from its bag alone: executions, per-node timelines, the conversation, poses.
 
 What the robot nodes publish is enough to judge a run without the task file or any log:
 
+* ``/<robot>/task_tree/events`` (``TaskEvent``, as each happens) are the robots' own records of what
+  they did and heard: claims, grants, denials, starts, ends, teammates' dones. The executions come
+  from them, derived as everywhere else (``analysis/executions.py``), and they are the conversation
+  the message sequence chart draws. A bag recorded before robots published events has none: its
+  executions are then read from the tree states, as before, and the bag says so in a warning.
 * ``/<robot>/task_tree/state`` (``TreeState``, once per update cycle) lists every node with its id,
-  kind and label, so the tree is rebuilt from the first message; ``running`` names the leaf the robot
-  is executing, so an *execution* is a maximal stretch of that robot's messages with ``running`` equal
-  to one leaf id (from the first such message to the first message without it). It succeeded when the
-  robot's own view later shows the leaf ``done`` with ``owner`` equal to the robot. A robot that never
-  fills ``running`` is read from its leaves' ``active and owner == robot`` instead.
+  kind and label, so the tree is rebuilt from the first message, and gives each node's phase over
+  time for the diagrams. (Without events, an *execution* is a maximal stretch of a robot's messages
+  with ``running`` equal to one leaf id; it succeeded when the robot's own view later shows the leaf
+  ``done`` with ``owner`` equal to the robot.)
 * ``/<robot>/gripper_pose``, ``/sim/object_poses``, ``/vision/object_poses`` and
   ``/<robot>/pick_and_place/status`` are kept as time series for plots and cross-checks.
 
-Times are seconds from the first ``TreeState`` of the bag, taken from ``header.stamp`` (the time the
-robot computed the state); where the publisher left stamps at zero we fall back to the bag's record
-times and say so.
+Times are simulated seconds from the run's start: the team's earliest BEGIN event (the run monitor's
+time 0), or, in a bag without events, the first ``TreeState``. They come from ``header.stamp`` (the
+time the robot computed the state or recorded the event); where the publisher left stamps at zero we
+fall back to the bag's record times and say so.
 """
 
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from multi_robot_task_tree.analysis import msgtypes
 from multi_robot_task_tree.analysis.bagfile import BagFile, RawMessage, TopicSummary, open_bag
+from multi_robot_task_tree.analysis.executions import executions_from_events
 from multi_robot_task_tree.analysis.snapshot import NodePhase, TreeSnapshot, phase_of, tree_from_snapshot
 from multi_robot_task_tree.analysis.timeline import (
     Execution,
@@ -32,11 +38,13 @@ from multi_robot_task_tree.analysis.timeline import (
     summary,
 )
 from multi_robot_task_tree.errors import InputError
+from multi_robot_task_tree.robot.events import Event, EventKind
 from multi_robot_task_tree.tree.nodes import TaskTree
 
 DEFAULT_THRESHOLD = 0.1  # activation level over which a node counts as active (issue 2's constant)
 
 STATE_TOPIC = re.compile(r"^/(?P<robot>[A-Za-z0-9_]+)/task_tree/state$")
+EVENTS_TOPIC = "/{robot}/task_tree/events"
 GRIPPER_TOPIC = "/{robot}/gripper_pose"
 STATUS_TOPIC = "/{robot}/pick_and_place/status"
 OBJECT_POSE_TOPICS = {"sim": "/sim/object_poses", "vision": "/vision/object_poses"}
@@ -81,7 +89,7 @@ class BagRun:
     path: Path
     tree: TaskTree
     robots: list[str]
-    t0: float  # absolute time (s) of the first TreeState; all other times are relative to it
+    t0: float  # absolute time (s) of the run's start; all other times are relative to it
     duration: float  # time of the last TreeState, relative
     executions: list[Execution]
     completed: bool  # the root was done on some robot's view
@@ -95,6 +103,7 @@ class BagRun:
     truncated: bool
     warnings: list[str] = field(default_factory=list)
     threshold: float = DEFAULT_THRESHOLD
+    events: list[Event] = field(default_factory=list)  # every robot's, in time order, times relative to t0
 
     @property
     def name(self) -> str:
@@ -190,7 +199,10 @@ def analyse(bag: BagFile, threshold: float = DEFAULT_THRESHOLD) -> BagRun:
     def when(raw: RawMessage, stamp: float) -> float:
         return stamp if use_stamps and stamp > 0 else raw.time_ns * 1e-9
 
-    t0 = min(when(raw, snap.stamp) for items in snapshots.values() for raw, snap in items)
+    events = _events(bag, robots, topics, warnings, when)
+    begins = [e.time for e in events if e.kind is EventKind.BEGIN]
+    t0 = min(begins) if begins else min(when(raw, snap.stamp) for items in snapshots.values() for raw, snap in items)
+    events = [replace(e, time=e.time - t0) for e in events]
     first = snapshots[robots[0]][0][1]
     tree = tree_from_snapshot(first, name=bag_stem(bag.path), file=file)
     for robot in robots[1:]:
@@ -206,8 +218,14 @@ def analyse(bag: BagFile, threshold: float = DEFAULT_THRESHOLD) -> BagRun:
     executions: list[Execution] = []
     timelines: dict[str, dict[str, NodeTimeline]] = {}
     completed_at: float | None = None
+    if events:
+        executions = executions_from_events(events, run_start=0.0)
+    else:
+        warnings.append(f"{file}: no /<robot>/task_tree/events: executions are read from the tree states "
+                        f"(a bag recorded before the robots published their events)")
     for robot, samples in series.items():
-        executions += executions_from_samples(robot, samples, tree)
+        if not events:
+            executions += executions_from_samples(robot, samples, tree)
         timelines[robot] = _timelines(robot, samples, tree, threshold)
         for t, snap in samples:
             root = snap.nodes[0] if snap.nodes else None
@@ -270,7 +288,30 @@ def analyse(bag: BagFile, threshold: float = DEFAULT_THRESHOLD) -> BagRun:
         truncated=bag.truncated,
         warnings=warnings,
         threshold=threshold,
+        events=events,
     )
+
+
+def _events(bag: BagFile, robots: list[str], topics: dict[str, TopicSummary], warnings: list[str],
+            when) -> list[Event]:
+    """Every robot's events from its events topic, absolute times (by the same rule as the states), in
+    time order; a bad record is skipped and said."""
+    out: list[Event] = []
+    for robot in robots:
+        topic = EVENTS_TOPIC.format(robot=robot)
+        if topic not in topics:
+            continue
+        for raw, m in _decoded(bag, topic, warnings):
+            stamp = m.header.stamp
+            seconds = when(raw, float(stamp.sec) + float(stamp.nanosec) * 1e-9)
+            data = {"time": seconds, "robot": m.robot, "kind": m.kind,
+                    "node": m.node, "label": m.label, "peer": m.peer, "claim": int(m.claim), "reason": m.reason}
+            try:
+                out.append(Event.from_dict(data, path=topic, file=str(bag.path)))
+            except InputError as err:
+                warnings.append(f"{err}; skipped")
+    out.sort(key=lambda e: e.time)
+    return out
 
 
 def _decoded(bag: BagFile, topic: str, warnings: list[str]) -> list[tuple[RawMessage, object]]:

@@ -16,7 +16,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 PACKAGE = "multi_robot_task_tree"
-MESSAGE_NAMES = ("NodeState", "TreeState", "ObjectPoses", "Detection")
+MESSAGE_NAMES = ("NodeState", "TreeState", "ObjectPoses", "Detection", "TaskEvent")
 
 # Field lines of msg/*.msg (comments dropped); used only where the .msg files cannot be found.
 EMBEDDED_MSGS: dict[str, str] = {
@@ -50,9 +50,20 @@ string name
 geometry_msgs/PoseStamped pose
 float64 confidence
 """,
+    "TaskEvent": """\
+std_msgs/Header header
+string robot
+string kind
+string node
+string label
+string peer
+uint64 claim
+string reason
+""",
 }
 
 TREE_STATE = f"{PACKAGE}/msg/TreeState"
+TASK_EVENT = f"{PACKAGE}/msg/TaskEvent"
 NODE_STATE = f"{PACKAGE}/msg/NodeState"
 OBJECT_POSES = f"{PACKAGE}/msg/ObjectPoses"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"

@@ -3,7 +3,9 @@
 :func:`scripted_states` turns a list of executions into what each robot node would publish at a fixed
 rate (the same ``TreeState`` fields and meanings as ``ros/``'s publisher), and :func:`write_bag` writes
 those states, plus optional gripper poses, object poses and action status, to a real ROS 1 bag with
-``rosbags``. Reading such a bag back must give the executions again, to within one cycle.
+``rosbags``; :func:`scripted_events` gives the events the robots would record for the same script
+(claims, grants, starts, ends). Reading such a bag back must give the executions again, to within
+one cycle.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from rosbags.rosbag1 import Writer
 from multi_robot_task_tree.analysis import msgtypes
 from multi_robot_task_tree.analysis.snapshot import NodeSnapshot, TreeSnapshot
 from multi_robot_task_tree.analysis.timeline import Execution, done_time
+from multi_robot_task_tree.robot.events import Event, EventKind
 from multi_robot_task_tree.tree.nodes import Node, TaskTree
 
 START_STAMP = 1_700_000_000.0  # an absolute start time, as a wall or sim clock would give
@@ -108,6 +111,33 @@ def _eligible(node: Node, t: float, done_at: Mapping[str, float | None], started
     return True
 
 
+def scripted_events(tree: TaskTree, executions: Sequence[Execution], robots: Sequence[str],
+                    end: float | None = None) -> list[Event]:
+    """The events of a scripted run: each robot BEGINs at 0; for each execution its robot CLAIMs the leaf
+    20 ms before the start, every teammate GRANTs 10 ms later, the robot STARTs, and at the end it is
+    DONE (teammates record PEER_DONE 10 ms later) or FAILED; every robot ENDs at ``end``."""
+    leaf_of = {leaf.label: leaf for leaf in tree.leaves}
+    events = [Event(0.0, robot, EventKind.BEGIN) for robot in robots]
+    for claim, e in enumerate(sorted(executions, key=lambda e: e.start), start=1):
+        leaf = leaf_of[e.behavior]
+        at = {"node": leaf.id, "label": leaf.label, "claim": claim}
+        events.append(Event(e.start - 0.02, e.robot, EventKind.CLAIM, **at))
+        events += [Event(e.start - 0.01, other, EventKind.GRANT, peer=e.robot, **at) for other in robots
+                   if other != e.robot]
+        events.append(Event(e.start, e.robot, EventKind.START, **at))
+        if e.end is None:
+            continue
+        if e.outcome == "done":
+            events.append(Event(e.end, e.robot, EventKind.DONE, **at))
+            events += [Event(e.end + 0.01, other, EventKind.PEER_DONE, peer=e.robot, **at) for other in robots
+                       if other != e.robot]
+        else:
+            events.append(Event(e.end, e.robot, EventKind.FAILED, reason="scripted failure", **at))
+    last = end if end is not None else max((e.end or e.start for e in executions), default=0.0) + 0.5
+    events += [Event(last, robot, EventKind.END, reason="complete") for robot in robots]
+    return sorted(events, key=lambda e: e.time)
+
+
 def _stamp(store, seconds: float):
     time_cls = store.types["builtin_interfaces/msg/Time"]
     sec = math.floor(seconds)
@@ -164,9 +194,11 @@ def write_bag(
     zero_stamps: bool = False,
     chunk_bytes: int | None = None,
     state_topic: str = "/{robot}/task_tree/state",
+    events: Iterable[Event] = (),
 ) -> Path:
     """Write a ROS 1 bag: states per robot, optional gripper (t,x,y,z), object poses per source
-    ("sim"/"vision": (t, {name: (x,y,z)})) and action status (t, goal id, status code).
+    ("sim"/"vision": (t, {name: (x,y,z)})), action status (t, goal id, status code) and robots' events
+    (on /<robot>/task_tree/events, their times relative to ``start`` too).
 
     Times are relative to ``start``; ``zero_stamps`` leaves header stamps at 0 (a careless publisher);
     ``chunk_bytes`` makes the writer close chunks sooner (for multi-chunk bags).
@@ -215,6 +247,14 @@ def write_bag(
                 )
                 msg = types[msgtypes.GOAL_STATUS_ARRAY](header=_header(store, seq, start + t), status_list=[goal_status])
                 records.append((t, conn, bytes(store.serialize_ros1(msg, msgtypes.GOAL_STATUS_ARRAY))))
+        for seq, event in enumerate(events):
+            conn = connection(f"/{event.robot}/task_tree/events", msgtypes.TASK_EVENT)
+            msg = store.types[msgtypes.TASK_EVENT](
+                header=_header(store, seq, 0.0 if zero_stamps else start + event.time, frame=""),
+                robot=event.robot, kind=event.kind.value, node=event.node, label=event.label, peer=event.peer,
+                claim=event.claim, reason=event.reason,
+            )
+            records.append((event.time, conn, bytes(store.serialize_ros1(msg, msgtypes.TASK_EVENT))))
         for t, conn, data in sorted(records, key=lambda r: r[0]):
             writer.write(conn, int(round((start + t) * 1e9)), data)
     return path
