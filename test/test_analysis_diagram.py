@@ -13,13 +13,17 @@ from multi_robot_task_tree.analysis.bag import read_bag
 from multi_robot_task_tree.analysis.diagram import (
     COLUMN_WIDTH_IN,
     DPI,
+    MAKESPAN_COLOUR,
     PHASE_COLOURS,
+    TIME_LABEL,
+    activation_figure,
+    messages_of,
     save_activation_diagram,
     save_timing_diagram,
     timing_figure,
 )
 from multi_robot_task_tree.analysis.snapshot import NodePhase
-from multi_robot_task_tree.analysis.synthetic import scripted_states, write_bag
+from multi_robot_task_tree.analysis.synthetic import scripted_events, scripted_states, write_bag
 from multi_robot_task_tree.analysis.timeline import Execution
 from multi_robot_task_tree.tree.loader import load_task
 
@@ -126,3 +130,65 @@ def test_bags_with_different_robots(runs, tmp_path):
 def test_no_runs_is_an_error(tmp_path):
     with pytest.raises(ValueError):
         save_timing_diagram([], tmp_path / "x.png")
+
+
+def test_every_column_labels_its_own_rows_when_the_trees_differ(runs, tmp_path):
+    then = load_task(str(ROOT / "config/tasks/then.yaml"))
+    script = [ex("pr2", "Left_Bread", 0.5, 3), ex("baxter", "Meat", 3, 6)]
+    other = read_bag(write_bag(tmp_path / "then.bag", scripted_states(then, script, ["pr2", "baxter"], rate_hz=10.0)))
+    fig, _ = timing_figure([runs[0], other])
+    axes = fig.get_axes()
+    left, right = axes[0], axes[1]  # row 0, columns 0 and 1
+    assert [t.get_text() for t in left.get_yticklabels()] == [leaf.label for leaf in runs[0].tree.leaves]
+    assert [t.get_text() for t in right.get_yticklabels()] == [leaf.label for leaf in then.leaves]
+
+
+def test_the_timing_diagram_marks_the_makespan_on_simulated_time(runs):
+    fig, _ = timing_figure(runs[:1])
+    axes = fig.get_axes()
+    assert axes[-1].get_xlabel() == TIME_LABEL == "simulated time (s)"
+    for ax in axes:
+        marks = [line for line in ax.get_lines() if line.get_color() == MAKESPAN_COLOUR]
+        assert len(marks) == 1 and marks[0].get_xdata()[0] == pytest.approx(runs[0].makespan)
+    assert any(t.get_text() == f"makespan {runs[0].makespan:.2f} s" for t in axes[0].texts)
+
+
+def test_the_activation_level_axis_shows_the_threshold_apart_from_zero_and_the_top(runs):
+    fig, _ = activation_figure(runs[:1])
+    level = fig.get_axes()[0]
+    assert level.get_yscale() == "symlog"
+    bottom, top = level.get_ylim()
+    to_axes = lambda y: level.transLimits.transform((0.0, y))[1]  # noqa: E731 - 0 bottom, 1 top
+    assert bottom == 0.0 and top > runs[0].threshold
+    assert 0.15 < to_axes(runs[0].threshold) < 0.85  # the 0.1 line sits well clear of zero and of the top
+    assert any(t.get_text() == "threshold 0.1" for t in level.texts)
+
+
+@pytest.fixture(scope="module")
+def talking(tmp_path_factory):
+    """A run whose bag has the robots' events: the conversation is drawn under the timing panels."""
+    tree = load_task(str(ROOT / "config/tasks/tea_time.yaml"))
+    script = [ex("pr2", "Cup", 0.5, 4), ex("baxter", "Left_Bread", 0.6, 4), ex("pr2", "Sugar", 4.2, 7)]
+    states = scripted_states(tree, script, ["pr2", "baxter"], rate_hz=10.0)
+    path = tmp_path_factory.mktemp("talk") / "talk.bag"
+    return read_bag(write_bag(path, states, events=scripted_events(tree, script, ["pr2", "baxter"])))
+
+
+def test_the_conversation_draws_each_claim_grant_and_done_as_an_arrow_between_the_robots(talking, tmp_path):
+    messages = messages_of(talking.events)
+    kinds = sorted((m.kind, m.sender, m.receiver) for m in messages)
+    # three claims, each to the one teammate, granted back; three dones told to the teammate
+    assert kinds == sorted([("claim", "pr2", "baxter"), ("claim", "baxter", "pr2"), ("claim", "pr2", "baxter"),
+                            ("grant", "baxter", "pr2"), ("grant", "pr2", "baxter"), ("grant", "baxter", "pr2"),
+                            ("done", "pr2", "baxter"), ("done", "baxter", "pr2"), ("done", "pr2", "baxter")])
+    assert all(m.received >= m.sent for m in messages)
+    cup = next(m for m in messages if m.kind == "claim" and m.label == "Cup")
+    assert (cup.sent, cup.received) == pytest.approx((0.48, 0.49))
+    fig, panels = timing_figure([talking])
+    chart = fig.get_axes()[-1]
+    assert panels == 2 and len(fig.get_axes()) == 3 and chart.get_ylabel() == "conversation"
+    assert [t.get_text() for t in chart.get_yticklabels()] == ["baxter", "pr2"]
+    arrows = [c for c in chart.get_children() if type(c).__name__ == "Annotation"]
+    assert len(arrows) == len(messages)
+    info = save_timing_diagram([talking], tmp_path / "talk.png")
+    assert image(info.path).std() > 0.1
