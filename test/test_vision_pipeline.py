@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 import pybullet as p
 import pytest
@@ -16,7 +17,7 @@ from multi_robot_task_tree.vision.classifier import UNKNOWN
 from multi_robot_task_tree.vision.features import FeatureExtractor, FeatureSettings, hog
 from multi_robot_task_tree.vision.localise import pixels_to_world, world_to_pixels
 from multi_robot_task_tree.vision.model_file import load_model
-from multi_robot_task_tree.vision.pipeline import VisionPipeline, annotate
+from multi_robot_task_tree.vision.pipeline import VisionPipeline, annotate, place_labels
 from multi_robot_task_tree.vision.regions import RegionSettings, find_regions
 from multi_robot_task_tree.vision.synthetic.dataset import Distractor, PlacedObject, SceneLayout, Studio
 from multi_robot_task_tree.vision.synthetic.rendering import Lighting
@@ -201,3 +202,17 @@ def test_the_annotated_image_marks_each_detection(studio, model):
         box = (slice(max(0, y - 2), y + h + 2), slice(max(0, x - 2), x + w + 2))
         assert not np.array_equal(image[box], scene.frame.rgb[box])
     assert result.times.total > 0
+
+
+def test_labels_of_close_objects_neither_overlap_nor_leave_the_image():
+    # tea_time_1's far corner: four objects a few pixels apart, two at the image's top edge
+    boxes = [(141, 36, 40, 22), (188, 28, 36, 20), (135, 64, 40, 30), (180, 58, 45, 36), (600, 2, 38, 30)]
+    sizes = [cv2.getTextSize(t, cv2.FONT_HERSHEY_SIMPLEX, 0.4, 1)[0]
+             for t in ("Lettuce 0.99", "Right_Bread 0.99", "Meat 0.99", "Left_Bread 0.98", "Sugar 0.97")]
+    labels = place_labels(boxes, sizes, 640, 480)
+    for (x, y, w, h), (tw, th) in zip(labels, sizes, strict=True):
+        assert 0 <= x and x + w <= 640 and 0 <= y and y + h <= 480  # whole: not cut at the edge
+        assert w >= tw and h >= th
+    for i, a in enumerate(labels):
+        for b in labels[i + 1:]:
+            assert a[0] >= b[0] + b[2] or b[0] >= a[0] + a[2] or a[1] >= b[1] + b[3] or b[1] >= a[1] + a[3], (a, b)
