@@ -48,6 +48,8 @@ EVENTS_TOPIC = "/{robot}/task_tree/events"
 GRIPPER_TOPIC = "/{robot}/gripper_pose"
 STATUS_TOPIC = "/{robot}/pick_and_place/status"
 OBJECT_POSE_TOPICS = {"sim": "/sim/object_poses", "vision": "/vision/object_poses"}
+# what record_images adds: read only by the frames (analysis/frames.py), never held for the analysis
+CAMERA_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CameraInfo", "tf2_msgs/msg/TFMessage")
 
 
 def state_topic(robot: str) -> str:
@@ -104,6 +106,7 @@ class BagRun:
     warnings: list[str] = field(default_factory=list)
     threshold: float = DEFAULT_THRESHOLD
     events: list[Event] = field(default_factory=list)  # every robot's, in time order, times relative to t0
+    states: dict[str, list[tuple[float, TreeSnapshot]]] = field(default_factory=dict)  # robot -> (t, state)
 
     @property
     def name(self) -> str:
@@ -149,7 +152,7 @@ def bag_stem(path: Path) -> str:
 
 def read_bag(path: str | Path, threshold: float = DEFAULT_THRESHOLD) -> BagRun:
     """Read one bag into a :class:`BagRun`; InputError when it is not a bag or lacks tree states."""
-    bag = open_bag(path)
+    bag = open_bag(path, skip_types=CAMERA_TYPES)
     return analyse(bag, threshold)
 
 
@@ -289,6 +292,7 @@ def analyse(bag: BagFile, threshold: float = DEFAULT_THRESHOLD) -> BagRun:
         warnings=warnings,
         threshold=threshold,
         events=events,
+        states=series,
     )
 
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import bz2
 import struct
-from collections.abc import Iterator
+from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -98,9 +98,12 @@ class BagFile:
         return self._store.deserialize_ros1(message.data, message.msgtype)
 
 
-def open_bag(path: str | Path) -> BagFile:
+def open_bag(path: str | Path, skip_types: Collection[str] = (), only_types: Collection[str] | None = None) -> BagFile:
     """Read a bag; a damaged or unfinished one is read as far as it goes, with a warning.
 
+    ``skip_types`` (e.g. ``sensor_msgs/msg/Image``): messages of these types are left out, and with
+    ``only_types`` all others are (the connections are kept): a bag with camera images is analysed
+    without holding the images in memory, and its images are read without the rest.
     Raises :class:`InputError` for a missing file, an empty file or one that is not a ROS 1 bag.
     """
     path = Path(path)
@@ -116,11 +119,17 @@ def open_bag(path: str | Path) -> BagFile:
         if head.startswith(b"#ROSBAG V"):
             raise InputError(str(path), "", f"unsupported bag version {head.strip().decode(errors='replace')!r}")
         raise InputError(str(path), "", "not a ROS 1 bag (the file does not start with '#ROSBAG V2.0')")
+    only = None if only_types is None else frozenset(only_types)
+
+    def keep(msgtype: str) -> bool:
+        return msgtype not in skip_types and (only is None or msgtype in only)
+
     try:
-        return _read_indexed(path)
+        return _read_indexed(path, keep)
     except (ReaderError, AssertionError, struct.error, ValueError, KeyError, OSError, EOFError) as err:
         reason = err.args[0] if err.args else type(err).__name__
         bag = _read_sequential(path)
+        bag.messages = [m for m in bag.messages if keep(m.msgtype)]
         bag.warnings.insert(
             0,
             f"{path}: bag has no usable index ({reason}); read its records from the start instead "
@@ -129,16 +138,17 @@ def open_bag(path: str | Path) -> BagFile:
         return bag
 
 
-def _read_indexed(path: Path) -> BagFile:
+def _read_indexed(path: Path, keep: Callable[[str], bool] = lambda msgtype: True) -> BagFile:
     reader = Reader(path)
     reader.open()
     try:
         conns = {
             c.id: BagConnection(c.id, c.topic, c.msgtype, c.msgdef.data, c.digest) for c in reader.connections
         }
+        wanted = [c for c in reader.connections if keep(c.msgtype)]
         messages = [
-            RawMessage(c.topic, c.msgtype, t, bytes(data)) for c, t, data in reader.messages()
-        ]
+            RawMessage(c.topic, c.msgtype, t, bytes(data)) for c, t, data in reader.messages(connections=wanted)
+        ] if wanted else []
     finally:
         reader.close()
     return BagFile(path, conns, messages, indexed=True)

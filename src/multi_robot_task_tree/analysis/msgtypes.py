@@ -94,9 +94,16 @@ def our_types(texts: dict[str, str] | None = None) -> dict:
     return typs
 
 
+# Standard ROS types that rosbags' Noetic store lacks and our bags carry (TF, with record_images:=true).
+MISSING_STANDARD = {"tf2_msgs/msg/TFMessage": "geometry_msgs/TransformStamped[] transforms\n"}
+
+
 @cache
 def typestore() -> Typestore:
     """ROS 1 Noetic's standard types plus ours (shared, read-only use)."""
     store = get_typestore(Stores.ROS1_NOETIC)
     store.register(our_types())
+    for name, text in MISSING_STANDARD.items():
+        if name not in store.types:
+            store.register(get_types_from_msg(text, name))
     return store

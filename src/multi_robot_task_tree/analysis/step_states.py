@@ -29,6 +29,17 @@ class StepState(StrEnum):
                 StepState.DONE: "done by", StepState.NOT_NEEDED: "not needed"}[self]
 
 
+# RGBA (0..1) per state, the timing diagram's palette (analysis/snapshot.py): rviz's markers and the
+# annotated frames use them, so every picture of a run speaks one colour language
+STATE_COLOURS = {
+    StepState.WAITING: (0.90, 0.90, 0.90, 1.0),
+    StepState.HELD: (0.62, 0.79, 0.88, 1.0),
+    StepState.RUNNING: (0.17, 0.63, 0.17, 1.0),
+    StepState.DONE: (0.30, 0.30, 0.30, 1.0),
+    StepState.NOT_NEEDED: (0.90, 0.90, 0.90, 0.35),
+}
+
+
 @dataclass(frozen=True)
 class StepStatus:
     node: str  # the leaf's id

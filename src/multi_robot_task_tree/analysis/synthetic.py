@@ -195,10 +195,12 @@ def write_bag(
     chunk_bytes: int | None = None,
     state_topic: str = "/{robot}/task_tree/state",
     events: Iterable[Event] = (),
+    messages: Iterable[tuple[float, str, str, object]] = (),
 ) -> Path:
     """Write a ROS 1 bag: states per robot, optional gripper (t,x,y,z), object poses per source
     ("sim"/"vision": (t, {name: (x,y,z)})), action status (t, goal id, status code) and robots' events
-    (on /<robot>/task_tree/events, their times relative to ``start`` too).
+    (on /<robot>/task_tree/events, their times relative to ``start`` too), and any other ``messages``
+    as ``(t, topic, msgtype, rosbags message)`` (images, TF: built with :func:`msgtypes.typestore`).
 
     Times are relative to ``start``; ``zero_stamps`` leaves header stamps at 0 (a careless publisher);
     ``chunk_bytes`` makes the writer close chunks sooner (for multi-chunk bags).
@@ -255,6 +257,8 @@ def write_bag(
                 claim=event.claim, reason=event.reason,
             )
             records.append((event.time, conn, bytes(store.serialize_ros1(msg, msgtypes.TASK_EVENT))))
+        for t, topic, msgtype, msg in messages:
+            records.append((t, connection(topic, msgtype), bytes(store.serialize_ros1(msg, msgtype))))
         for t, conn, data in sorted(records, key=lambda r: r[0]):
             writer.write(conn, int(round((start + t) * 1e9)), data)
     return path

@@ -24,20 +24,13 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..analysis.snapshot import TreeSnapshot
-from ..analysis.step_states import StepState, StepStatus, step_states, task_summary
+from ..analysis.step_states import STATE_COLOURS, StepStatus, step_states, task_summary
 from ..errors import InputError
 from ..msg import ObjectPoses, TreeState
 from ..objects import OBJECTS, ObjectShape
 from . import frames
 from .cli import init_node, start_node
 
-STATE_COLOURS = {  # the timing diagram's palette (analysis/snapshot.py), so rviz and the figures agree
-    StepState.WAITING: (0.90, 0.90, 0.90, 1.0),
-    StepState.HELD: (0.62, 0.79, 0.88, 1.0),
-    StepState.RUNNING: (0.17, 0.63, 0.17, 1.0),
-    StepState.DONE: (0.30, 0.30, 0.30, 1.0),
-    StepState.NOT_NEEDED: (0.90, 0.90, 0.90, 0.35),
-}
 NO_STEP = (0.75, 0.55, 0.85, 1.0)  # an object the task has no step for
 PLACE_ALPHA = 0.45
 LABEL_COLOUR = (1.0, 1.0, 1.0, 1.0)

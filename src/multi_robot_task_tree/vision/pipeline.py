@@ -19,6 +19,7 @@ from multi_robot_task_tree.vision.background import DepthBackground
 from multi_robot_task_tree.vision.classifier import UNKNOWN, Prediction
 from multi_robot_task_tree.vision.features import FeatureExtractor
 from multi_robot_task_tree.vision.frames import Frame
+from multi_robot_task_tree.vision.labels import FONT, PAD, SCALE, THICKNESS, place_labels
 from multi_robot_task_tree.vision.localise import Location, locate, pixels_to_world
 from multi_robot_task_tree.vision.model_file import VisionModel
 from multi_robot_task_tree.vision.regions import Region, RegionSettings, find_regions
@@ -141,39 +142,6 @@ class VisionPipeline:
 # colours for the annotation (RGB)
 _KNOWN = (40, 220, 40)
 _UNKNOWN = (230, 40, 40)
-_FONT, _SCALE, _THICK = cv2.FONT_HERSHEY_SIMPLEX, 0.4, 1
-_PAD = 2  # px of black around a label's text
-
-Box = tuple[int, int, int, int]  # x, y, width, height
-
-
-def _overlaps(a: Box, b: Box) -> bool:
-    return a[0] < b[0] + b[2] and b[0] < a[0] + a[2] and a[1] < b[1] + b[3] and b[1] < a[1] + a[3]
-
-
-def place_labels(boxes: list[Box], sizes: list[tuple[int, int]], width: int, height: int) -> list[Box]:
-    """Where each region's label goes: inside the image, clear of the labels placed before it.
-
-    Tried in order, each moved inside the image: above the region's box, below it, then further up and
-    down in steps of the label's height, left- and right-aligned. Neighbouring objects on the far side of
-    the table are a few pixels apart, so their labels would print over each other and be cut at the edge.
-    A label that finds no free place takes the first one (it then overlaps, but stays whole).
-    """
-    placed: list[Box] = []
-    for (x, y, w, h), (tw, th) in zip(boxes, sizes, strict=True):
-        lw, lh = tw + 2 * _PAD, th + 2 * _PAD + 3
-        candidates = []
-        for step in range(6):
-            for top in (y - 3 - lh - step * lh, y + h + 3 + step * lh):
-                for left in (x - 2, x + w - lw + 2):
-                    cx = min(max(0, left), width - lw)
-                    cy = min(max(0, top), height - lh)
-                    candidates.append((cx, cy, lw, lh))
-        chosen = next((c for c in candidates if not any(_overlaps(c, other) for other in placed)), candidates[0])
-        placed.append(chosen)
-    return placed
-
-
 def annotate(result: FrameResult) -> np.ndarray:
     """The frame's RGB image with each region's outline, box, label and confidence drawn on it; labels
     never overlap while there is room for them, and stay inside the image."""
@@ -181,7 +149,7 @@ def annotate(result: FrameResult) -> np.ndarray:
     height, width = image.shape[:2]
     detections = sorted(result.detections, key=lambda d: (d.region.bbox[1], d.region.bbox[0]))
     texts = [f"{det.label} {det.confidence:.2f}" for det in detections]
-    sizes = [cv2.getTextSize(t, _FONT, _SCALE, _THICK)[0] for t in texts]
+    sizes = [cv2.getTextSize(t, FONT, SCALE, THICKNESS)[0] for t in texts]
     boxes = [det.region.bbox for det in detections]
     labels = place_labels(boxes, sizes, width, height)
     for det, text, (x, y, w, h), (lx, ly, lw, lh) in zip(detections, texts, boxes, labels, strict=True):
@@ -195,5 +163,5 @@ def annotate(result: FrameResult) -> np.ndarray:
             box_y = y - 2 if ly + lh <= y else y + h + 1
             cv2.line(image, (lx + lw // 2, ly + lh if ly + lh <= y else ly), (x + w // 2, box_y), colour, 1)
         cv2.rectangle(image, (lx, ly), (lx + lw - 1, ly + lh - 1), (0, 0, 0), -1)
-        cv2.putText(image, text, (lx + _PAD, ly + lh - _PAD - 3), _FONT, _SCALE, colour, _THICK, cv2.LINE_AA)
+        cv2.putText(image, text, (lx + PAD, ly + lh - PAD - 3), FONT, SCALE, colour, THICKNESS, cv2.LINE_AA)
     return image
