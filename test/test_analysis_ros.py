@@ -172,22 +172,41 @@ def test_recorder_killed_leaves_bag_active_that_is_still_analysed(ros_env, tmp_p
     assert not run.completed
 
 
-def test_watch_tree_once_prints_the_live_tree_and_writes_dot(ros_env, tmp_path):
-    publisher = start_publisher(ros_env, wait_for=["baxter"], until=UNTIL)
+def test_watch_tree_once_shows_every_robot_on_one_screen(ros_env, tmp_path):
+    publisher = start_publisher(ros_env, wait_for=ROBOTS, until=UNTIL)
     dot = tmp_path / "tree.dot"
     result = subprocess.run(
-        [sys.executable, str(ROOT / "scripts/watch_tree"), "--robot", "baxter", "--once", "--dot", str(dot),
-         "--timeout", "30", "--ascii"],
+        [sys.executable, str(ROOT / "scripts/watch_tree"), "--once", "--dot", str(dot), "--timeout", "30", "--ascii",
+         "--robot", "pr2", "--robot", "baxter"],
         env=ros_env, capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     publisher.communicate(timeout=60)
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
-    assert lines[0] == "/baxter/task_tree/state"
-    assert lines[1].startswith("baxter  cycle ")
-    assert lines[2].startswith("/_/ AND 0")
-    assert any(x.startswith("        --> PickAndPlace(Left_Bread)") for x in lines)
-    assert dot.read_text().startswith('digraph "task_tree_baxter"')
+    assert lines[0].startswith("baxter  cycle ") and lines[1].startswith("pr2  cycle "), lines[:3]
+    header = next(x for x in lines if x.strip().startswith("baxter") and "pr2" in x and "cycle" not in x)
+    assert header.index("baxter") < header.index("pr2")  # one column per robot, side by side
+    leaf = next(x for x in lines if x.startswith("        --> PickAndPlace(Left_Bread)"))
+    assert leaf.count("[") == 2  # a phase mark in each robot's column
+    assert (tmp_path / "tree_baxter.dot").read_text().startswith('digraph "task_tree_baxter"')
+    assert (tmp_path / "tree_pr2.dot").read_text().startswith('digraph "task_tree_pr2"')
+
+
+def test_watch_tree_finds_the_robots_by_itself_and_marks_them_stale_when_they_stop(ros_env):
+    watcher = subprocess.Popen(
+        [sys.executable, str(ROOT / "scripts/watch_tree"), "--ascii", "--stale", "0.5", "--rate", "10"],
+        env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+    )  # fmt: skip
+    time.sleep(2.0)  # time to start; the robots are found once they publish
+    publisher = start_publisher(ros_env, wait_for=ROBOTS, until=UNTIL)
+    publisher.communicate(timeout=60)
+    time.sleep(2.5)  # the publisher is gone: over --stale without a state
+    os.killpg(watcher.pid, signal.SIGINT)
+    out, err = watcher.communicate(timeout=30)
+    assert watcher.returncode == 0, err
+    assert "baxter  cycle" in out and "pr2  cycle" in out, out[-2000:]
+    last = out.rsplit("baxter  cycle", 1)[1]
+    assert "STALE: no state for" in last and "the run has ended, or the robots are gone" in last
 
 
 def test_watch_tree_once_times_out_without_publisher(ros_env):
@@ -196,4 +215,13 @@ def test_watch_tree_once_times_out_without_publisher(ros_env):
         env=ros_env, capture_output=True, text=True, timeout=60,
     )  # fmt: skip
     assert result.returncode == 1
-    assert "no message on /pr2/task_tree/state within 1 s" in result.stderr
+    assert "no message on /<robot>/task_tree/state within 1 s" in result.stderr
+
+
+def test_watch_tree_without_a_master_says_so_in_one_line_at_once():
+    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{free_port()}")
+    # a --timeout far beyond the hang guard: waiting for a master that is not there would fail the test
+    result = subprocess.run([sys.executable, str(ROOT / "scripts/watch_tree"), "--timeout", "600"], env=env,
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert result.stderr.count("\n") == 1 and "no ROS master at" in result.stderr, result.stderr
