@@ -154,15 +154,15 @@ def test_recorder_killed_leaves_bag_active_that_is_still_analysed(ros_env, tmp_p
     path = tmp_path / "killed.bag"
     recorder = start_recorder(ros_env, path)
     publisher = start_publisher(ros_env, wait_for=ROBOTS, until=UNTIL)
-    # Kill the recorder mid-run, about 2 s into the publishing.
+    # Kill the recorder mid-run, once it has written messages (on a busy machine it may take a while to
+    # connect; a kill before its first message would leave a bag with nothing to analyse)
+    active = tmp_path / "killed.bag.active"
     deadline = time.time() + 30
-    while time.time() < deadline and not (tmp_path / "killed.bag.active").exists():
+    while time.time() < deadline and not (active.exists() and active.stat().st_size > 32 * 1024):
         time.sleep(0.05)
-    time.sleep(2.5)
     recorder.kill()
     recorder.wait(10)
     publisher.communicate(timeout=60)
-    active = tmp_path / "killed.bag.active"
     assert active.exists() and not path.exists()
     run = read_bag(active)
     assert run.truncated and run.warnings
