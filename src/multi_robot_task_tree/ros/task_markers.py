@@ -6,8 +6,9 @@ not needed: an OR's other branch), with a label naming the object, the state and
 is a disc in ``place/<name>`` in the same colour; above the table a line sums up the task. Markers are
 frame-locked, so rviz keeps them on their objects as TF moves.
 
-Subscribes: /<robot>/task_tree/state (TreeState) for each robot of ~robots; /sim/object_poses (only the
-names: objects without a step are drawn too).
+Subscribes: /<robot>/task_tree/state (TreeState) and /<robot>/task_tree/events (TaskEvent: a claim shows
+as held before any tree state says so) for each robot of ~robots; /sim/object_poses (only the names:
+objects without a step are drawn too).
 Publishes:  /task_markers (visualization_msgs/MarkerArray), at most ~rate times per wall second, when
 something changed (and once a second regardless, for an rviz that joins late).
 Parameters: ~robots (comma-separated, default pr2,baxter), ~rate (default 4).
@@ -24,9 +25,9 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..analysis.snapshot import TreeSnapshot
-from ..analysis.step_states import STATE_COLOURS, StepStatus, step_states, task_summary
+from ..analysis.step_states import STATE_COLOURS, StepEvent, StepStatus, step_states, task_summary
 from ..errors import InputError
-from ..msg import ObjectPoses, TreeState
+from ..msg import ObjectPoses, TaskEvent, TreeState
 from ..objects import OBJECTS, ObjectShape
 from . import frames
 from .cli import init_node, start_node
@@ -100,12 +101,19 @@ class TaskMarkers:
     def __init__(self, robots: list[str], rate: float):
         self._lock = threading.Lock()
         self.snapshots: dict[str, TreeSnapshot] = {}
+        self.events: list[StepEvent] = []
         self.objects: set[str] = set()
         self.period = 1.0 / rate
         self.pub = rospy.Publisher("/task_markers", MarkerArray, queue_size=1, latch=True)
         self._subs = [rospy.Subscriber(f"/{robot}/task_tree/state", TreeState, self._on_state, robot, queue_size=1)
                       for robot in robots]
+        self._subs += [rospy.Subscriber(f"/{robot}/task_tree/events", TaskEvent, self._on_event, queue_size=100)
+                       for robot in robots]
         self._subs.append(rospy.Subscriber("/sim/object_poses", ObjectPoses, self._on_objects, queue_size=1))
+
+    def _on_event(self, msg: TaskEvent) -> None:
+        with self._lock:
+            self.events.append(StepEvent(msg.robot, msg.kind, msg.node, msg.header.stamp.to_sec()))
 
     def _on_state(self, msg: TreeState, robot: str) -> None:
         try:
@@ -125,7 +133,8 @@ class TaskMarkers:
         while not rospy.is_shutdown():
             with self._lock:
                 snapshots, objects = dict(self.snapshots), sorted(self.objects)
-            statuses = step_states(snapshots)
+                events = sorted(self.events, key=lambda e: e.time)
+            statuses = step_states(snapshots, events)
             key = (tuple(objects), tuple(sorted((s.node, s.state, s.robot) for s in statuses.values())))
             if key != shown or time.monotonic() - last > 1.0:
                 self.pub.publish(task_markers(objects, statuses, rospy.Time.now()))
