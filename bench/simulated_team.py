@@ -95,7 +95,7 @@ def lookahead(budget: int = allocation.DEFAULT_BUDGET) -> Callable[[Model, TaskT
             if me is None:
                 return None
             allowed_now = sim.allowed_now()
-            view = allocation.View(sim.t, sim.position[me], tuple(r for r in model.robots if r != me), done, held,
+            view = allocation.View(sim.t, sim.t, sim.position[me], tuple(r for r in model.robots if r != me), done, held,
                                    tuple(allowed_now), frozenset(leaf.id for leaf in sim.tree.leaves
                                                                  if leaf.id not in sim.done and leaf.id not in held))
             choice = minds[me].choose(view)

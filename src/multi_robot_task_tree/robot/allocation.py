@@ -36,12 +36,15 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from ..behaviours.base import Point
+from ..scenario import Scenario
 from ..tree import activation
 from ..tree.nodes import Behaviour, Node, NodeKind, TaskTree
 
 MODES = ("paper", "lookahead")
-DEFAULT_BUDGET = 4000  # search nodes per plan: a few ms here, exhaustive on most trees of 12 leaves
+DEFAULT_BUDGET = 1000  # search nodes per plan: about 10 ms here at most; exhaustive on most trees of 12 leaves
 MAX_RESOLUTIONS = 32  # OR choices planned separately; beyond this the cheapest ones (by least work)
+STALL_S = 1.0  # wall seconds a robot waits for a teammate to take the step the plan gives it now
+MAX_OPEN_LEAVES = 16  # a plan over more open steps costs too much per decision: the paper's rule until then
 EPS = 1e-9
 
 
@@ -139,6 +142,18 @@ def _resolutions(node: Node, done: frozenset[str], taken: frozenset[str], cap: i
     for child in node.children:  # THEN and AND need every child: combine them one at a time
         options = cheapest(a | b for a in options for b in _resolutions(child, done, taken, cap, least, truncated))
     return options
+
+
+def open_steps(node: Node, done: frozenset[str], taken: frozenset[str]) -> int:
+    """How many steps are left to start under ``node``, counting an undecided OR by its largest child."""
+    if _complete(node, done):
+        return 0
+    if node.is_leaf:
+        return 0 if node.id in taken else 1
+    if node.kind is NodeKind.OR:
+        kept = [c for c in node.children if _touched(c, taken)]
+        return max(open_steps(c, done, taken) for c in (kept[:1] or node.children))
+    return sum(open_steps(c, done, taken) for c in node.children)
 
 
 def _predecessors(tree: TaskTree, leaves: frozenset[str]) -> dict[str, frozenset[str]]:
@@ -289,6 +304,14 @@ class _Search:
                 return
 
 
+def _least_durations(tree: TaskTree, done: frozenset[str], robots: list[RobotAt], model: StepModel) -> dict[str, float]:
+    """Each open leaf's shortest duration, from any robot's position or any leaf's end: ranks OR choices."""
+    open_leaves = [leaf for leaf in tree.leaves if leaf.id not in done]
+    positions = list(dict.fromkeys([r.position for r in robots] + [model.end_position(r.name, leaf)
+                                                                  for r in robots for leaf in open_leaves]))
+    return {leaf.id: min(model.duration(r.name, p, leaf) for r in robots for p in positions) for leaf in open_leaves}
+
+
 def plan(tree: TaskTree, done: Iterable[str], running: Mapping[str, tuple[str, float]], robots: list[RobotAt],
          model: StepModel, can_do: Callable[[str, Behaviour], bool] = lambda robot, leaf: True,
          budget: int = DEFAULT_BUDGET) -> Plan | None:
@@ -304,10 +327,7 @@ def plan(tree: TaskTree, done: Iterable[str], running: Mapping[str, tuple[str, f
     robots = list(robots)
     if not robots:
         return None
-    positions = [r.position for r in robots] + [model.end_position(r.name, leaf)
-                                               for r in robots for leaf in tree.leaves]
-    least = {leaf.id: min(model.duration(r.name, p, leaf) for r in robots for p in positions)
-             for leaf in tree.leaves}
+    least = _least_durations(tree, done, robots, model)
     truncated: list[bool] = []
     options = _resolutions(tree.root, done, done | frozenset(running), MAX_RESOLUTIONS, least, truncated)
     searches = []
@@ -358,7 +378,8 @@ class View:
     potential over 0), in pre-order; ``able`` the open leaves it could do at all (its potential over 0).
     """
 
-    now: float  # the team clock
+    now: float  # the team clock: what plans are made in
+    wall: float  # wall-clock seconds (monotonic): what waiting for a teammate is bounded in
     position: Point  # this robot's gripper
     teammates: tuple[str, ...]  # the live ones
     done: Mapping[str, str]
@@ -370,6 +391,10 @@ class View:
 class Allocator(Protocol):
     """The seam in the controller: told what happens every cycle, asked when the robot is free."""
 
+    mode: str  # the name ControllerParams.allocation gives it
+    plans: int  # plans computed so far
+    fallbacks: int  # choices the paper's rule made for it
+
     def observe(self, now: float, done: Mapping[str, str], held: Mapping[str, str]) -> None: ...
 
     def choose(self, view: View) -> Choice | None: ...
@@ -379,6 +404,7 @@ class NearestFirst:
     """The paper's rule: the candidate with the highest potential, which is also the claim's priority."""
 
     mode = "paper"
+    plans = fallbacks = 0  # it never plans
 
     def observe(self, now: float, done: Mapping[str, str], held: Mapping[str, str]) -> None:
         pass
@@ -408,27 +434,30 @@ class LookAhead:
     (the hold's first sight here, plus the model's duration, is when it will be free). A teammate late on
     that estimate by ``x`` is expected ``x`` later still, so a stalled robot is planned around.
 
-    Plans are recomputed when the shared state changes or the time a plan expected something to happen
-    comes; in between, a free robot's cycle costs one comparison. A robot the plan tells to wait while
-    it expects a teammate to start a step at once does so for ``stall_s`` at most (team seconds): if
+    Plans are recomputed when the shared state changes or a teammate is late on the expected end of
+    its step; in between, a free robot's cycle costs one comparison. A robot the plan tells to wait while
+    it expects a teammate to start a step at once does so for ``stall_s`` at most: if
     the teammate has not claimed it by then (its view differs, or it gave the step up after failures),
-    the robot falls back to the paper's choice.
+    the robot falls back to the paper's choice. ``stall_s`` is wall time, as claim timeouts are: what
+    it waits out is a teammate's loop and messages. So it does while more than ``max_open`` steps are left
+    (a tree's last ``max_open`` steps are planned: that is where look-ahead decides the makespan).
     """
 
     mode = "lookahead"
 
     def __init__(self, robot: str, tree: TaskTree, model: StepModel, starts: Mapping[str, Point],
                  can_do: Callable[[str, Behaviour], bool] = lambda robot, leaf: True,
-                 budget: int = DEFAULT_BUDGET, stall_s: float = 1.0):
+                 budget: int = DEFAULT_BUDGET, stall_s: float = STALL_S, max_open: int = MAX_OPEN_LEAVES):
         self.robot, self.tree, self.model = robot, tree, model
         self.can_do = can_do
-        self.budget, self.stall_s = budget, stall_s
+        self.budget, self.stall_s, self.max_open = budget, stall_s, max_open
         self.mates = {name: _Teammate(tuple(position)) for name, position in starts.items() if name != robot}
         self._done_seen: set[str] = set()
         self._key: tuple | None = None
         self._plan: Plan | None = None
         self._valid_until = -math.inf
         self._due_since: float | None = None
+        self._too_big = False
         self.plans = 0  # how many plans were computed (a cost figure)
         self.fallbacks = 0  # choices made by the paper's rule after a stall
 
@@ -480,12 +509,19 @@ class LookAhead:
                 self._due_since = None
             self._key = key
             robots, running = self._team(view)
+            left = open_steps(self.tree.root, frozenset(view.done), frozenset(view.done) | frozenset(view.held))
+            self._too_big = left > self.max_open
+            if self._too_big:
+                self._plan, self._valid_until = None, math.inf
+                return NearestFirst().choose(view)
             self._plan = plan(self.tree, view.done, running, robots, self.model, self._abilities(view.able),
                               self.budget)
             self.plans += 1
-            times = [] if self._plan is None else [s.start for s in self._plan.steps]
-            times += [end for _, end in running.values()]
-            self._valid_until = min((t for t in times if t > view.now + EPS), default=math.inf)
+            # Until the state changes, the plan stays right unless a teammate is late on the expected
+            # end of its step: then it is planned again, the teammate expected later.
+            self._valid_until = min((end for _, end in running.values() if end > view.now + EPS), default=math.inf)
+        if self._too_big:
+            return NearestFirst().choose(view)
         if self._plan is None:
             return self._fallback(view)
         mine = self._plan.first_step_of(self.robot)
@@ -499,8 +535,8 @@ class LookAhead:
         if not due:
             return None
         if self._due_since is None:
-            self._due_since = view.now
-        if view.now - self._due_since <= self.stall_s:
+            self._due_since = view.wall
+        if view.wall - self._due_since <= self.stall_s:
             return None
         return self._fallback(view)
 
@@ -511,3 +547,21 @@ class LookAhead:
         self.fallbacks += 1
         makespan = self._plan.makespan if self._plan is not None else view.now
         return Choice(leaf, plan_priority(makespan))
+
+
+def for_scenario(mode: str, robot: str, tree: TaskTree, scenario: Scenario, *, robot_speed: float = 0.1,
+                 grasp_s: float = 0.5, can_do: Callable[[str, Behaviour], bool] | None = None) -> Allocator:
+    """The allocator ``mode`` names for ``robot`` of a team that runs ``scenario``'s kinematic behaviours.
+
+    Every robot reads the same scenario, so every robot knows where its teammates start and what they
+    may do (``can_do`` replaces the scenario's rule, e.g. to add reach). ``robot_speed``/``grasp_s``:
+    the kinematic PickAndPlace's.
+    """
+    if mode == "paper":
+        return NearestFirst()
+    if mode != "lookahead":
+        raise ValueError(f"allocation must be one of {MODES}, got {mode!r}")
+    model = KinematicSteps({name: tuple(o.position) for name, o in scenario.objects.items()},
+                           {name: tuple(o.place) for name, o in scenario.objects.items()}, robot_speed, grasp_s)
+    rule = can_do or (lambda name, leaf: scenario.can_do(name, leaf.label, leaf.obj))
+    return LookAhead(robot, tree, model, {r.name: tuple(r.gripper_start) for r in scenario.robots}, rule)

@@ -29,6 +29,8 @@ from ..behaviours.base import BehaviourExecutor, Point
 from ..tree import activation
 from ..tree.activation import ActivationParams
 from ..tree.nodes import Behaviour, TaskTree
+from . import allocation
+from .allocation import Allocator, Choice
 from .claims import ClaimBook, ClaimEvents, OwnClaim, Priority
 
 log = logging.getLogger("multi_robot_task_tree.robot")
@@ -63,6 +65,11 @@ class ControllerParams:
     # "takeover": released, the team carries on (a cut-off robot that still works may be duplicated);
     # "wait": kept, and its grant still awaited (never a duplicate; a dead robot stalls its part).
     on_silence: str = "takeover"
+    # Which free step a robot claims (robot/allocation.py): "paper", the published nearest-first rule;
+    # "lookahead", every robot plans the team's remaining work and claims its own part. The look-ahead
+    # needs a model of the team (where each robot starts, how long steps take), so the Controller is
+    # given the allocator built from it; without one only "paper" can be chosen here.
+    allocation: str = "paper"
 
     def __post_init__(self) -> None:
         if self.rate_hz <= 0:
@@ -73,6 +80,8 @@ class ControllerParams:
             raise ValueError(f"traffic must be one of {TRAFFIC_MODES}, got {self.traffic!r}")
         if self.on_silence not in SILENCE_POLICIES:
             raise ValueError(f"on_silence must be one of {SILENCE_POLICIES}, got {self.on_silence!r}")
+        if self.allocation not in allocation.MODES:
+            raise ValueError(f"allocation must be one of {allocation.MODES}, got {self.allocation!r}")
 
 
 @dataclass
@@ -106,6 +115,7 @@ class Controller:
         clock: Callable[[], float] = time.monotonic,
         timestamp: Callable[[], float] | None = None,
         incarnation: int | None = None,
+        allocator: Allocator | None = None,
     ):
         self.robot = robot
         self.tree = tree
@@ -140,6 +150,12 @@ class Controller:
         self._last_digest = now
         self._announced: dict[str, tuple] = {}
         self.stats = {"claims": 0, "won": 0, "lost": 0, "timeouts": 0, "rejected_tree": 0, "closer": 0}
+        # The seam to the allocation rule: told the team's state every cycle, asked when free.
+        self.allocator = allocator if allocator is not None else allocation.NearestFirst()
+        if self.allocator.mode != self.params.allocation:
+            raise ValueError(f"allocation {self.params.allocation!r} asked for, but the allocator given is "
+                             f"{self.allocator.mode!r} (a look-ahead is built from the team's model: "
+                             f"allocation.LookAhead)")
         self.link.send(self._hello())
 
     # --- the loop -------------------------------------------------------------------------------
@@ -170,6 +186,7 @@ class Controller:
         self._check_liveness(now)
         self._poll_behaviour()
         self._refresh_tree()
+        self.allocator.observe(self.timestamp(), self.claims.done, self._held())
         own = self.claims.own
         if own is not None and not own.won:
             if now - own.since > self.params.claim_timeout_s:
@@ -337,17 +354,29 @@ class Controller:
             return False
         if self.claims.blocked(node) is not None:
             return False
-        best = activation.best_candidate(activation.candidates(self.tree, self.params.activation))
-        return best is not None and best.id == node and (
-            Priority.of(best.state.activation_potential, self.robot) > Priority.of(potential, claimant))
+        choice = self._choose()
+        return choice is not None and choice.leaf.id == node and (
+            Priority.of(choice.potential, self.robot) > Priority.of(potential, claimant))
+
+    def _held(self) -> dict[str, str]:
+        return {hold.node: hold.robot for hold in self.claims.holds.values()}
+
+    def _choose(self) -> Choice | None:
+        """The allocation rule's pick among the candidates, and the priority to claim it with."""
+        candidates = [leaf for leaf in activation.candidates(self.tree, self.params.activation)
+                      if leaf.state.activation_potential > 0.0]
+        able = frozenset(leaf.id for leaf in self.tree.leaves if leaf.state.activation_potential > 0.0)
+        return self.allocator.choose(allocation.View(
+            self.timestamp(), self.clock(), tuple(self.executor.gripper_position()), tuple(sorted(self._live_peers())),
+            self.claims.done, self._held(), tuple(candidates), able))
 
     def _try_claim(self, now: float) -> None:
-        leaf = activation.best_candidate(activation.candidates(self.tree, self.params.activation))
-        if leaf is None:
+        choice = self._choose()
+        if choice is None:
             return
+        leaf, potential = choice.leaf, choice.potential
         self._claim_counter += 1
         claim_id = self.incarnation * 1000 + self._claim_counter
-        potential = leaf.state.activation_potential
         own = self.claims.start_claim(leaf, claim_id, potential, self._live_peers(), now)
         self.stats["claims"] += 1
         self._claim_sent_at = now

@@ -27,6 +27,7 @@ from ..peers.transport import Endpoint, PeerTransport, TransportError
 from ..scenario import check_task_against_scenario, load_scenario
 from ..tree.activation import ActivationParams
 from ..tree.loader import load_task
+from . import allocation
 from .controller import Controller, ControllerParams
 
 log = logging.getLogger("multi_robot_task_tree.robot")
@@ -122,6 +123,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="give up after this many wall seconds (default 120)")
     parser.add_argument("--traffic", choices=("changes", "paper"), default="changes",
                         help="peer traffic: state on change (default) or every node every cycle (paper)")
+    parser.add_argument("--allocation", choices=allocation.MODES, default="lookahead",
+                        help="which free step a robot claims: lookahead (default: every robot plans the team's "
+                             "remaining work from the shared state and claims its own part) or paper "
+                             "(the published nearest-first rule)")
     parser.add_argument("--threshold", type=float, default=ActivationParams.threshold)
     parser.add_argument("--falloff", type=float, default=ActivationParams.falloff)
     parser.add_argument("--lease", type=float, default=ControllerParams.lease_s,
@@ -159,7 +164,8 @@ def main(argv: list[str] | None = None) -> int:
                 raise InputError(None, "--faults", f"not JSON: {err}") from None
         params = ControllerParams(
             activation=ActivationParams(threshold=args.threshold, falloff=args.falloff),
-            rate_hz=args.rate, lease_s=args.lease, traffic=args.traffic, on_silence=args.on_silence)
+            rate_hz=args.rate, lease_s=args.lease, traffic=args.traffic, on_silence=args.on_silence,
+            allocation=args.allocation)
     except InputError as err:
         exit_on_input_error(err, f"robot {args.robot}")
     except ValueError as err:
@@ -184,7 +190,8 @@ def main(argv: list[str] | None = None) -> int:
         params=params,
         can_do=lambda leaf: scenario.can_do(args.robot, leaf.label, leaf.obj),
         work=lambda leaf: carry_work(scenario.objects[leaf.obj].position, scenario.objects[leaf.obj].place),
-        timestamp=sim_time)
+        timestamp=sim_time,
+        allocator=allocation.for_scenario(args.allocation, args.robot, tree, scenario, robot_speed=args.robot_speed))
     journal = None
     if args.journal:
         remembered = Journal.finished(args.journal, args.robot)
@@ -211,7 +218,9 @@ def main(argv: list[str] | None = None) -> int:
         "completed": controller.complete,
         "executions": controller.executions,
         "done": sorted(controller.tree.by_id[n].label for n in controller.claims.done),
-        "stats": controller.stats,
+        # How often the allocation rule planned, and fell back to the paper's rule after a stall.
+        "stats": {**controller.stats, "plans": controller.allocator.plans,
+                  "fallbacks": controller.allocator.fallbacks},
         "cycles": controller.cycle,
         "transport": {key: ({str(k): v for k, v in value.items()} if isinstance(value, dict) else value)
                       for key, value in vars(link.stats).items()},

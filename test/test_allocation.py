@@ -1,0 +1,175 @@
+"""The look-ahead allocation (robot/allocation.py): the plan, the choice, and the controller's seam.
+
+The planner is checked against the benchmark's exhaustive optimum (an independent branch and bound,
+itself checked against brute force in test_bench_smoke.py); the choice on small hand-made teams whose
+right answer is worked out in the comments.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from bench.cases import random_instance  # noqa: E402
+from bench.schedule import Model, greedy, optimum  # noqa: E402
+from multi_robot_task_tree.peers.transport import Endpoint, PeerTransport, free_ports  # noqa: E402
+from multi_robot_task_tree.robot import allocation  # noqa: E402
+from multi_robot_task_tree.robot.allocation import KinematicSteps, LookAhead, RobotAt, View  # noqa: E402
+from multi_robot_task_tree.robot.controller import Controller, ControllerParams  # noqa: E402
+from multi_robot_task_tree.tree.loader import parse_task  # noqa: E402
+
+Z_OBJ, Z_GRIP = 0.65, 0.85
+
+
+def steps_of(case: dict) -> KinematicSteps:
+    return KinematicSteps({n: tuple(o["position"]) for n, o in case["objects"].items()},
+                          {n: tuple(o["place"]) for n, o in case["objects"].items()})
+
+
+def task(root) -> object:
+    return parse_task({"name": "t", "root": root})
+
+
+def view(now, position, teammates, candidates, *, done=None, held=None) -> View:
+    """The view of a robot that could do every open leaf (its potential over 0 for each)."""
+    done, held = done or {}, held or {}
+    tree_leaves = candidates[0].ancestors()[-1].leaves() if candidates else []
+    able = frozenset(leaf.id for leaf in tree_leaves if leaf.id not in done and leaf.id not in held)
+    return View(now, now, position, tuple(teammates), done, held, tuple(candidates), able)
+
+
+@pytest.mark.parametrize("seed", range(3000, 3016))
+def test_an_unbounded_plan_from_the_start_is_the_optimum(seed):
+    case = random_instance(seed, 2 + seed % 3, 9)
+    tree, model = parse_task(case["task"]), Model.of_case(case)
+    robots = [RobotAt(name, start, 0.0) for name, start in model.robots.items()]
+    best, _ = optimum(model, tree, greedy(model, tree))
+    planned = allocation.plan(tree, set(), {}, robots, steps_of(case), budget=10**7)
+    assert planned.exact
+    assert planned.makespan == pytest.approx(best.makespan, abs=1e-6)
+    listed = allocation.plan(tree, set(), {}, robots, steps_of(case), budget=0)
+    assert not listed.exact or len(tree.leaves) == 0
+    assert listed.makespan >= best.makespan - 1e-6
+    # Every leaf of one OR choice is planned once, each robot's steps one after the other.
+    for robot in model.robots:
+        mine = sorted((s for s in planned.steps if s.robot == robot), key=lambda s: s.start)
+        assert all(a.end <= b.start + 1e-9 for a, b in zip(mine, mine[1:], strict=False))
+    assert len({s.leaf for s in planned.steps}) == len(planned.steps)
+
+
+def chain_case():
+    """r0 stands by the head of a three-step chain and, a little nearer, by a one-step branch; r1 is far.
+
+    Nearest-first sends r0 to the short branch and leaves the chain to far r1; the plan gives r0 the chain.
+    """
+    tree = task({"AND": [{"THEN": ["PickAndPlace(A)", "PickAndPlace(B)", "PickAndPlace(C)"]}, "PickAndPlace(D)"]})
+    objects = {"A": (0.12, 0.0, Z_OBJ), "B": (0.12, 0.15, Z_OBJ), "C": (0.12, 0.3, Z_OBJ), "D": (0.05, 0.0, Z_OBJ)}
+    places = {"A": (0.12, 0.1, Z_OBJ), "B": (0.12, 0.25, Z_OBJ), "C": (0.12, 0.4, Z_OBJ), "D": (0.05, -0.1, Z_OBJ)}
+    starts = {"r0": (0.0, 0.0, Z_GRIP), "r1": (0.9, 0.0, Z_GRIP)}
+    return tree, KinematicSteps(objects, places), starts, objects, places
+
+
+def test_the_robot_by_a_chain_takes_the_chain_not_the_nearer_short_branch():
+    tree, model, starts, objects, places = chain_case()
+    a, d = tree.by_label["PickAndPlace(A)"], tree.by_label["PickAndPlace(D)"]
+    # The benchmark's greedy (nearest first) does worse than the plan on this layout.
+    bench_model = Model({k: v for k, v in starts.items()}, objects, places)
+    nearest_first = greedy(bench_model, tree)
+    assert ("r0", "PickAndPlace(D)") in [(s[0], s[1]) for s in nearest_first.steps if s[2] == 0.0]
+    mind = LookAhead("r0", tree, model, starts)
+    choice = mind.choose(view(0.0, starts["r0"], ["r1"], [a, d]))
+    assert choice is not None and choice.leaf is a
+    other = LookAhead("r1", tree, model, starts).choose(view(0.0, starts["r1"], ["r0"], [a, d]))
+    assert other is not None and other.leaf is d
+    # Both robots planned the same schedule, so their claims carry the same priority.
+    assert other.potential == choice.potential
+    assert nearest_first.makespan > mind._plan.makespan + 1.0
+
+
+def reservation_case():
+    """r0 is carrying Y to a place right by X and will be free at t = 3.3; r1 is free but 0.8 m from X."""
+    tree = task({"AND": ["PickAndPlace(Y)", "PickAndPlace(X)"]})
+    objects = {"Y": (0.0, -0.1, Z_OBJ), "X": (0.0, 0.25, Z_OBJ)}
+    places = {"Y": (0.0, 0.2, Z_OBJ), "X": (0.0, 0.35, Z_OBJ)}
+    starts = {"r0": (0.0, -0.1, Z_GRIP), "r1": (0.8, 0.25, Z_GRIP)}
+    return tree, KinematicSteps(objects, places), starts
+
+
+def test_a_free_robot_leaves_a_step_to_a_teammate_that_will_be_there_sooner():
+    tree, model, starts = reservation_case()
+    x, y = tree.by_label["PickAndPlace(X)"], tree.by_label["PickAndPlace(Y)"]
+    r1 = LookAhead("r1", tree, model, starts)
+    r1.observe(0.0, {}, {y.id: "r0"})  # r1 granted r0's claim on Y at t = 0
+    # r1 would reach X at 0.5 + 8.2 s; r0, free at 3.3 s, 0.05 m away, about 4 s: r1 waits.
+    assert r1.choose(view(0.5, starts["r1"], ["r0"], [x], held={y.id: "r0"})) is None
+    r0 = LookAhead("r0", tree, model, starts)
+    done = {y.id: "r0"}
+    r0.observe(3.3, done, {})
+    choice = r0.choose(view(3.3, model.places["Y"], ["r1"], [x], done=done))
+    assert choice is not None and choice.leaf is x
+    # Were r0 late by far more than r1's trip (expected free at now + its lateness), r1 would go itself.
+    late = r1.choose(view(20.0, starts["r1"], ["r0"], [x], held={y.id: "r0"}))
+    assert late is not None and late.leaf is x
+
+
+def test_a_teammate_that_does_not_take_its_planned_step_is_waited_for_only_stall_s():
+    tree, model, starts = reservation_case()
+    x, y = tree.by_label["PickAndPlace(X)"], tree.by_label["PickAndPlace(Y)"]
+    done = {y.id: "r0"}  # r0 finished Y by X: the plan gives X to r0 at once
+    x.state.activation_potential = 1.0  # the paper's rule (the fallback) reads the potential
+    r1 = LookAhead("r1", tree, model, starts, stall_s=1.0)
+    r1.observe(3.3, done, {})
+    assert r1.choose(view(3.3, starts["r1"], ["r0"], [x], done=done)) is None
+    assert r1.choose(view(4.2, starts["r1"], ["r0"], [x], done=done)) is None
+    fallback = r1.choose(view(4.4, starts["r1"], ["r0"], [x], done=done))
+    assert fallback is not None and fallback.leaf is x and r1.fallbacks == 1
+
+
+def test_equal_views_give_equal_plans_whatever_the_order_robots_are_listed_in():
+    case = random_instance(3100, 4, 10)
+    tree, steps = parse_task(case["task"]), steps_of(case)
+    robots = [RobotAt(name, tuple(r["gripper_start"]), 0.5 * i) for i, (name, r) in enumerate(case["robots"].items())]
+    first = allocation.plan(tree, set(), {}, robots, steps, budget=500)
+    again = allocation.plan(tree, set(), {}, list(robots), steps, budget=500)
+    assert first == again
+    starts = {r.name: r.position for r in robots}
+    candidates = [leaf for leaf in tree.leaves]
+    choices = [LookAhead(r, tree, steps, starts, budget=500).choose(
+        view(0.0, starts[r], [m for m in starts if m != r], candidates)) for r in starts]
+    taken = [c.leaf.id for c in choices if c is not None]
+    assert len(taken) == len(set(taken)), "two robots chose the same step from the same view"
+    assert len({c.potential for c in choices if c is not None}) == 1
+
+
+def test_a_big_tree_is_left_to_the_paper_rule_until_its_last_steps():
+    tree = task({"AND": [f"PickAndPlace(O{i})" for i in range(allocation.MAX_OPEN_LEAVES + 1)]})
+    objects = {f"O{i}": (0.05 * i, 0.0, Z_OBJ) for i in range(len(tree.leaves))}
+    places = {name: (x, 0.3, z) for name, (x, _, z) in objects.items()}
+    for i, leaf in enumerate(tree.leaves):
+        leaf.state.activation_potential = 1.0 + (i == 3)
+    mind = LookAhead("r0", tree, KinematicSteps(objects, places), {"r0": (0.0, 0.0, Z_GRIP)})
+    choice = mind.choose(view(0.0, (0.0, 0.0, Z_GRIP), [], tree.leaves))
+    assert choice.leaf is tree.leaves[3] and mind.plans == 0
+    done = {tree.leaves[0].id: "r0"}  # one step fewer: now the plan decides
+    mind.observe(1.0, done, {})
+    planned = mind.choose(view(1.0, (0.0, 0.3, Z_GRIP), [], tree.leaves[1:], done=done))
+    assert planned is not None and mind.plans == 1
+
+
+def test_the_allocation_mode_is_checked():
+    with pytest.raises(ValueError, match="allocation must be one of"):
+        ControllerParams(allocation="nearest")
+    (port,) = free_ports(1)
+    link = PeerTransport(Endpoint("r0", "127.0.0.1", port), [])
+    try:
+        tree = task({"AND": ["PickAndPlace(A)"]})
+        with pytest.raises(ValueError, match="allocator given is 'paper'"):
+            Controller("r0", tree, ["r0"], link, executor=None, potential=lambda leaf, g: 1.0,
+                       place_of=lambda leaf: (0.0, 0.0, 0.0), params=ControllerParams(allocation="lookahead"))
+    finally:
+        link.close()
