@@ -4,8 +4,12 @@ Each robot, when free, decides from the exact shared state (no messages, no late
 same moment decide one after the other, in team order, each seeing the steps the others just took, as the
 claim rule serialises them. Rules:
 
-* ``lookahead``: :func:`multi_robot_task_tree.robot.allocation.plan` from the shared state, the robot
-  takes its own first step if it may start now (``budget``: search nodes per plan; 0: the list schedule);
+* :func:`lookahead`: each robot its own :class:`~multi_robot_task_tree.robot.allocation.LookAhead`, as in
+  the product (``budget``: search nodes per plan; 0: the list schedule alone);
+* :func:`chained`: no plan, a potential: the free robot takes the allowed step with the least travel
+  plus OR detour (the branch's extra work, as ``activation.or_detours``) minus ``weight`` times the work
+  chained behind the step (its later THEN siblings'); ``weight`` 0 is the paper's rule with OR
+  detours, robot by robot (the controller's default before the look-ahead).
 """
 
 from __future__ import annotations
@@ -13,9 +17,9 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from multi_robot_task_tree.robot import allocation
-from multi_robot_task_tree.tree.nodes import Behaviour, TaskTree
+from multi_robot_task_tree.tree.nodes import Behaviour, Node, NodeKind, TaskTree
 
-from .schedule import Model, Schedule, allowed, node_done
+from .schedule import Model, Schedule, _taken_under, allowed, least_durations, node_done
 
 Rule = Callable[["TeamSim", str], Behaviour | None]
 
@@ -107,3 +111,38 @@ def lookahead(budget: int = allocation.DEFAULT_BUDGET) -> Callable[[Model, TaskT
 
 def simulate(model: Model, tree: TaskTree, make_rule: Callable[[Model, TaskTree], Rule]) -> Schedule:
     return TeamSim(model, tree).run(make_rule(model, tree))
+
+
+def chained(weight: float) -> Callable[[Model, TaskTree], Rule]:
+    """The potential that weighs the work chained behind a step against the distance to it."""
+    def make(model: Model, tree: TaskTree) -> Rule:
+        least = least_durations(model, tree)
+
+        def work(node: Node, done: set[str]) -> float:
+            if node_done(node, done):
+                return 0.0
+            if node.is_leaf:
+                return least[node.id]
+            parts = [work(c, done) for c in node.children]
+            return min(parts) if node.kind is NodeKind.OR else sum(parts)
+
+        def cost(sim: TeamSim, me: str, leaf: Behaviour) -> float:
+            travel = model.bid(sim.position[me], leaf.obj) / model.speed
+            taken = sim.done | set(sim.running)
+            detour = chain = 0.0
+            child: Node = leaf
+            for parent in leaf.ancestors():
+                if parent.kind is NodeKind.OR and not any(_taken_under(c, taken) for c in parent.children):
+                    detour += work(child, sim.done) - min(work(c, sim.done) for c in parent.children)
+                elif parent.kind is NodeKind.THEN:
+                    chain += sum(work(s, sim.done) for s in parent.children[parent.children.index(child) + 1:])
+                child = parent
+            return travel + detour - weight * chain
+
+        def rule(sim: TeamSim, me: str | None) -> Behaviour | None:
+            if me is None:
+                return None
+            options = sim.allowed_now()
+            return min(options, key=lambda leaf: (cost(sim, me, leaf), leaf.index)) if options else None
+        return rule
+    return make
