@@ -429,18 +429,21 @@ class _Teammate:
 class LookAhead:
     """Plan the team's rest of the work from the shared state; take this robot's own first step.
 
-    What the robot must know of a teammate it learns from the claim rule's messages alone: where it is (its
+    What a robot must know of a teammate it learns from the claim rule's own messages: where it is (its
     start, then the end position of the last step it was seen to finish) and what it holds since when
-    (the hold's first sight here, plus the model's duration, is when it will be free). A teammate late on
+    (the hold's first sight here plus the model's duration is when it will be free). A teammate late on
     that estimate by ``x`` is expected ``x`` later still, so a stalled robot is planned around.
 
-    Plans are recomputed when the shared state changes or a teammate is late on the expected end of
-    its step; in between, a free robot's cycle costs one comparison. A robot the plan tells to wait while
-    it expects a teammate to start a step at once does so for ``stall_s`` at most: if
-    the teammate has not claimed it by then (its view differs, or it gave the step up after failures),
-    the robot falls back to the paper's choice. ``stall_s`` is wall time, as claim timeouts are: what
-    it waits out is a teammate's loop and messages. So it does while more than ``max_open`` steps are left
-    (a tree's last ``max_open`` steps are planned: that is where look-ahead decides the makespan).
+    Plans are recomputed when the shared state changes or a teammate is late; in between, a free robot's
+    cycle costs one comparison. The claim's priority is :func:`plan_priority` of the plan's end, so when
+    two robots' views differ and both claim a step, the one whose plan ends the work sooner wins.
+
+    Two guards keep it live and cheap. A robot the plan tells to wait while it expects a teammate to
+    take a step at once waits ``stall_s`` of wall time at most (what it waits out is the teammate's loop
+    and messages, as with claim timeouts); if the teammate has not claimed the step by then (its view
+    differs, or it gave the step up after failures) the robot makes the paper's choice. And while more
+    than ``max_open`` steps are left, it makes the paper's choice too: the plan would cost too much per
+    decision, and a tree's last steps are where looking ahead decides the makespan.
     """
 
     mode = "lookahead"
