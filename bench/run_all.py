@@ -87,15 +87,17 @@ def summary_rows(out_dir: Path) -> list[list[str]]:
                          "yes" if r["bytes_ratio_run"] >= 10 and r["same_allocation"] else "no"])
     al = load(out_dir, "allocation")
     if al:
-        s = al["results"]["summary"]
-        rows.append([f"allocation: makespan / optimum, {s['completed']} random instances",
-                     f"ours {s['ours']['mean_ratio']:.2f} mean (worst {s['ours']['worst_ratio']:.2f}); from the "
-                     f"first start {s['ours_net']['mean_ratio']:.2f}; replayed {s['ours_replayed']['mean_ratio']:.2f}; "
-                     f"auction {s['auction']['mean_ratio']:.2f}; greedy {s['greedy']['mean_ratio']:.2f}; "
-                     f"greedy with OR branches weighed {s['greedy_or_aware']['mean_ratio']:.2f}",
-                     "mean <= 1.10, no worse than the auction",
-                     f"within 10%: {'yes' if s['ours']['mean_ratio'] <= 1.10 else 'no'}; no worse than the auction: "
-                     f"{'yes' if s['ours']['mean_ratio'] <= s['auction']['mean_ratio'] else 'no'}"])
+        summaries = al["results"].get("summaries") or {"small": al["results"]["summary"]}
+        for name, s in summaries.items():
+            paper = (f"; the paper's rule {s['ours_paper']['mean_ratio']:.2f} (worst {s['ours_paper']['worst_ratio']:.2f})"
+                     if "ours_paper" in s else "")
+            rows.append([f"allocation: makespan / optimum, {s['completed']} random instances ({name} set)",
+                         f"ours {s['ours']['mean_ratio']:.2f} mean (worst {s['ours']['worst_ratio']:.2f}); from the "
+                         f"first start {s['ours_net']['mean_ratio']:.2f} (worst {s['ours_net']['worst_ratio']:.2f}); "
+                         f"replayed {s['ours_replayed']['mean_ratio']:.2f}{paper}; auction "
+                         f"{s['auction']['mean_ratio']:.2f}; greedy {s['greedy']['mean_ratio']:.2f}",
+                         "mean <= 1.10, worst <= 1.30",
+                         "yes" if s["ours"]["mean_ratio"] <= 1.10 and s["ours"]["worst_ratio"] <= 1.30 else "no"])
     sim = load(out_dir, "simulator")
     if sim:
         for r in sim["results"]["rows"]:

@@ -173,3 +173,29 @@ def test_the_allocation_mode_is_checked():
                        place_of=lambda leaf: (0.0, 0.0, 0.0), params=ControllerParams(allocation="lookahead"))
     finally:
         link.close()
+
+
+@pytest.mark.timeout(300)  # a hang guard, not a speed bound
+def test_a_team_run_gives_the_chain_to_the_robot_by_it_and_the_paper_rule_does_not(tmp_path):
+    """The chain case as real robot processes over ZeroMQ: who did what, in each mode."""
+    from bench.cases import write_files
+    from multi_robot_task_tree.experiment import run_kinematic
+
+    _, _, _, objects, places = chain_case()
+    shift = -0.45  # r0 stands at the table's near end, r1 at the far end (0.9 m apart, as in chain_case)
+    case = {"name": "chain", "task": {"name": "chain", "root": {"AND": [
+                {"THEN": ["PickAndPlace(A)", "PickAndPlace(B)", "PickAndPlace(C)"]}, "PickAndPlace(D)"]}},
+            "robots": {"r0": {"base": [-0.75, 0.0, 0.0], "gripper_start": [shift, 0.0, Z_GRIP]},
+                       "r1": {"base": [0.75, 0.0, 0.0], "gripper_start": [shift + 0.9, 0.0, Z_GRIP]}},
+            "objects": {name: {"position": [x + shift, y, z], "place": [places[name][0] + shift, places[name][1], z]}
+                        for name, (x, y, z) in objects.items()}}
+    task_file, scenario_file = write_files(case, tmp_path)
+    who = {}
+    for mode in ("lookahead", "paper"):
+        run = run_kinematic(task_file, scenario_file, speed=10.0, rate=50.0, timeout=60.0,
+                            extra_args={r: {"--allocation": mode} for r in case["robots"]})
+        assert run["completed"] and run["violations"] == [], run["violations"]
+        who[mode] = {e["behavior"]: e["robot"] for e in run["executions"]}
+    assert who["lookahead"] == {"PickAndPlace(A)": "r0", "PickAndPlace(B)": "r0", "PickAndPlace(C)": "r0",
+                                "PickAndPlace(D)": "r1"}
+    assert who["paper"]["PickAndPlace(D)"] == "r0" and who["paper"]["PickAndPlace(A)"] == "r1"
