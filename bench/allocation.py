@@ -119,7 +119,7 @@ def baselines(case: dict, optimum_timeout_s: float) -> dict:
 def our_run(case: dict, tmp: Path, mode: str, speed: float, rate: float, threshold: float, falloff: float) -> dict:
     task, scenario = write_files(case, tmp / f"{case['name']}_{mode}_{threshold:g}_{falloff:g}")
     extra = {robot: {"--threshold": threshold, "--falloff": falloff, "--allocation": mode} for robot in case["robots"]}
-    return run_kinematic(task, scenario, speed=speed, rate=rate, timeout=60.0, extra_args=extra)
+    return run_kinematic(task, scenario, real_time_factor=speed, loop_hz=rate, timeout=60.0, extra_args=extra)
 
 
 def far_grabs(model: Model, schedule_steps: list[tuple[str, str, float, float]]) -> list[dict]:

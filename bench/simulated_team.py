@@ -14,12 +14,14 @@ claim rule serialises them. Rules:
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 
 from multi_robot_task_tree.robot import allocation
-from multi_robot_task_tree.tree.nodes import Behaviour, Node, NodeKind, TaskTree
+from multi_robot_task_tree.tree import activation
+from multi_robot_task_tree.tree.nodes import Behaviour, Node, TaskTree
 
-from .schedule import Model, Schedule, _taken_under, allowed, least_durations, node_done
+from .schedule import Model, Schedule, least_durations, mark
 
 Rule = Callable[["TeamSim", str], Behaviour | None]
 
@@ -38,10 +40,13 @@ class ModelSteps:
 
 
 class TeamSim:
-    """Robots deciding one at a time whenever they are free; steps end on the model's durations."""
+    """Robots deciding one at a time whenever they are free; steps end on the model's durations.
+
+    The tree (a private copy) holds the team's view in its states, as on a robot.
+    """
 
     def __init__(self, model: Model, tree: TaskTree):
-        self.model, self.tree = model, tree
+        self.model, self.tree = model, copy.deepcopy(tree)
         self.steps = ModelSteps(model)
         self.t = 0.0
         self.position = dict(model.robots)
@@ -54,11 +59,11 @@ class TeamSim:
         self.plans = 0
 
     def allowed_now(self) -> list[Behaviour]:
-        taken = self.done | set(self.running)
-        return [leaf for leaf in self.tree.leaves if allowed(leaf, self.done, taken)]
+        mark(self.tree, self.done, self.done | set(self.running))
+        return [leaf for leaf in self.tree.leaves if not leaf.taken and activation.precondition(leaf)]
 
     def run(self, rule: Rule) -> Schedule:
-        while not node_done(self.tree.root, self.done):
+        while not self.tree.root.state.peer_done:
             for robot in self.model.robots:
                 if self.free_at[robot] <= self.t + 1e-9:
                     leaf = rule(self, robot)
@@ -74,6 +79,7 @@ class TeamSim:
                     self.done.add(leaf_id)
                     self.done_order.append(leaf_id)
                     self.done_by[leaf_id] = robot
+            mark(self.tree, self.done, self.done | set(self.running))
         return self.schedule
 
     def _start(self, robot: str, leaf: Behaviour) -> None:
@@ -110,7 +116,8 @@ def lookahead(budget: int = allocation.DEFAULT_BUDGET) -> Callable[[Model, TaskT
 
 
 def simulate(model: Model, tree: TaskTree, make_rule: Callable[[Model, TaskTree], Rule]) -> Schedule:
-    return TeamSim(model, tree).run(make_rule(model, tree))
+    sim = TeamSim(model, tree)
+    return sim.run(make_rule(model, sim.tree))
 
 
 def chained(weight: float) -> Callable[[Model, TaskTree], Rule]:
@@ -118,31 +125,26 @@ def chained(weight: float) -> Callable[[Model, TaskTree], Rule]:
     def make(model: Model, tree: TaskTree) -> Rule:
         least = least_durations(model, tree)
 
-        def work(node: Node, done: set[str]) -> float:
-            if node_done(node, done):
+        def work(node: Node) -> float:  # the least work left under a node, each goal as its kind says
+            if node.state.peer_done:
                 return 0.0
             if node.is_leaf:
                 return least[node.id]
-            parts = [work(c, done) for c in node.children]
-            return min(parts) if node.kind is NodeKind.OR else sum(parts)
+            return node.work([work(c) for c in node.children])
 
-        def cost(sim: TeamSim, me: str, leaf: Behaviour) -> float:
-            travel = model.bid(sim.position[me], leaf.obj) / model.speed
-            taken = sim.done | set(sim.running)
-            detour = chain = 0.0
+        def cost(sim: TeamSim, me: str, leaf: Behaviour, detours: dict[str, float]) -> float:
+            chain = 0.0
             child: Node = leaf
-            for parent in leaf.ancestors():
-                if parent.kind is NodeKind.OR and not any(_taken_under(c, taken) for c in parent.children):
-                    detour += work(child, sim.done) - min(work(c, sim.done) for c in parent.children)
-                elif parent.kind is NodeKind.THEN:
-                    chain += sum(work(s, sim.done) for s in parent.children[parent.children.index(child) + 1:])
+            for parent in leaf.ancestors():  # the work that must wait for this step: later THEN siblings'
+                chain += sum(work(s) for s in parent.children if child in parent.predecessors(s))
                 child = parent
-            return travel + detour - weight * chain
+            return model.bid(sim.position[me], leaf.obj) / model.speed + detours.get(leaf.id, 0.0) - weight * chain
 
         def rule(sim: TeamSim, me: str | None) -> Behaviour | None:
             if me is None:
                 return None
-            options = sim.allowed_now()
-            return min(options, key=lambda leaf: (cost(sim, me, leaf), leaf.index)) if options else None
+            options = sim.allowed_now()  # marks the tree with the team's view
+            detours = activation.or_detours(sim.tree, lambda x: least[x.id])
+            return min(options, key=lambda leaf: (cost(sim, me, leaf, detours), leaf.index)) if options else None
         return rule
     return make

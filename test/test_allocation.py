@@ -20,6 +20,7 @@ from bench.schedule import Model, greedy, optimum  # noqa: E402
 from multi_robot_task_tree.peers.transport import Endpoint, PeerTransport, free_ports  # noqa: E402
 from multi_robot_task_tree.robot import allocation  # noqa: E402
 from multi_robot_task_tree.robot.allocation import KinematicSteps, LookAhead, RobotAt, View  # noqa: E402
+from multi_robot_task_tree.robot.clocks import FakeClock  # noqa: E402
 from multi_robot_task_tree.robot.controller import Controller, ControllerParams  # noqa: E402
 from multi_robot_task_tree.tree.loader import parse_task  # noqa: E402
 
@@ -170,7 +171,8 @@ def test_the_allocation_mode_is_checked():
         tree = task({"AND": ["PickAndPlace(A)"]})
         with pytest.raises(ValueError, match="allocator given is 'paper'"):
             Controller("r0", tree, ["r0"], link, executor=None, potential=lambda leaf, g: 1.0,
-                       place_of=lambda leaf: (0.0, 0.0, 0.0), params=ControllerParams(allocation="lookahead"))
+                       place_of=lambda leaf: (0.0, 0.0, 0.0), params=ControllerParams(allocation="lookahead"),
+                       team_clock=FakeClock())
     finally:
         link.close()
 
@@ -192,7 +194,7 @@ def test_a_team_run_gives_the_chain_to_the_robot_by_it_and_the_paper_rule_does_n
     task_file, scenario_file = write_files(case, tmp_path)
     who = {}
     for mode in ("lookahead", "paper"):
-        run = run_kinematic(task_file, scenario_file, speed=10.0, rate=50.0, timeout=60.0,
+        run = run_kinematic(task_file, scenario_file, real_time_factor=10.0, loop_hz=50.0, timeout=60.0,
                             extra_args={r: {"--allocation": mode} for r in case["robots"]})
         assert run["completed"] and run["violations"] == [], run["violations"]
         who[mode] = {e["behavior"]: e["robot"] for e in run["executions"]}

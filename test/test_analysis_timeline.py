@@ -17,7 +17,8 @@ from multi_robot_task_tree.analysis.timeline import (
     summary_table,
 )
 from multi_robot_task_tree.errors import InputError
-from multi_robot_task_tree.tree.nodes import And, Behaviour, Or, TaskTree, Then
+from multi_robot_task_tree.tree.goals import And, Or, Then
+from multi_robot_task_tree.tree.nodes import Behaviour, TaskTree
 
 
 def pp(obj: str) -> Behaviour:
@@ -42,7 +43,8 @@ def tea_time() -> TaskTree:
 
 
 def ex(robot: str, obj: str, start: float, end: float | None, success: bool = True) -> Execution:
-    return Execution(robot, f"PickAndPlace({obj})", obj, start, end, success)
+    return Execution(robot, f"PickAndPlace({obj})", obj, start, end,
+                     ("running" if end is None else "done") if success else "failed")
 
 
 def clean_tea_time() -> list[Execution]:
@@ -232,7 +234,7 @@ def test_json_round_trip_matches_foundation_form():
     }
     assert Execution.from_dict(e.to_dict()) == e
     failed = ex("pr2", "Meat", 1.0, None, success=False)
-    assert failed.to_dict()["success"] is False and failed.to_dict()["end"] is None
+    assert failed.to_dict()["outcome"] == "failed" and failed.to_dict()["end"] is None
     assert Execution.from_dict(failed.to_dict()) == failed
 
 

@@ -32,7 +32,7 @@ from multi_robot_task_tree.analysis.timeline import (
     summary,
 )
 from multi_robot_task_tree.errors import InputError
-from multi_robot_task_tree.tree.nodes import NodeKind, TaskTree
+from multi_robot_task_tree.tree.nodes import TaskTree
 
 DEFAULT_THRESHOLD = 0.1  # activation level over which a node counts as active (issue 2's constant)
 
@@ -53,7 +53,7 @@ class NodeTimeline:
     robot: str
     node_id: str
     label: str
-    kind: NodeKind
+    kind: str
     times: list[float] = field(default_factory=list)
     levels: list[float] = field(default_factory=list)
     potentials: list[float] = field(default_factory=list)
@@ -301,10 +301,11 @@ def executions_from_samples(robot: str, samples: list[tuple[float, TreeSnapshot]
             if on and start is None:
                 start = t
             elif not on and start is not None:
-                out.append(Execution(robot, leaf.label, leaf.obj, start, t, _succeeded(robot, samples, i, leaf.id)))
+                done = _succeeded(robot, samples, i, leaf.id)
+                out.append(Execution(robot, leaf.label, leaf.obj, start, t, "done" if done else "failed"))
                 start = None
         if start is not None:
-            out.append(Execution(robot, leaf.label, leaf.obj, start, None, success=True))
+            out.append(Execution(robot, leaf.label, leaf.obj, start, None, "running"))
     return out
 
 

@@ -30,6 +30,7 @@ behaviour's). Everything here is plain Python: no ROS, no sockets, no clock but 
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -38,7 +39,7 @@ from typing import Protocol
 from ..behaviours.base import Point
 from ..scenario import Scenario
 from ..tree import activation
-from ..tree.nodes import Behaviour, Node, NodeKind, TaskTree
+from ..tree.nodes import Behaviour, Node, TaskTree
 
 MODES = ("paper", "lookahead")
 DEFAULT_BUDGET = 1000  # search nodes per plan: about 10 ms here at most; exhaustive on most trees of 12 leaves
@@ -103,57 +104,63 @@ class Plan:
         return min((s for s in self.steps if s.robot == robot), key=lambda s: (s.start, s.leaf), default=None)
 
 
-# --- the tree's rules over sets of leaf ids --------------------------------------------------------------
-def _complete(node: Node, done: set[str] | frozenset[str]) -> bool:
+# --- the tree's rules over sets of leaf ids (each goal kind's own) --------------------------------------
+def _complete(node: Node, done: frozenset[str]) -> bool:
     if node.is_leaf:
         return node.id in done
-    if node.kind is NodeKind.OR:
-        return any(_complete(c, done) for c in node.children)
-    return all(_complete(c, done) for c in node.children)
+    return node.complete([_complete(c, done) for c in node.children])
 
 
-def _touched(node: Node, taken: set[str] | frozenset[str]) -> bool:
+def _touched(node: Node, taken: frozenset[str]) -> bool:
     return node.id in taken if node.is_leaf else any(_touched(c, taken) for c in node.children)
+
+
+def _choices(node: Node, done: frozenset[str], taken: frozenset[str]) -> list[tuple[Node, ...]]:
+    """Which children of goal ``node`` may still complete it: every set of as many open children as it
+    still needs; under an exclusive goal (OR), only the child work has begun under, if any."""
+    open_children = [c for c in node.children if not _complete(c, done)]
+    wanted = node.needed() - (len(node.children) - len(open_children))
+    if node.exclusive:
+        begun = [c for c in open_children if _touched(c, taken)]
+        open_children = begun[:1] or open_children
+    return list(itertools.combinations(open_children, max(wanted, 0)))
 
 
 def _resolutions(node: Node, done: frozenset[str], taken: frozenset[str], cap: int,
                  least: Mapping[str, float], truncated: list[bool]) -> list[frozenset[str]]:
-    """The sets of not-yet-done leaves that would complete ``node``, one child per open OR.
+    """The sets of not-yet-done leaves that would complete ``node`` (one child of each open OR).
 
-    An OR a leaf of which is taken (running or done) keeps that child. More than ``cap`` sets: the ``cap``
-    with the least work (``least``: each leaf's shortest duration), so the count stays bounded (and
-    ``truncated`` gets an entry).
+    More than ``cap`` sets: the ``cap`` with the least work (``least``: each leaf's shortest duration),
+    so the count stays bounded (and ``truncated`` gets an entry).
     """
     if _complete(node, done):
         return [frozenset()]
     if node.is_leaf:
         return [frozenset([node.id])]
+
     def cheapest(options: Iterable[frozenset[str]]) -> list[frozenset[str]]:
         ranked = sorted(set(options), key=lambda s: (sum(least[i] for i in s), sorted(s)))
         if len(ranked) > cap:
             truncated.append(True)
         return ranked[:cap]
 
-    if node.kind is NodeKind.OR:
-        kept = [c for c in node.children if _touched(c, taken)]
-        return cheapest(o for c in (kept[:1] or node.children) for o in _resolutions(c, done, taken, cap, least,
-                                                                                     truncated))
-    options = [frozenset()]
-    for child in node.children:  # THEN and AND need every child: combine them one at a time
-        options = cheapest(a | b for a in options for b in _resolutions(child, done, taken, cap, least, truncated))
-    return options
+    found: list[frozenset[str]] = []
+    for children in _choices(node, done, taken):
+        options = [frozenset()]
+        for child in children:  # combine the children one at a time, bounded at each step
+            options = cheapest(a | b for a in options for b in _resolutions(child, done, taken, cap, least, truncated))
+        found += options
+    return cheapest(found)
 
 
 def open_steps(node: Node, done: frozenset[str], taken: frozenset[str]) -> int:
-    """How many steps are left to start under ``node``, counting an undecided OR by its largest child."""
+    """How many steps are left to start under ``node``, at most (an open OR counts its largest child)."""
     if _complete(node, done):
         return 0
     if node.is_leaf:
         return 0 if node.id in taken else 1
-    if node.kind is NodeKind.OR:
-        kept = [c for c in node.children if _touched(c, taken)]
-        return max(open_steps(c, done, taken) for c in (kept[:1] or node.children))
-    return sum(open_steps(c, done, taken) for c in node.children)
+    return max((sum(open_steps(c, done, taken) for c in children) for children in _choices(node, done, taken)),
+               default=0)
 
 
 def _predecessors(tree: TaskTree, leaves: frozenset[str]) -> dict[str, frozenset[str]]:
@@ -163,9 +170,8 @@ def _predecessors(tree: TaskTree, leaves: frozenset[str]) -> dict[str, frozenset
         before: set[str] = set()
         child: Node = tree.by_id[leaf_id]
         for parent in child.ancestors():
-            if parent.kind is NodeKind.THEN:
-                for sibling in parent.children[: parent.children.index(child)]:
-                    before.update(x.id for x in sibling.leaves() if x.id in leaves)
+            for sibling in parent.predecessors(child):
+                before.update(x.id for x in sibling.leaves() if x.id in leaves)
             child = parent
         out[leaf_id] = frozenset(before)
     return out
