@@ -517,12 +517,12 @@ class LookAhead:
             if key != self._key:
                 self._due_since = None
             self._key = key
-            robots, running = self._team(view)
             left = open_steps(self.tree.root, frozenset(view.done), frozenset(view.done) | frozenset(view.held))
             self._too_big = left > self.max_open
             if self._too_big:
                 self._plan, self._valid_until = None, math.inf
                 return NearestFirst().choose(view)
+            robots, running = self._team(view)
             self._plan = plan(self.tree, view.done, running, robots, self.model, self._abilities(view.able),
                               self.budget)
             self.plans += 1
