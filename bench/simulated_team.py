@@ -10,6 +10,9 @@ claim rule serialises them. Rules:
   plus OR detour (the branch's extra work, as ``activation.or_detours``) minus ``weight`` times the work
   chained behind the step (its later THEN siblings'); ``weight`` 0 is the paper's rule with OR
   detours, robot by robot (the controller's default before the look-ahead).
+
+``./rosenv python -m bench.simulated_team [--budgets 0,200,1000,4000] [--weights 0,0.5,1,2]`` prints each
+rule's makespan over the optimum on the allocation benchmark's instances (no team runs: seconds).
 """
 
 from __future__ import annotations
@@ -148,3 +151,52 @@ def chained(weight: float) -> Callable[[Model, TaskTree], Rule]:
             return min(options, key=lambda leaf: (cost(sim, me, leaf, detours), leaf.index)) if options else None
         return rule
     return make
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Each rule's makespan over the optimum on the allocation benchmark's two sets, without team runs."""
+    import argparse
+    import sys
+    import time
+
+    from multi_robot_task_tree.tree.loader import parse_task
+
+    from .cases import random_instance
+    from .common import mean, table, write_result
+    from .schedule import greedy, optimum
+
+    parser = argparse.ArgumentParser(prog="bench.simulated_team", description=main.__doc__)
+    parser.add_argument("--instances", type=int, default=24, help="small set: seeds from 1000, 2 or 3 robots, 8 leaves")
+    parser.add_argument("--large-instances", type=int, default=150, help="large set: seeds from 2000, 2-4 robots, 12 leaves")
+    parser.add_argument("--budgets", default="0,200,1000,4000", help="look-ahead search budgets (nodes per plan)")
+    parser.add_argument("--weights", default="0,0.5,1,2", help="weights of the chained-work potential")
+    parser.add_argument("--out-dir", default=None)
+    args = parser.parse_args(argv)
+    rules = {f"lookahead, budget {b}": lookahead(int(b)) for b in args.budgets.split(",") if b}
+    rules |= {f"chained work x{w}": chained(float(w)) for w in args.weights.split(",") if w}
+    sets = {"small": [random_instance(1000 + i, 2 + i % 2, 8) for i in range(args.instances)],
+            "large": [random_instance(2000 + i, 2 + i % 3, 12) for i in range(args.large_instances)]}
+    results, rows = {}, []
+    for name, cases in sets.items():
+        ratios: dict[str, list[float]] = {rule: [] for rule in rules}
+        cpu: dict[str, float] = dict.fromkeys(rules, 0.0)
+        for case in cases:
+            tree, model = parse_task(case["task"]), Model.of_case(case)
+            best = optimum(model, tree, greedy(model, tree, or_aware=True))[0].makespan
+            for rule, make in rules.items():
+                started = time.process_time()
+                ratios[rule].append(simulate(model, tree, make).makespan / best)
+                cpu[rule] += time.process_time() - started
+        results[name] = {rule: {"mean_ratio": mean(r), "worst_ratio": max(r), "cpu_s": cpu[rule], "ratios": r}
+                         for rule, r in ratios.items()}
+        rows += [[name, rule, f"{mean(r):.3f}", f"{max(r):.3f}", cpu[rule]] for rule, r in ratios.items()]
+    headers = ["set", "rule", "mean ratio", "worst ratio", "CPU s (all decisions)"]
+    print(table(headers, rows))
+    path = write_result("simulated_team", vars(args), results, args.out_dir, argv=argv,
+                        extra={"table_md": table(headers, rows, markdown=True)})
+    print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
