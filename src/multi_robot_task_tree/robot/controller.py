@@ -268,7 +268,9 @@ class Controller:
             if after_step is not None:
                 after_step()
             next_tick += period
-            while (remaining := next_tick - clock.now()) > 0:
+            # should_stop is asked while waiting too: a team clock that stops (the sim shut down
+            # first) must not keep the robot waiting for a tick that never comes.
+            while (remaining := next_tick - clock.now()) > 0 and not should_stop():
                 self.handle(self.link.poll(clock.wall_for(remaining)))
             if clock.now() - next_tick > period:  # fell behind: do not try to catch up in a burst
                 next_tick = clock.now()
