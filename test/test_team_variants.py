@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import yaml
 
 from multi_robot_task_tree.experiment import run_kinematic
@@ -50,23 +51,27 @@ def test_eight_robots_share_one_task():
 
 
 def test_killed_robot_step_is_taken_over_and_what_it_finished_stays_done():
+    # Killed as it starts its second step: its first is done and its teammate knows (the claim for the
+    # second went out after the 'done' of the first, on the same link), the second is cut short. An
+    # event, not a time, so the same moment of the run however busy the machine is.
     run = run_kinematic(str(ROOT / "config/tasks/tea_time.yaml"), str(ROOT / "config/scenarios/tea_time_1.yaml"),
-                        real_time_factor=10, loop_hz=50, kill={"baxter": 10.0})
+                        real_time_factor=10, loop_hz=50, kill_at_start={"baxter": 2})
     assert run["completed"] and run["violations"] == [], run["violations"]
     killed_at = run["killed"]["baxter"]
-    finished_before = {e["behavior"] for e in run["executions"]
-                       if e["robot"] == "baxter" and e.get("success", True) and e["end"] <= killed_at}
-    assert finished_before, "the baxter should have finished a step before it was killed"
+    baxter = sorted((e for e in run["executions"] if e["robot"] == "baxter"), key=lambda e: e["start"])
+    finished_before = {e["behavior"] for e in baxter if e.get("success", True) and e["end"] <= killed_at}
+    assert len(finished_before) == 1, baxter
     redone = [e for e in run["executions"] if e["robot"] == "pr2" and e["behavior"] in finished_before]
     assert redone == []
-    cut = [e for e in run["executions"] if e["robot"] == "baxter" and e.get("success") is False]
-    if cut:  # its half-done step went to the PR2
-        assert any(e["robot"] == "pr2" and e["behavior"] == cut[0]["behavior"] for e in run["executions"])
+    cut = [e for e in baxter if e.get("success") is False]
+    assert len(cut) == 1 and cut[0]["end"] == pytest.approx(killed_at, abs=1e-3), baxter
+    assert any(e["robot"] == "pr2" and e["behavior"] == cut[0]["behavior"] for e in run["executions"]), \
+        "the PR2 should have taken over the step the baxter was killed in"
 
 
 def test_restarted_robot_rejoins_without_redoing_done_steps():
     run = run_kinematic(str(ROOT / "config/tasks/tea_time.yaml"), str(ROOT / "config/scenarios/tea_time_1.yaml"),
-                        real_time_factor=10, loop_hz=50, kill={"baxter": 7.0}, restart={"baxter": 2.0})
+                        real_time_factor=10, loop_hz=50, kill_at_start={"baxter": 2}, restart={"baxter": 2.0})
     assert run["restarted"] == ["baxter"]
     assert run["completed"] and run["violations"] == [], run["violations"]
     after = [e for e in run["executions"] if e["robot"] == "baxter" and e["start"] > run["killed"]["baxter"]]

@@ -25,7 +25,7 @@ from .errors import InputError, exit_on_input_error
 from .peers.team import TEAM_FILE, write_team
 from .peers.transport import Endpoint, free_ports
 from .robot.standalone import Journal
-from .scenario import check_task_against_scenario, load_scenario
+from .scenario import check_starts_apart, check_task_against_scenario, load_scenario
 from .tree.loader import load_task
 
 # Time the robot processes get to import and bind before the run's clock starts.
@@ -304,6 +304,7 @@ def run_pybullet(task: str, scenario_file: str, *, timeout: float = 300.0, real_
     if sorted(names) != ["baxter", "pr2"]:
         raise InputError(scenario.file, "robots", f"the pybullet demo runs pr2 and baxter; this scenario has "
                                                   f"{', '.join(names)}")
+    check_starts_apart(scenario)
     from .sim.reach import check_scenario_reach  # pybullet is needed here only
 
     check_scenario_reach(scenario)

@@ -191,6 +191,25 @@ def _check_places_apart(objects: dict[str, ObjectSpec], file: str | None) -> Non
                 )
 
 
+def check_starts_apart(scenario: Scenario, min_gap: float = MIN_PLACE_SEPARATION) -> None:
+    """Objects that start closer than ``min_gap`` would be inside each other in a physical world.
+
+    Only worlds with bodies (pybullet) call this: for kinematic robots an object is a point, and the
+    random layouts of the benchmarks and the fault campaign need not keep their objects apart.
+    """
+    specs = list(scenario.objects.values())
+    for i, first in enumerate(specs):
+        for second in specs[i + 1 :]:
+            gap = math.dist(first.position, second.position)
+            if gap < min_gap:
+                raise InputError(
+                    scenario.file,
+                    f"objects.{second.name}.position",
+                    f"{second.name} starts {gap * 100:.1f} cm from {first.name}: in the simulated world objects "
+                    f"must start at least {min_gap * 100:.0f} cm apart",
+                )
+
+
 def _parse_robots(data: object, file: str | None, objects: dict[str, ObjectSpec]) -> list[RobotSpec]:
     if not isinstance(data, dict) or not data:
         raise InputError(

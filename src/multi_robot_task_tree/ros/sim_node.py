@@ -33,7 +33,7 @@ from rosgraph_msgs.msg import Clock
 
 from ..errors import InputError
 from ..msg import ObjectPoses, PickAndPlaceAction, PickAndPlaceFeedback, PickAndPlaceResult
-from ..scenario import check_task_against_scenario, load_scenario
+from ..scenario import check_starts_apart, check_task_against_scenario, load_scenario
 from ..sim import PickAndPlaceMotion, World, check_scenario_reach
 from ..tree.loader import load_task
 from .cli import init_node, start_node
@@ -151,6 +151,7 @@ def main(argv: list[str] | None = None) -> int:
         task_file = rospy.get_param("~task", "")
         if task_file:
             check_task_against_scenario(load_task(task_file), scenario)
+        check_starts_apart(scenario)
         check_scenario_reach(scenario)
         world = World(scenario, gui=bool(rospy.get_param("~gui", False)))
     except InputError as err:
