@@ -1,12 +1,14 @@
 """Robots on different hosts: two Linux network namespaces joined by a veth pair, an address each
 (192.0.2.0/24, the documentation range), the robot processes inside them over real TCP with CURVE.
 
-The namespaces are made by the test and removed after it. Where the kernel refuses them (no
-CAP_NET_ADMIN), the test is reported as skipped with that reason.
+The namespaces are made by the test and removed after it. Where any step of that is refused (no
+CAP_NET_ADMIN; a chroot whose / is not a mount point, where `ip -n NS ...` fails), the test is reported
+as skipped with the command and its message, and leaves no namespace, link or mount behind.
 """
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -24,31 +26,52 @@ ROOT = Path(__file__).resolve().parents[1]
 HOSTS = {"pr2": "192.0.2.1", "baxter": "192.0.2.2"}
 
 
+NETNS_DIR = Path("/run/netns")
+
+
 def ip(*args, check=True):
     return subprocess.run(["ip", *args], capture_output=True, text=True, check=check)
 
 
+def is_mount_point(path: Path) -> bool:
+    return any(line.split()[4] == str(path) for line in Path("/proc/self/mountinfo").read_text().splitlines())
+
+
 @pytest.fixture
 def two_hosts():
+    """Two namespaces joined by a veth pair; skipped, with the reason, wherever one step is refused.
+
+    ``ip netns add`` mounts NETNS_DIR onto itself the first time; that mount is taken back when this
+    test made it and no namespace is left in it, so a refused set-up leaves nothing behind.
+    """
+    if shutil.which("ip") is None:
+        pytest.skip("no `ip` command (iproute2)")
     tag = uuid.uuid4().hex[:6]
     names = {robot: f"mrtt_{robot}_{tag}" for robot in HOSTS}
+    ends = {"pr2": f"va{tag}", "baxter": f"vb{tag}"}
+    mounted_before = is_mount_point(NETNS_DIR)
+    made: list[str] = []
     try:
-        ip("netns", "add", names["pr2"])
-    except (subprocess.CalledProcessError, FileNotFoundError) as err:
-        pytest.skip(f"network namespaces refused here: {getattr(err, 'stderr', err)}")
-    try:
-        ip("netns", "add", names["baxter"])
-        ends = {"pr2": f"va{tag}", "baxter": f"vb{tag}"}
-        ip("link", "add", ends["pr2"], "type", "veth", "peer", "name", ends["baxter"])
-        for robot, ns in names.items():
-            ip("link", "set", ends[robot], "netns", ns)
-            ip("-n", ns, "addr", "add", f"{HOSTS[robot]}/24", "dev", ends[robot])
-            ip("-n", ns, "link", "set", ends[robot], "up")
-            ip("-n", ns, "link", "set", "lo", "up")
+        try:
+            for ns in names.values():
+                ip("netns", "add", ns)
+                made.append(ns)
+            ip("link", "add", ends["pr2"], "type", "veth", "peer", "name", ends["baxter"])
+            for robot, ns in names.items():
+                ip("link", "set", ends[robot], "netns", ns)
+                ip("-n", ns, "addr", "add", f"{HOSTS[robot]}/24", "dev", ends[robot])
+                ip("-n", ns, "link", "set", ends[robot], "up")
+                ip("-n", ns, "link", "set", "lo", "up")
+        except subprocess.CalledProcessError as err:
+            pytest.skip(f"network namespaces cannot be set up here: `{' '.join(err.cmd)}` exited "
+                        f"{err.returncode}: {err.stderr.strip() or 'no message'}")
         yield names
     finally:
-        for ns in names.values():
+        for ns in made:
             ip("netns", "del", ns, check=False)
+        ip("link", "del", ends["pr2"], check=False)  # still here only if it never moved into a namespace
+        if not mounted_before and is_mount_point(NETNS_DIR) and not any(NETNS_DIR.iterdir()):
+            subprocess.run(["umount", str(NETNS_DIR)], capture_output=True, check=False)
 
 
 def test_two_robots_on_two_hosts_share_the_tea_time_task(two_hosts, tmp_path):
