@@ -15,6 +15,8 @@ from pathlib import Path
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from ..resources import find_package_dir
+
 PACKAGE = "multi_robot_task_tree"
 MESSAGE_NAMES = ("NodeState", "TreeState", "ObjectPoses", "Detection")
 
@@ -60,9 +62,10 @@ GOAL_STATUS_ARRAY = "actionlib_msgs/msg/GoalStatusArray"
 
 
 def msg_dir() -> Path | None:
-    """The package's ``msg/`` folder, if this module runs from a checkout (src/<pkg>/analysis/)."""
-    candidate = Path(__file__).resolve().parents[3] / "msg"
-    if all((candidate / f"{name}.msg").is_file() for name in MESSAGE_NAMES):
+    """The package's ``msg/`` folder, where the package's files can be found (see resources.py)."""
+    package = find_package_dir()
+    candidate = package / "msg" if package is not None else None
+    if candidate is not None and all((candidate / f"{name}.msg").is_file() for name in MESSAGE_NAMES):
         return candidate
     return None
 

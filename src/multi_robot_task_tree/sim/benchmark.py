@@ -11,17 +11,17 @@ import argparse
 import math
 import statistics
 import time
-from pathlib import Path
 
 import pybullet as p
 
+from multi_robot_task_tree.resources import package_file
 from multi_robot_task_tree.scenario import load_scenario
 from multi_robot_task_tree.sim.geometry import top_down_quat
 from multi_robot_task_tree.sim.pick_and_place import PickAndPlaceMotion
 from multi_robot_task_tree.sim.reach import reach_table
 from multi_robot_task_tree.sim.world import World
 
-DEFAULT_SCENARIO = Path(__file__).resolve().parents[3] / "config" / "scenarios" / "tea_time_1.yaml"
+DEFAULT_SCENARIO = package_file("config", "scenarios", "tea_time_1.yaml")
 
 
 def main(argv: list[str] | None = None) -> None:

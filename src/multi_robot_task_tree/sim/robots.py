@@ -11,15 +11,17 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..resources import package_file
+
 URDF_DIR_ENV = "MRTT_URDF_DIR"
 
 
 def urdf_dir() -> Path:
-    """The package's ``urdf/`` directory (``$MRTT_URDF_DIR`` overrides, e.g. for an installed package)."""
+    """The package's ``urdf/`` directory (``$MRTT_URDF_DIR`` overrides)."""
     override = os.environ.get(URDF_DIR_ENV)
     if override:
         return Path(override)
-    return Path(__file__).resolve().parents[3] / "urdf"
+    return package_file("urdf")
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 from multi_robot_task_tree.errors import InputError, exit_on_input_error
+from multi_robot_task_tree.resources import package_dir
 from multi_robot_task_tree.scenario import load_scenario
 from multi_robot_task_tree.sim.objects import OBJECTS
 from multi_robot_task_tree.sim.world import World
@@ -43,7 +44,7 @@ from multi_robot_task_tree.vision.dataset import (
 )
 from multi_robot_task_tree.vision.empty_table import learn_empty_table
 from multi_robot_task_tree.vision.frames import frame_from_camera
-from multi_robot_task_tree.vision.model_file import default_model_path, load_model, package_root
+from multi_robot_task_tree.vision.model_file import default_model_path, load_model
 from multi_robot_task_tree.vision.pipeline import VisionPipeline
 
 DEFAULT_SCENES = 200
@@ -249,7 +250,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--model", type=Path, default=default_model_path(), help="model file (default: the shipped one)")
     ap.add_argument("--scenes", type=int, default=DEFAULT_SCENES, help=f"held-out scenes (default {DEFAULT_SCENES})")
     ap.add_argument("--seed", type=int, default=0, help="seed of the held-out layouts (default 0)")
-    ap.add_argument("--json", type=Path, default=package_root() / "bench" / "results" / "vision_eval.json",
+    ap.add_argument("--json", type=Path, default=package_dir() / "bench" / "results" / "vision_eval.json",
                     help="where to write the figures as JSON (default bench/results/vision_eval.json)")
     ap.add_argument("--no-scenarios", action="store_true", help="skip the shipped scenario layouts")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -258,7 +259,7 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
-    files = [] if args.no_scenarios else sorted(glob.glob(str(package_root() / "config" / "scenarios" / "*.yaml")))
+    files = [] if args.no_scenarios else sorted(glob.glob(str(package_dir() / "config" / "scenarios" / "*.yaml")))
     try:
         if args.scenes < 0:
             raise InputError(None, "--scenes", f"must be at least 0, got {args.scenes}")

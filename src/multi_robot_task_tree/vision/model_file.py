@@ -20,6 +20,7 @@ import joblib
 import sklearn
 
 from multi_robot_task_tree.errors import InputError
+from multi_robot_task_tree.resources import package_file
 from multi_robot_task_tree.sim.objects import OBJECTS
 from multi_robot_task_tree.vision.classifier import ObjectClassifier
 from multi_robot_task_tree.vision.features import FeatureSettings
@@ -28,14 +29,10 @@ MODEL_FORMAT = "multi_robot_task_tree/vision-model/1"
 MODEL_ENV = "MRTT_VISION_MODEL"
 
 
-def package_root() -> Path:
-    return Path(__file__).resolve().parents[3]
-
-
 def default_model_path() -> Path:
     """``config/vision/model.joblib`` in the package (``$MRTT_VISION_MODEL`` overrides)."""
     override = os.environ.get(MODEL_ENV)
-    return Path(override) if override else package_root() / "config" / "vision" / "model.joblib"
+    return Path(override) if override else package_file("config", "vision", "model.joblib")
 
 
 def rebuild_command(path: str | Path) -> str:
