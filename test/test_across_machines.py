@@ -17,9 +17,11 @@ from pathlib import Path
 
 import pytest
 
-from multi_robot_task_tree.analysis.timeline import check_executions, executions_from_dicts
+from multi_robot_task_tree.analysis.executions import executions_from_events
+from multi_robot_task_tree.analysis.timeline import check_executions
 from multi_robot_task_tree.peers.team import TEAM_FILE, write_team
 from multi_robot_task_tree.peers.transport import Endpoint
+from multi_robot_task_tree.robot.events import Event
 from multi_robot_task_tree.tree.loader import load_task
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -81,7 +83,7 @@ def test_two_robots_on_two_hosts_share_the_tea_time_task(two_hosts, tmp_path):
     t0 = time.time() + 2.0
     procs = {}
     for robot, ns in two_hosts.items():
-        cmd = ["ip", "netns", "exec", ns, sys.executable, "-m", "multi_robot_task_tree.robot.standalone",
+        cmd = ["ip", "netns", "exec", ns, sys.executable, "-m", "multi_robot_task_tree.apps.kinematic_robot",
                "--task", str(task), "--scenario", str(scenario), "--robot", robot,
                "--team-file", str(tmp_path / TEAM_FILE), "--t0", repr(t0), "--real-time-factor", "20",
                "--out", str(tmp_path / f"{robot}.json"), "--timeout", "60"]
@@ -90,7 +92,7 @@ def test_two_robots_on_two_hosts_share_the_tea_time_task(two_hosts, tmp_path):
     for robot, proc in procs.items():
         assert proc.returncode == 0, f"{robot}: {errors[robot]}"
     reports = {robot: json.loads((tmp_path / f"{robot}.json").read_text()) for robot in HOSTS}
-    executions = executions_from_dicts([e for r in reports.values() for e in r["executions"]])
+    executions = executions_from_events([Event.from_dict(e) for r in reports.values() for e in r["events"]])
     assert {e.robot for e in executions} == set(HOSTS), "both hosts should have worked"
     assert check_executions(load_task(str(task)), executions, completed=True) == []
     # The messages really crossed the veth link, authenticated: each side received the other's.

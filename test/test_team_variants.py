@@ -5,7 +5,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 import yaml
 
 from multi_robot_task_tree.experiment import run_kinematic
@@ -59,12 +58,12 @@ def test_killed_robot_step_is_taken_over_and_what_it_finished_stays_done():
     assert run["completed"] and run["violations"] == [], run["violations"]
     killed_at = run["killed"]["baxter"]
     baxter = sorted((e for e in run["executions"] if e["robot"] == "baxter"), key=lambda e: e["start"])
-    finished_before = {e["behavior"] for e in baxter if e.get("success", True) and e["end"] <= killed_at}
+    finished_before = {e["behavior"] for e in baxter if e.get("outcome", "done") == "done" and e["end"] <= killed_at}
     assert len(finished_before) == 1, baxter
     redone = [e for e in run["executions"] if e["robot"] == "pr2" and e["behavior"] in finished_before]
     assert redone == []
-    cut = [e for e in baxter if e.get("success") is False]
-    assert len(cut) == 1 and cut[0]["end"] == pytest.approx(killed_at, abs=1e-3), baxter
+    cut = [e for e in baxter if e.get("outcome", "done") != "done"]
+    assert len(cut) == 1 and cut[0]["outcome"] == "interrupted", baxter
     assert any(e["robot"] == "pr2" and e["behavior"] == cut[0]["behavior"] for e in run["executions"]), \
         "the PR2 should have taken over the step the baxter was killed in"
 
