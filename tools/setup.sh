@@ -20,57 +20,96 @@ mkdir -p "$BUILD"
 export PATH="/usr/bin:/bin:/usr/sbin:/sbin:$PATH"
 
 log() { printf '[setup] %s\n' "$*"; }
+took() { printf '%d s' $(( SECONDS - $1 )); }
 
-APT_PACKAGES=(
-  python3 python3-venv python3-dev python3-pip python3-yaml python3-catkin-pkg
-  build-essential cmake
-  ros-core catkin python3-rospy python3-actionlib python3-rostest python3-rosbag
-  ros-message-generation ros-message-runtime
-  libstd-msgs-dev python3-std-msgs libgeometry-msgs-dev python3-geometry-msgs
-  libsensor-msgs-dev python3-sensor-msgs libactionlib-msgs-dev python3-actionlib-msgs
-  ros-std-msgs ros-geometry-msgs ros-sensor-msgs ros-actionlib-msgs ros-rosgraph-msgs
-  libros-rosgraph-msgs-dev python3-rosgraph-msgs librosbag-dev python3-actionlib-tools
-  rosbash graphviz ros-robot-state-publisher python3-tf2-ros python3-tf2-msgs python3-tf2-geometry-msgs
-  python3-visualization-msgs rviz xvfb
-  iproute2 procps
-)
+# The Debian packages: tools/debian-packages.txt (names, comments after '#').
+mapfile -t APT_PACKAGES < <(sed 's/#.*//' "$ROOT/tools/debian-packages.txt" | tr -s ' \t' '\n\n' | grep -v '^$')
 # With ROS Noetic already under /opt/ros/noetic, only the non-ROS tools come from apt.
 NOETIC=/opt/ros/noetic/setup.bash
 if [ -f "$NOETIC" ]; then
-  APT_PACKAGES=(python3 python3-venv python3-dev python3-pip build-essential cmake iproute2 procps)
+  APT_PACKAGES=(python3 python3-venv python3-dev python3-pip build-essential cmake graphviz xvfb iproute2 procps)
 fi
 
+# apt-get's output (with -o APT::Status-Fd=1) to a log, and one line per phase with a mark every 10 %.
+apt_progress() {
+  local logfile=$1 phase="" shown=-1 line kind percent step
+  while IFS= read -r line; do
+    printf '%s\n' "$line" >>"$logfile"
+    case $line in
+      dlstatus:*) kind="downloading" ;;
+      pmstatus:*) kind="unpacking and configuring" ;;
+      *) continue ;;
+    esac
+    IFS=: read -r _ _ percent _ <<<"$line"
+    step=$(( ${percent%%.*} / 10 * 10 ))
+    if [ "$kind" != "$phase" ]; then
+      [ -n "$phase" ] && printf '\n'
+      printf '[setup]     %s:' "$kind"
+      phase=$kind shown=-1
+    fi
+    if [ "$step" -gt "$shown" ]; then printf ' %d%%' "$step"; shown=$step; fi
+  done
+  [ -n "$phase" ] && printf '\n'
+  return 0
+}
+
+started=$SECONDS
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
 if [ ${#missing[@]} -gt 0 ]; then
-  log "installing ${#missing[@]} Debian packages: ${missing[*]}"
   SUDO=""
   if [ "$(id -u)" -ne 0 ]; then
     command -v sudo >/dev/null || { echo "[setup] error: need root or sudo to install: ${missing[*]}" >&2; exit 1; }
     SUDO=sudo
   fi
-  export DEBIAN_FRONTEND=noninteractive
-  $SUDO apt-get update -qq
-  $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >"$BUILD/apt.log" 2>&1 \
+  export DEBIAN_FRONTEND=noninteractive LANG=C LC_ALL=C
+  log "1/3 Debian packages: ${#missing[@]} of tools/debian-packages.txt to install; reading the package lists"
+  $SUDO apt-get update -qq >"$BUILD/apt.log" 2>&1 \
+    || { tail -30 "$BUILD/apt.log" >&2; echo "[setup] error: apt-get update failed (log: $BUILD/apt.log)" >&2; exit 1; }
+  # apt's own figures for what the install brings, dependencies included (the dry run answers 'no').
+  plan=$($SUDO apt-get install --assume-no --no-install-recommends "${missing[@]}" 2>&1 || true)
+  count=$(sed -n 's/.* \([0-9][0-9]*\) newly installed.*/\1/p' <<<"$plan")
+  download=$(sed -n 's/^Need to get \([^ ]* [kMG]*B\).*/\1/p' <<<"$plan")
+  disk=$(sed -n 's/^After this operation, \([^ ]* [kMG]*B\) of additional.*/\1/p' <<<"$plan")
+  log "    ${count:-?} packages with their dependencies: ${download:-?} to download, ${disk:-?} on disk (apt's figures)"
+  set +e
+  $SUDO apt-get install -y -q --no-install-recommends -o APT::Status-Fd=1 -o Dpkg::Use-Pty=0 "${missing[@]}" \
+    2>>"$BUILD/apt.log" | apt_progress "$BUILD/apt.log"
+  status=${PIPESTATUS[0]}
+  set -e
+  [ "$status" -eq 0 ] \
     || { tail -30 "$BUILD/apt.log" >&2; echo "[setup] error: apt-get install failed (log: $BUILD/apt.log)" >&2; exit 1; }
+  log "    done in $(took "$started")"
 else
-  log "Debian packages present"
+  log "1/3 Debian packages present"
 fi
 
 hash_of() { cat "$@" 2>/dev/null | sha256sum | cut -d' ' -f1; }
 
 # --- venv -----------------------------------------------------------------------------------
+started=$SECONDS
 venv_hash="$(hash_of "$ROOT/requirements.txt")-$(/usr/bin/python3 -V 2>&1)"
 if [ "$(cat "$VENV/.stamp" 2>/dev/null)" != "$venv_hash" ]; then
-  log "creating venv $VENV"
+  pinned=$(grep -cE '^[A-Za-z]' "$ROOT/requirements.txt")
+  log "2/3 Python packages: the $pinned pinned in requirements.txt and their dependencies from PyPI into $VENV"
+  log "    (about 920 MB installed, most of it opencv, scipy, scikit-learn, pybullet and matplotlib)"
   [ -x "$VENV/bin/python" ] || /usr/bin/python3 -m venv --system-site-packages "$VENV"
-  "$VENV/bin/python" -m pip install -q --disable-pip-version-check -r "$ROOT/requirements.txt" >"$BUILD/pip.log" 2>&1 \
+  # One dot per package pip collects, so a slow download still shows it is moving.
+  printf '[setup]     collecting:'
+  set +e
+  "$VENV/bin/python" -m pip install --disable-pip-version-check --progress-bar off -r "$ROOT/requirements.txt" \
+    2>&1 | tee "$BUILD/pip.log" | while IFS= read -r line; do [[ $line == Collecting* ]] && printf '.'; done
+  status=${PIPESTATUS[0]}
+  set -e
+  printf '\n'
+  [ "$status" -eq 0 ] \
     || { tail -30 "$BUILD/pip.log" >&2; echo "[setup] error: pip install failed (log: $BUILD/pip.log)" >&2; exit 1; }
   echo "$venv_hash" >"$VENV/.stamp"
+  log "    done in $(took "$started"): $(du -sm "$VENV" | cut -f1) MB in $VENV"
 else
-  log "venv up to date"
+  log "2/3 venv up to date"
 fi
 
 # --- catkin workspace ---------------------------------------------------------------------
@@ -78,7 +117,8 @@ ws_inputs=("$ROOT/package.xml" "$ROOT/CMakeLists.txt" "$ROOT/setup.py")
 while IFS= read -r f; do ws_inputs+=("$f"); done < <(find "$ROOT/msg" "$ROOT/srv" "$ROOT/action" -type f | sort)
 ws_hash="$(hash_of "${ws_inputs[@]}")$(printf '%s\n' "${ws_inputs[@]}" "$SRC_SPACE" | sha256sum | cut -c1-16)"
 if [ "$(cat "$WS/.stamp" 2>/dev/null)" != "$ws_hash" ] || [ ! -e "$SRC_SPACE/multi_robot_task_tree/package.xml" ]; then
-  log "building catkin workspace $WS (source space $SRC_SPACE)"
+  started=$SECONDS
+  log "3/3 catkin workspace $WS: generating the messages (source space $SRC_SPACE)"
   mkdir -p "$WS" "$SRC_SPACE"
   ln -sfn "$ROOT" "$SRC_SPACE/multi_robot_task_tree"
   # catkin must not look for packages inside our own build tree.
@@ -91,7 +131,8 @@ if [ "$(cat "$WS/.stamp" 2>/dev/null)" != "$ws_hash" ] || [ ! -e "$SRC_SPACE/mul
       >"$BUILD/catkin.log" 2>&1
   ) || { tail -40 "$BUILD/catkin.log" >&2; echo "[setup] error: catkin_make failed (log: $BUILD/catkin.log)" >&2; exit 1; }
   echo "$ws_hash" >"$WS/.stamp"
+  log "    done in $(took "$started")"
 else
-  log "catkin workspace up to date"
+  log "3/3 catkin workspace up to date"
 fi
 log "ready: ./rosenv CMD... runs a command in this environment"
