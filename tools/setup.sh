@@ -31,8 +31,11 @@ if [ -f "$NOETIC" ]; then
 fi
 
 # apt-get's output (with -o APT::Status-Fd=1) to a log, and one line per phase with a mark every 10 %.
+# It must never stop reading (dpkg's scripts would then write into a closed pipe and fail), so it
+# runs without errexit/nounset, and takes the percentage only from a field that is one.
 apt_progress() {
-  local logfile=$1 phase="" shown=-1 line kind percent step
+  set +eu
+  local logfile=$1 phase="" shown=-1 line kind step
   while IFS= read -r line; do
     printf '%s\n' "$line" >>"$logfile"
     case $line in
@@ -40,8 +43,9 @@ apt_progress() {
       pmstatus:*) kind="unpacking and configuring" ;;
       *) continue ;;
     esac
-    IFS=: read -r _ _ percent _ <<<"$line"
-    step=$(( ${percent%%.*} / 10 * 10 ))
+    # dlstatus:N:PERCENT:text, pmstatus:PACKAGE[:ARCH]:PERCENT:text (N is a count, PERCENT has a point)
+    [[ $line =~ :([0-9]+)\.[0-9]+: ]] || continue  # apt writes the percentage as %.4f
+    step=$(( BASH_REMATCH[1] / 10 * 10 ))
     if [ "$kind" != "$phase" ]; then
       [ -n "$phase" ] && printf '\n'
       printf '[setup]     %s:' "$kind"
@@ -73,7 +77,11 @@ if [ ${#missing[@]} -gt 0 ]; then
   count=$(sed -n 's/.* \([0-9][0-9]*\) newly installed.*/\1/p' <<<"$plan")
   download=$(sed -n 's/^Need to get \([^ ]* [kMG]*B\).*/\1/p' <<<"$plan")
   disk=$(sed -n 's/^After this operation, \([^ ]* [kMG]*B\) of additional.*/\1/p' <<<"$plan")
-  log "    ${count:-?} packages with their dependencies: ${download:-?} to download, ${disk:-?} on disk (apt's figures)"
+  if [ "${count:-0}" -gt 0 ]; then
+    log "    ${count} packages with their dependencies: ${download:-0 B} to download, ${disk:-?} on disk (apt's figures)"
+  else
+    log "    nothing new to fetch: configuring what an earlier install left unfinished"
+  fi
   set +e
   $SUDO apt-get install -y -q --no-install-recommends -o APT::Status-Fd=1 -o Dpkg::Use-Pty=0 "${missing[@]}" \
     2>>"$BUILD/apt.log" | apt_progress "$BUILD/apt.log"
