@@ -6,18 +6,22 @@ the scripted executions again (to within one publishing cycle), whatever happene
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
+from synthetic_bags import scripted_states, unfinished_copy, write_bag
 
 from multi_robot_task_tree.analysis import msgtypes
 from multi_robot_task_tree.analysis.bag import NodePhase, read_bag
 from multi_robot_task_tree.analysis.bagfile import open_bag
-from multi_robot_task_tree.analysis.snapshot import TreeSnapshot, tree_from_snapshot
-from multi_robot_task_tree.analysis.synthetic import scripted_states, unfinished_copy, write_bag
+from multi_robot_task_tree.analysis.snapshot import TreeSnapshot, tree_from_nodes
 from multi_robot_task_tree.analysis.timeline import Execution, paper_table
 from multi_robot_task_tree.errors import InputError
+from multi_robot_task_tree.tree.activation import ActivationParams
 from multi_robot_task_tree.tree.loader import load_task
+from multi_robot_task_tree.tree.nodes import STATE_FIELDS, NodeState, state_fields
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE = 20.0
@@ -212,7 +216,7 @@ def test_compressed_cut_bag(tea_time, tmp_path, compression):
     path = tmp_path / f"{compression}.bag"
     states = scripted_states(tea_time, CLEAN, ["pr2", "baxter"], rate_hz=RATE)
     store = msgtypes.typestore()
-    from multi_robot_task_tree.analysis.synthetic import START_STAMP, tree_state_msg
+    from synthetic_bags import START_STAMP, tree_state_msg
 
     writer = Writer(path)
     writer.set_compression(getattr(Writer.CompressionFormat, compression.upper()))
@@ -288,25 +292,51 @@ def test_robots_with_different_trees_are_refused(tea_time, tmp_path):
         read_bag(write_bag(tmp_path / "mixed.bag", {**a, **b}))
 
 
-def test_tree_from_snapshot_round_trip_and_errors(tea_time):
-    snap = scripted_states(tea_time, [], ["pr2"], until=0.0)["pr2"][0]
-    rebuilt = tree_from_snapshot(snap, name=tea_time.name)
-    assert rebuilt.digest() == tea_time.digest()
-    assert [n.id for n in rebuilt.nodes] == [n.id for n in tea_time.nodes]
+def node_msgs(tree) -> list[SimpleNamespace]:
+    """The ``nodes`` of a TreeState message for ``tree``, as plain objects (rospy and rosbags alike)."""
+    return [SimpleNamespace(id=n.id, label=n.label, kind=n.kind, **state_fields(n.state)) for n in tree.nodes]
 
-    def broken(drop: str) -> TreeSnapshot:
-        return TreeSnapshot("pr2", 0, 0.0, False, "", [n for n in snap.nodes if n.id != drop])
+
+def test_tree_from_nodes_round_trip_and_errors(tea_time):
+    tea_time = copy.deepcopy(tea_time)  # the fixture is shared: give one leaf a state of its own
+    tea_time.by_label["PickAndPlace(Tea)"].state = NodeState(0.25, 0.5, True, False, True, False, "pr2")
+    rebuilt = tree_from_nodes(node_msgs(tea_time), name=tea_time.name)
+    assert rebuilt.digest() == tea_time.digest()
+    assert [(n.id, n.state) for n in rebuilt.nodes] == [(n.id, n.state) for n in tea_time.nodes]
+
+    def broken(drop: str) -> list:
+        return [n for n in node_msgs(tea_time) if n.id != drop]
 
     with pytest.raises(InputError, match="child positions are not 0..n-1"):
-        tree_from_snapshot(broken("0.0.1.0"))  # Tea left alone at position 1
+        tree_from_nodes(broken("0.0.1.0"))  # Tea left alone at position 1
     with pytest.raises(InputError, match="node 0.0.1: children listed but the node itself is missing"):
-        tree_from_snapshot(broken("0.0.1"))
+        tree_from_nodes(broken("0.0.1"))
     with pytest.raises(InputError, match="no root"):
-        tree_from_snapshot(broken("0"))
-    bad = TreeSnapshot("pr2", 0, 0.0, False, "", [n for n in snap.nodes])
-    bad.nodes[2] = type(bad.nodes[2])("0.0.0", "Cup", bad.nodes[2].kind)
+        tree_from_nodes(broken("0"))
+    bad = node_msgs(tea_time)
+    bad[2].label = "Cup"
     with pytest.raises(InputError, match="not of the form Behaviour"):
-        tree_from_snapshot(bad)
+        tree_from_nodes(bad)
+    bad = node_msgs(tea_time)
+    bad[1].kind = "SEQUENCE"
+    with pytest.raises(InputError, match="node 0.0: unknown node kind 'SEQUENCE'"):
+        tree_from_nodes(bad)
+
+
+def test_snapshot_threshold_comes_from_the_message(tea_time):
+    header = SimpleNamespace(stamp=SimpleNamespace(sec=3, nanosec=500_000_000))
+    msg = SimpleNamespace(header=header, robot="pr2", cycle=7, busy=False, running="", threshold=0.3,
+                          nodes=node_msgs(tea_time))
+    snap = TreeSnapshot.from_msg(msg)
+    assert (snap.threshold, snap.stamp, snap.cycle) == (0.3, 3.5, 7)
+    del msg.threshold  # a bag recorded before TreeState carried it: the robots ran the default then
+    assert TreeSnapshot.from_msg(msg).threshold == ActivationParams().threshold
+
+
+def test_message_fields_are_the_node_state_fields():
+    """The NodeState message is id, label, kind, then tree/nodes.py's NodeState field for field."""
+    fields = [line.split()[1] for line in msgtypes.EMBEDDED_MSGS["NodeState"].splitlines() if line.strip()]
+    assert fields == ["id", "label", "kind", *STATE_FIELDS]
 
 
 def test_embedded_message_copy_matches_the_msg_files():

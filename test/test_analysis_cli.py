@@ -9,8 +9,8 @@ import sys
 from pathlib import Path
 
 import pytest
+from synthetic_bags import scripted_states, unfinished_copy, write_bag
 
-from multi_robot_task_tree.analysis.synthetic import scripted_states, unfinished_copy, write_bag
 from multi_robot_task_tree.analysis.timeline import Execution
 from multi_robot_task_tree.tree.loader import load_task
 

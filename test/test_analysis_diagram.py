@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from matplotlib.colors import to_rgb
 from matplotlib.image import imread
+from synthetic_bags import scripted_states, write_bag
 
 from multi_robot_task_tree.analysis.bag import read_bag
 from multi_robot_task_tree.analysis.diagram import (
@@ -19,7 +20,6 @@ from multi_robot_task_tree.analysis.diagram import (
     timing_figure,
 )
 from multi_robot_task_tree.analysis.snapshot import NodePhase
-from multi_robot_task_tree.analysis.synthetic import scripted_states, write_bag
 from multi_robot_task_tree.analysis.timeline import Execution
 from multi_robot_task_tree.tree.loader import load_task
 

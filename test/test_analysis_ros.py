@@ -34,8 +34,10 @@ UNTIL = 3.2
 PUBLISHER = r"""
 import sys, time
 import rospy
-from multi_robot_task_tree.msg import NodeState, TreeState
-from multi_robot_task_tree.analysis.synthetic import scripted_states
+sys.path.insert(0, TEST_DIR)
+from synthetic_bags import scripted_states
+from multi_robot_task_tree.msg import TreeState
+from multi_robot_task_tree.ros.conversions import tree_state_msg
 from multi_robot_task_tree.analysis.timeline import Execution
 from multi_robot_task_tree.tree.loader import load_task
 
@@ -54,11 +56,8 @@ for t, robot, snap in frames:
     delay = t0 + t - time.time()
     if delay > 0:
         time.sleep(delay)
-    msg = TreeState(robot=snap.robot, cycle=snap.cycle, busy=snap.busy, running=snap.running)
-    msg.header.stamp = rospy.Time.now()
-    msg.nodes = [NodeState(id=n.id, label=n.label, kind=n.kind, activation_level=n.activation_level,
-                           activation_potential=n.activation_potential, active=n.active, done=n.done,
-                           peer_active=n.peer_active, peer_done=n.peer_done, owner=n.owner) for n in snap.nodes]
+    msg = tree_state_msg(snap.tree, robot=snap.robot, cycle=snap.cycle, busy=snap.busy, running=snap.running,
+                         threshold=snap.threshold, stamp=rospy.Time.now())
     pubs[robot].publish(msg)
 print("published", len(frames), flush=True)
 time.sleep(0.5)
@@ -105,7 +104,7 @@ def ros_env(tmp_path):
 
 def start_publisher(env, wait_for: list[str], until: float = UNTIL) -> subprocess.Popen:
     """Publish the scripted run once each robot in ``wait_for`` has a subscriber."""
-    code = f"RUN = {RUN!r}\nROBOTS = {ROBOTS!r}\n" + PUBLISHER
+    code = f"RUN = {RUN!r}\nROBOTS = {ROBOTS!r}\nTEST_DIR = {str(ROOT / 'test')!r}\n" + PUBLISHER
     return subprocess.Popen(
         [sys.executable, "-c", code, str(ROOT / "config/tasks/tea_time.yaml"), ",".join(wait_for), str(until)],
         env=env,

@@ -6,9 +6,9 @@ import re
 from pathlib import Path
 
 import pytest
+from synthetic_bags import scripted_states
 
 from multi_robot_task_tree.analysis.snapshot import PHASE_COLOURS, NodePhase
-from multi_robot_task_tree.analysis.synthetic import scripted_states
 from multi_robot_task_tree.analysis.timeline import Execution
 from multi_robot_task_tree.analysis.tree_view import phases, render_dot, render_text
 from multi_robot_task_tree.tree.loader import load_task
@@ -36,7 +36,7 @@ def line_of(text: str, label: str) -> str:
 
 
 def test_phases_on_the_robot(snapshot):
-    p = {snapshot.by_id[i].label: ph for i, ph in phases(snapshot).items()}
+    p = {snapshot.tree.by_id[i].label: ph for i, ph in phases(snapshot).items()}
     assert p["PickAndPlace(Cup)"] is NodePhase.DONE
     assert p["PickAndPlace(Sugar)"] is NodePhase.RUNNING
     assert p["PickAndPlace(Lettuce)"] is NodePhase.PEER
@@ -61,7 +61,7 @@ def test_render_text_like_py_trees(snapshot):
     assert "[~]" in line_of(text, "PickAndPlace(Lettuce)") and "owner baxter" in line_of(text, "PickAndPlace(Lettuce)")
     # State marks line up in one column.
     assert len({re.search(r"\[.\]  level", x).start() for x in lines[1:-1]}) == 1
-    assert len(lines) == len(snapshot.nodes) + 2
+    assert len(lines) == len(snapshot.tree.nodes) + 2
 
 
 def test_render_text_ascii_and_colour(snapshot):
@@ -76,7 +76,7 @@ def test_render_dot(snapshot):
     assert dot.startswith('digraph "task_tree_pr2" {') and dot.rstrip().endswith("}")
     node_lines = [x for x in dot.splitlines() if "[label=" in x]
     edge_lines = [x for x in dot.splitlines() if "->" in x]
-    assert len(node_lines) == len(snapshot.nodes) and len(edge_lines) == len(snapshot.nodes) - 1
+    assert len(node_lines) == len(snapshot.tree.nodes) and len(edge_lines) == len(snapshot.tree.nodes) - 1
     sugar = next(x for x in node_lines if "PickAndPlace(Sugar)" in x)
     assert f'fillcolor="{PHASE_COLOURS[NodePhase.RUNNING]}"' in sugar and "shape=ellipse" in sugar
     assert "shape=octagon" in next(x for x in node_lines if "OR 0.1.1" in x)

@@ -24,7 +24,7 @@ from pathlib import Path
 
 from multi_robot_task_tree.analysis import msgtypes
 from multi_robot_task_tree.analysis.bagfile import BagFile, RawMessage, TopicSummary, open_bag
-from multi_robot_task_tree.analysis.snapshot import NodePhase, TreeSnapshot, phase_of, tree_from_snapshot
+from multi_robot_task_tree.analysis.snapshot import NodePhase, TreeSnapshot, phase_of
 from multi_robot_task_tree.analysis.timeline import (
     Execution,
     check_executions,
@@ -33,8 +33,6 @@ from multi_robot_task_tree.analysis.timeline import (
 )
 from multi_robot_task_tree.errors import InputError
 from multi_robot_task_tree.tree.nodes import TaskTree
-
-DEFAULT_THRESHOLD = 0.1  # activation level over which a node counts as active (issue 2's constant)
 
 STATE_TOPIC = re.compile(r"^/(?P<robot>[A-Za-z0-9_]+)/task_tree/state$")
 GRIPPER_TOPIC = "/{robot}/gripper_pose"
@@ -93,8 +91,8 @@ class BagRun:
     action_status: dict[str, list[tuple[float, str, int]]]  # robot -> (t, goal id, status code)
     topics: dict[str, TopicSummary]
     truncated: bool
+    threshold: float  # the activation threshold the robots ran with (from their TreeState messages)
     warnings: list[str] = field(default_factory=list)
-    threshold: float = DEFAULT_THRESHOLD
 
     @property
     def name(self) -> str:
@@ -138,13 +136,13 @@ def bag_stem(path: Path) -> str:
     return name
 
 
-def read_bag(path: str | Path, threshold: float = DEFAULT_THRESHOLD) -> BagRun:
+def read_bag(path: str | Path) -> BagRun:
     """Read one bag into a :class:`BagRun`; InputError when it is not a bag or lacks tree states."""
     bag = open_bag(path)
-    return analyse(bag, threshold)
+    return analyse(bag)
 
 
-def analyse(bag: BagFile, threshold: float = DEFAULT_THRESHOLD) -> BagRun:
+def analyse(bag: BagFile) -> BagRun:
     file = str(bag.path)
     topics = bag.topics()
     robots = sorted(m.group("robot") for t in topics if (m := STATE_TOPIC.match(t)))
@@ -166,9 +164,9 @@ def analyse(bag: BagFile, threshold: float = DEFAULT_THRESHOLD) -> BagRun:
         items = []
         for raw in bag.iter_topic(topic):
             try:
-                snap = TreeSnapshot.from_msg(bag.deserialize(raw), where=topic)
-            except InputError as err:
-                raise InputError(file, err.path, err.reason) from None
+                snap = TreeSnapshot.from_msg(bag.deserialize(raw), where=topic, name=bag_stem(bag.path), file=file)
+            except InputError:
+                raise
             except Exception as err:  # noqa: BLE001 - undecodable bytes: skip the message, say so
                 warnings.append(f"{file}: {topic}: a message could not be decoded ({err}); skipped")
                 continue
@@ -192,12 +190,16 @@ def analyse(bag: BagFile, threshold: float = DEFAULT_THRESHOLD) -> BagRun:
 
     t0 = min(when(raw, snap.stamp) for items in snapshots.values() for raw, snap in items)
     first = snapshots[robots[0]][0][1]
-    tree = tree_from_snapshot(first, name=bag_stem(bag.path), file=file)
+    tree, threshold = first.tree, first.threshold
     for robot in robots[1:]:
         if snapshots[robot][0][1].structure() != first.structure():
             raise InputError(
                 file, state_topic(robot), f"its tree differs from {robots[0]}'s: the robots ran different tasks"
             )
+    thresholds = sorted({snap.threshold for items in snapshots.values() for _, snap in items})
+    if len(thresholds) > 1:
+        warnings.append(f"{file}: the robots ran with different activation thresholds {thresholds}; "
+                        f"each robot's nodes are judged with its own")
 
     series: dict[str, list[tuple[float, TreeSnapshot]]] = {
         robot: sorted(((when(raw, snap.stamp) - t0, snap) for raw, snap in items), key=lambda x: x[0])
@@ -208,10 +210,10 @@ def analyse(bag: BagFile, threshold: float = DEFAULT_THRESHOLD) -> BagRun:
     completed_at: float | None = None
     for robot, samples in series.items():
         executions += executions_from_samples(robot, samples, tree)
-        timelines[robot] = _timelines(robot, samples, tree, threshold)
+        timelines[robot] = _timelines(robot, samples, tree)
         for t, snap in samples:
-            root = snap.nodes[0] if snap.nodes else None
-            if root is not None and (root.done or root.peer_done):
+            root = snap.tree.root.state
+            if root.done or root.peer_done:
                 completed_at = t if completed_at is None else min(completed_at, t)
                 break
     duration = max(samples[-1][0] for samples in series.values())
@@ -286,8 +288,8 @@ def _decoded(bag: BagFile, topic: str, warnings: list[str]) -> list[tuple[RawMes
 def _runs_leaf(robot: str, snap: TreeSnapshot, leaf_id: str, use_running: bool) -> bool:
     if use_running:
         return snap.running == leaf_id
-    node = snap.by_id.get(leaf_id)
-    return node is not None and node.active and node.owner == robot
+    node = snap.tree.by_id.get(leaf_id)
+    return node is not None and node.state.active and node.state.owner == robot
 
 
 def executions_from_samples(robot: str, samples: list[tuple[float, TreeSnapshot]], tree: TaskTree) -> list[Execution]:
@@ -311,31 +313,29 @@ def executions_from_samples(robot: str, samples: list[tuple[float, TreeSnapshot]
 def _succeeded(robot: str, samples: list[tuple[float, TreeSnapshot]], after: int, leaf_id: str) -> bool:
     """The robot's own view shows the leaf done by itself, before it starts on the leaf again."""
     for _, snap in samples[after:]:
-        node = snap.by_id.get(leaf_id)
-        if node is not None and node.done and node.owner in (robot, ""):
+        node = snap.tree.by_id.get(leaf_id)
+        if node is not None and node.state.done and node.state.owner in (robot, ""):
             return True
         if snap.running == leaf_id:
             return False
     return False
 
 
-def _timelines(
-    robot: str, samples: list[tuple[float, TreeSnapshot]], tree: TaskTree, threshold: float
-) -> dict[str, NodeTimeline]:
+def _timelines(robot: str, samples: list[tuple[float, TreeSnapshot]], tree: TaskTree) -> dict[str, NodeTimeline]:
     lines = {n.id: NodeTimeline(robot, n.id, n.label, n.kind) for n in tree.nodes}
     use_running = any(snap.running for _, snap in samples)
     for t, snap in samples:
         running_here = {
             leaf.id for leaf in tree.leaves if _runs_leaf(robot, snap, leaf.id, use_running)
         }
-        for n in snap.nodes:
+        for n in snap.tree.nodes:
             line = lines.get(n.id)
             if line is None:
                 continue
             here = any(r == n.id or r.startswith(n.id + ".") for r in running_here)
-            phase = phase_of(n, here, threshold)
+            phase = phase_of(n.state, here, snap.threshold)
             line.times.append(t)
-            line.levels.append(n.activation_level)
-            line.potentials.append(n.activation_potential)
+            line.levels.append(n.state.activation_level)
+            line.potentials.append(n.state.activation_potential)
             line.phases.append(phase)
     return lines

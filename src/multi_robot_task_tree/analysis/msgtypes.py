@@ -38,6 +38,7 @@ string robot
 uint64 cycle
 bool busy
 string running
+float64 threshold
 NodeState[] nodes
 """,
     "ObjectPoses": """\

@@ -1,26 +1,30 @@
-"""One robot's published tree state as plain data, and the task tree rebuilt from it.
+"""One robot's published tree state, read back: the task tree rebuilt from a ``TreeState`` message.
 
-A ``TreeState`` message arrives as a rospy object (live view) or a ``rosbags`` object (bag analysis);
-both have the same attribute names, so :meth:`TreeSnapshot.from_msg` takes either and the rest of the
-analysis never sees ROS. Because node ids are pre-order paths and every message lists all nodes with
-kind and label, the tree itself can be rebuilt from one message: no task file is needed to check a bag.
+A ``TreeState`` message arrives as a rospy object (live view, run monitor) or a ``rosbags`` object
+(bag analysis); both have the same attribute names, so :meth:`TreeSnapshot.from_msg` takes either and the
+rest of the analysis never sees ROS. Because node ids are pre-order paths and every message lists all
+nodes with kind and label, the tree itself is rebuilt from the message (through the registry of goal
+kinds): no task file is needed to check a bag. Each rebuilt node carries the
+:class:`~multi_robot_task_tree.tree.nodes.NodeState` the robot published, the very record its own tree
+holds; the message also says the activation threshold the robot ran with, so the analysis judges levels
+as the robot did (:func:`phase_of` uses the algorithm's own comparison).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import StrEnum
-from functools import cached_property
 
 from multi_robot_task_tree.errors import InputError
-from multi_robot_task_tree.tree.goals import GOAL_KINDS, node_from
-from multi_robot_task_tree.tree.nodes import Behaviour, Node, TaskTree
+from multi_robot_task_tree.tree.activation import ActivationParams, over_threshold
+from multi_robot_task_tree.tree.goals import node_from
+from multi_robot_task_tree.tree.nodes import Node, NodeState, TaskTree
 
 
 class NodePhase(StrEnum):
     """What a node is doing on one robot at one moment (the colours of diagrams and the live view)."""
 
-    INACTIVE = "inactive"  # level under the threshold, nobody on it
+    INACTIVE = "inactive"  # level not over the threshold, nobody on it
     ACTIVE = "active"  # level over the threshold (or taken here, not yet executing)
     PEER = "peer"  # a teammate holds it
     RUNNING = "running"  # this robot executes it (a goal: a leaf under it)
@@ -35,37 +39,28 @@ PHASE_COLOURS = {
     NodePhase.DONE: "#4d4d4d",
 }
 
-
-@dataclass
-class NodeSnapshot:
-    id: str
-    label: str
-    kind: str  # THEN, AND, OR, ... (tree/goals.py) or BEHAVIOUR
-    activation_level: float = 0.0
-    activation_potential: float = 0.0
-    active: bool = False
-    done: bool = False
-    peer_active: bool = False
-    peer_done: bool = False
-    owner: str = ""
+# Bags recorded before TreeState carried the threshold: the robots then always ran the default.
+RECORDED_BEFORE_THRESHOLD = ActivationParams.threshold
 
 
 @dataclass
 class TreeSnapshot:
+    """One ``TreeState`` message: who sent it, when, and its tree with every node's state."""
+
     robot: str
     cycle: int
     stamp: float  # header.stamp in seconds (0.0 when the publisher left it unset)
     busy: bool
     running: str  # id of the leaf being executed, "" when idle
-    nodes: list[NodeSnapshot] = field(default_factory=list)
-
-    @cached_property
-    def by_id(self) -> dict[str, NodeSnapshot]:
-        return {n.id: n for n in self.nodes}
+    threshold: float  # the activation threshold the robot ran with
+    tree: TaskTree  # rebuilt from the message; node.state is what the robot published
 
     @classmethod
-    def from_msg(cls, msg: object, where: str = "TreeState") -> TreeSnapshot:
-        """Copy a rospy or rosbags ``TreeState`` into plain data; a bad kind raises InputError."""
+    def from_msg(
+        cls, msg: object, where: str = "TreeState", name: str = "task", file: str | None = None
+    ) -> TreeSnapshot:
+        """Read a rospy or rosbags ``TreeState``; InputError when its nodes do not form a tree of known
+        kinds (``where`` and ``file`` locate the message in the error)."""
         stamp = getattr(msg.header, "stamp", None)
         seconds = 0.0
         if stamp is not None:
@@ -73,50 +68,32 @@ class TreeSnapshot:
                 seconds = float(stamp.to_sec())
             else:  # rosbags builtin_interfaces/Time: sec, nanosec
                 seconds = float(stamp.sec) + float(stamp.nanosec) * 1e-9
-        nodes = []
-        for i, n in enumerate(msg.nodes):
-            kind = str(n.kind)
-            if kind not in GOAL_KINDS and kind != Behaviour.kind:
-                raise InputError(
-                    None, f"{where}.nodes[{i}].kind", f"unknown node kind {n.kind!r} (node {n.id!r})"
-                )
-            nodes.append(
-                NodeSnapshot(
-                    id=n.id,
-                    label=n.label,
-                    kind=kind,
-                    activation_level=float(n.activation_level),
-                    activation_potential=float(n.activation_potential),
-                    active=bool(n.active),
-                    done=bool(n.done),
-                    peer_active=bool(n.peer_active),
-                    peer_done=bool(n.peer_done),
-                    owner=n.owner,
-                )
-            )
-        return cls(msg.robot, int(msg.cycle), seconds, bool(msg.busy), msg.running, nodes)
+        threshold = float(getattr(msg, "threshold", RECORDED_BEFORE_THRESHOLD))
+        tree = tree_from_nodes(msg.nodes, name, f"{msg.robot or '?'} {where}", file)
+        return cls(msg.robot, int(msg.cycle), seconds, bool(msg.busy), msg.running, threshold, tree)
 
     def structure(self) -> tuple:
         """What must be equal between two snapshots of the same tree."""
-        return tuple((n.id, n.kind, n.label) for n in self.nodes)
+        return tuple((n.id, n.kind, n.label) for n in self.tree.nodes)
 
 
-def tree_from_snapshot(snapshot: TreeSnapshot, name: str = "task", file: str | None = None) -> TaskTree:
-    """Rebuild the task tree from node ids (dotted pre-order paths), kinds and labels.
+def tree_from_nodes(nodes: list, name: str = "task", where: str = "TreeState", file: str | None = None) -> TaskTree:
+    """Rebuild the task tree from ``NodeState`` messages: node ids (dotted pre-order paths), kinds, labels
+    and states.
 
-    Raises InputError when the ids do not form a tree (a missing parent, a gap among siblings, a leaf
-    with children) so a bag from a broken publisher is not silently misread.
+    Raises InputError when a kind is unknown or the ids do not form a tree (a missing parent, a gap among
+    siblings, a leaf with children), so a bag from a broken publisher is not silently misread.
     """
-    where = f"{snapshot.robot or '?'} TreeState"
-    if not snapshot.nodes:
+    if not nodes:
         raise InputError(file, where, "the message lists no nodes")
     built: dict[str, Node] = {}
     children: dict[str, list[tuple[int, Node]]] = {}
-    for n in snapshot.nodes:
+    for n in nodes:
         try:
-            node = node_from(n.kind, n.label)
+            node = node_from(str(n.kind), str(n.label))
         except ValueError as err:
             raise InputError(file, f"{where}: node {n.id}", str(err)) from None
+        node.state = NodeState.from_fields(n)
         if n.id in built:
             raise InputError(file, f"{where}: node {n.id}", "id listed twice")
         built[n.id] = node
@@ -143,15 +120,15 @@ def tree_from_snapshot(snapshot: TreeSnapshot, name: str = "task", file: str | N
     return TaskTree(name, built["0"])
 
 
-def phase_of(node: NodeSnapshot, running_here: bool, threshold: float) -> NodePhase:
+def phase_of(state: NodeState, running_here: bool, threshold: float) -> NodePhase:
     """One node's phase; ``running_here``: this robot executes the node (or, for a goal, a leaf under it)."""
-    if node.done or node.peer_done:
+    if state.done or state.peer_done:
         return NodePhase.DONE
     if running_here:
         return NodePhase.RUNNING
-    if node.peer_active and not node.active:
+    if state.peer_active and not state.active:
         return NodePhase.PEER
-    if node.active or node.activation_level >= threshold:
+    if state.active or over_threshold(state.activation_level, threshold):
         return NodePhase.ACTIVE
     return NodePhase.INACTIVE
 

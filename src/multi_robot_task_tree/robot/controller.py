@@ -440,7 +440,7 @@ class Controller:
             holder = book.holder_of(leaf.id)
             state.peer_done = done_by is not None
             state.peer_active = holder is not None and done_by is None
-            state.owner = done_by or holder
+            state.owner = done_by or holder or ""
         activation.refresh_goals(self.tree)
         if self.work is not None:
             self._detours = activation.or_detours(self.tree, self.work)

@@ -34,7 +34,7 @@ import rospy
 
 from ..behaviours.base import carry_work, inverse_horizontal_distance
 from ..errors import InputError
-from ..msg import NodeState, ObjectPoses, TreeState
+from ..msg import ObjectPoses, TreeState
 from ..peers.transport import PeerTransport
 from ..robot.controller import Controller, ControllerParams
 from ..robot.standalone import team_links
@@ -42,6 +42,7 @@ from ..scenario import check_task_against_scenario, load_scenario
 from ..srv import ListObjects
 from ..tree.loader import load_task
 from ..tree.nodes import Behaviour
+from . import conversions
 from .action_executor import ActionExecutor
 
 
@@ -121,20 +122,10 @@ def reachable_objects(robot: str, scenario) -> set[str]:
 
 
 def tree_state_msg(controller: Controller, stamp: rospy.Time) -> TreeState:
-    msg = TreeState()
-    msg.header.stamp = stamp
-    msg.robot = controller.robot
-    msg.cycle = controller.cycle
-    msg.busy = controller.busy
-    msg.running = controller.running.id if controller.running is not None else ""
-    for node in controller.tree.nodes:
-        s = node.state
-        msg.nodes.append(NodeState(
-            id=node.id, label=node.label, kind=node.kind,
-            activation_level=s.activation_level, activation_potential=s.activation_potential,
-            active=s.active, done=s.done, peer_active=s.peer_active, peer_done=s.peer_done,
-            owner=s.owner or ""))
-    return msg
+    return conversions.tree_state_msg(
+        controller.tree, robot=controller.robot, cycle=controller.cycle, busy=controller.busy,
+        running=controller.running.id if controller.running is not None else "",
+        threshold=controller.params.activation.threshold, stamp=stamp)
 
 
 def main(argv: list[str] | None = None) -> int:

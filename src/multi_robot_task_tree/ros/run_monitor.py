@@ -58,7 +58,7 @@ class RunMonitor:
         with self._lock:
             if set(self.latest) != set(self.robots):
                 return False
-            return all(s.by_id["0"].peer_done and not s.busy for s in self.latest.values())
+            return all(s.tree.root.state.peer_done and not s.busy for s in self.latest.values())
 
     def report(self, completed: bool) -> dict:
         with self._lock:

@@ -1,4 +1,4 @@
-"""Bags made from a scripted run, for tests and examples of the analysis without running robots.
+"""Bags made from a scripted run, for the analysis tests: no robots needed.
 
 :func:`scripted_states` turns a list of executions into what each robot node would publish at a fixed
 rate (the same ``TreeState`` fields and meanings as ``ros/``'s publisher), and :func:`write_bag` writes
@@ -15,9 +15,10 @@ from pathlib import Path
 from rosbags.rosbag1 import Writer
 
 from multi_robot_task_tree.analysis import msgtypes
-from multi_robot_task_tree.analysis.snapshot import NodeSnapshot, TreeSnapshot
+from multi_robot_task_tree.analysis.snapshot import TreeSnapshot
 from multi_robot_task_tree.analysis.timeline import Execution, done_time
-from multi_robot_task_tree.tree.nodes import Node, TaskTree
+from multi_robot_task_tree.tree.activation import ActivationParams
+from multi_robot_task_tree.tree.nodes import Behaviour, Node, TaskTree, state_fields
 
 START_STAMP = 1_700_000_000.0  # an absolute start time, as a wall or sim clock would give
 
@@ -29,6 +30,7 @@ def scripted_states(
     rate_hz: float = 20.0,
     until: float | None = None,
     until_per_robot: Mapping[str, float] | None = None,
+    threshold: float = ActivationParams.threshold,
 ) -> dict[str, list[TreeSnapshot]]:
     """What each robot would publish each cycle (stamps relative to 0) while the executions happen.
 
@@ -57,15 +59,15 @@ def scripted_states(
                 e.behavior: e.robot for e in executions if e.start <= t and (e.end is None or t < e.end)
             }
             mine = [label for label, r in running_by.items() if r == robot]
-            nodes = []
-            for node in tree.nodes:
+            view = TaskTree(tree.name, _blank_copy(tree.root))  # this robot's tree at this cycle
+            for node in view.nodes:
                 d = done_at[node.id]
                 team_done = d is not None and t >= d
-                snap = NodeSnapshot(node.id, node.label, node.kind)
+                state = node.state
                 eligible = not team_done and _eligible(node, t, done_at, started_at)
                 wave = 0.1 * math.sin(2.0 * t + node.index)
-                snap.activation_level = (0.4 + wave) if eligible else max(0.0, 0.05 + 0.5 * wave)
-                snap.activation_potential = 1.0 / (1.0 + node.index + 0.1 * t)
+                state.activation_level = (0.4 + wave) if eligible else max(0.0, 0.05 + 0.5 * wave)
+                state.activation_potential = 1.0 / (1.0 + node.index + 0.1 * t)
                 if node.is_leaf:
                     owner = running_by.get(node.label)
                     winner = next(
@@ -74,23 +76,29 @@ def scripted_states(
                     )
                     if owner is None and team_done:
                         owner = winner
-                    snap.active = running_by.get(node.label) == robot
-                    snap.done = team_done and winner == robot
-                    snap.peer_active = node.label in running_by
-                    snap.peer_done = team_done
-                    snap.owner = owner or ""
+                    state.active = running_by.get(node.label) == robot
+                    state.done = team_done and winner == robot
+                    state.peer_active = node.label in running_by
+                    state.peer_done = team_done
+                    state.owner = owner or ""
                 else:
                     under = {leaf.label for leaf in node.leaves()}
-                    snap.active = any(label in under for label in mine)
-                    snap.done = team_done
-                    snap.peer_active = any(label in under for label in running_by)
-                    snap.peer_done = team_done
-                nodes.append(snap)
+                    state.active = any(label in under for label in mine)
+                    state.done = team_done
+                    state.peer_active = any(label in under for label in running_by)
+                    state.peer_done = team_done
             running = leaf_of[mine[0]].id if mine else ""
-            frames.append(TreeSnapshot(robot, cycle, t, bool(mine), running, nodes))
+            frames.append(TreeSnapshot(robot, cycle, t, bool(mine), running, threshold, view))
             cycle += 1
         out[robot] = frames
     return out
+
+
+def _blank_copy(node: Node) -> Node:
+    """The subtree again, with fresh states (deepcopy is ten times slower)."""
+    if isinstance(node, Behaviour):
+        return Behaviour(node.behaviour, node.obj)
+    return type(node)([_blank_copy(child) for child in node.children])
 
 
 def _eligible(node: Node, t: float, done_at: Mapping[str, float | None], started_at: Mapping[str, float]) -> bool:
@@ -120,27 +128,14 @@ def _header(store, seq: int, seconds: float, frame: str = "world"):
 
 def tree_state_msg(store, snap: TreeSnapshot, stamp: float, seq: int = 0):
     node_cls = store.types[msgtypes.NODE_STATE]
-    nodes = [
-        node_cls(
-            id=n.id,
-            label=n.label,
-            kind=n.kind,
-            activation_level=n.activation_level,
-            activation_potential=n.activation_potential,
-            active=n.active,
-            done=n.done,
-            peer_active=n.peer_active,
-            peer_done=n.peer_done,
-            owner=n.owner,
-        )
-        for n in snap.nodes
-    ]
+    nodes = [node_cls(id=n.id, label=n.label, kind=n.kind, **state_fields(n.state)) for n in snap.tree.nodes]
     return store.types[msgtypes.TREE_STATE](
         header=_header(store, seq, stamp),
         robot=snap.robot,
         cycle=snap.cycle,
         busy=snap.busy,
         running=snap.running,
+        threshold=snap.threshold,
         nodes=nodes,
     )
 
