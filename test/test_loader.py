@@ -15,9 +15,9 @@ from multi_robot_task_tree.tree.loader import (
     load_task,
     node_path,
     parse_task,
-    parse_yaml_text,
 )
 from multi_robot_task_tree.tree.nodes import Behaviour
+from multi_robot_task_tree.validation import parse_yaml_text
 
 REPO = Path(__file__).resolve().parents[1]
 TASKS = REPO / "config" / "tasks"

@@ -17,7 +17,8 @@ from hypothesis import strategies as st
 
 from multi_robot_task_tree.errors import InputError
 from multi_robot_task_tree.scenario import check_task_against_scenario, load_scenario, parse_scenario
-from multi_robot_task_tree.tree.loader import load_task, parse_task, parse_yaml_text
+from multi_robot_task_tree.tree.loader import load_task, parse_task
+from multi_robot_task_tree.validation import parse_yaml_text
 
 FUZZ = settings(
     max_examples=300,

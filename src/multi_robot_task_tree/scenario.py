@@ -18,19 +18,18 @@ import re
 from dataclasses import dataclass, field
 
 from multi_robot_task_tree.errors import InputError
-from multi_robot_task_tree.tree.loader import (
-    BEHAVIOURS,
+from multi_robot_task_tree.tree.loader import BEHAVIOURS, node_path
+from multi_robot_task_tree.tree.nodes import Behaviour, Node, TaskTree
+from multi_robot_task_tree.validation import (
     IDENTIFIER,
-    TASK_NAME,
+    NAME,
     check_keys,
     describe,
     did_you_mean,
     join,
-    node_path,
     read_yaml,
     show,
 )
-from multi_robot_task_tree.tree.nodes import Behaviour, Node, TaskTree
 
 Vector = tuple[float, float, float]
 
@@ -131,7 +130,7 @@ def parse_scenario(data: object, file: str | None = None) -> Scenario:
         )
     check_keys(data, file, "", TOP_LEVEL_REQUIRED, TOP_LEVEL_OPTIONAL)
     name = data["name"]
-    if not isinstance(name, str) or not TASK_NAME.fullmatch(name):
+    if not isinstance(name, str) or not NAME.fullmatch(name):
         raise InputError(
             file,
             "name",

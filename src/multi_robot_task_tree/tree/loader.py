@@ -15,22 +15,27 @@ registered in :mod:`multi_robot_task_tree.tree.goals`); a leaf is the string
 structure, so every robot that loads the file names each node alike.
 
 Everything a user can get wrong is reported as one :class:`InputError` naming the file, the path inside
-it (``root.AND[0].THEN[1]``) and the reason. The loader never lets another exception out, whatever the
+it (``root.AND[0].THEN[1]``) and the reason (reading the file and the wording of mistakes are shared
+with the other loaders: :mod:`multi_robot_task_tree.validation`). The loader never lets another exception out, whatever the
 input: task files come from users and must not be able to crash a robot (test/test_loader_fuzz.py).
 """
 
 from __future__ import annotations
 
-import difflib
-import os
 import re
-import stat
-
-import yaml
 
 from multi_robot_task_tree.errors import InputError
 from multi_robot_task_tree.tree.goals import GOAL_KINDS
 from multi_robot_task_tree.tree.nodes import Behaviour, Node, TaskTree
+from multi_robot_task_tree.validation import (
+    IDENTIFIER,
+    NAME,
+    check_keys,
+    describe,
+    did_you_mean,
+    read_yaml,
+    show,
+)
 
 BEHAVIOURS = {"PickAndPlace"}  # known behaviour names
 TOP_LEVEL_REQUIRED = ("name", "root")
@@ -38,10 +43,7 @@ TOP_LEVEL_OPTIONAL = ("description",)
 
 MAX_DEPTH = 32  # goal nodes nested deeper than this are surely a mistake (or an attack)
 MAX_NODES = 10_000  # bounds the work of loading, and of every robot's update loop afterwards
-MAX_FILE_BYTES = 1_000_000
 
-IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
-TASK_NAME = re.compile(r"[A-Za-z0-9_.-]{1,64}")
 LEAF = re.compile(r"\s*([^()\s]*)\s*\(\s*([^()]*?)\s*\)\s*")
 
 
@@ -58,7 +60,7 @@ def parse_task(data: object, file: str | None = None) -> TaskTree:
         )
     check_keys(data, file, "", TOP_LEVEL_REQUIRED, TOP_LEVEL_OPTIONAL)
     name = data["name"]
-    if not isinstance(name, str) or not TASK_NAME.fullmatch(name):
+    if not isinstance(name, str) or not NAME.fullmatch(name):
         raise InputError(
             file,
             "name",
@@ -173,150 +175,3 @@ def node_path(node: Node) -> str:
         steps.append(f".{node.parent.kind}[{position}]")
         node = node.parent
     return "root" + "".join(reversed(steps))
-
-
-# ---- helpers shared with scenario.py -----------------------------------------------------------------
-
-
-def read_yaml(path: str) -> object:
-    """Read a YAML file safely; every failure (missing, unreadable, not YAML) becomes an InputError."""
-    file = str(path)
-    try:
-        mode = os.stat(path).st_mode
-        if stat.S_ISDIR(mode):
-            raise InputError(file, "", "is a directory, not a file")
-        if not stat.S_ISREG(mode):  # a FIFO or a device would block the reader or never end
-            raise InputError(file, "", "is not a regular file")
-        with open(path, "rb") as stream:
-            raw = stream.read(MAX_FILE_BYTES + 1)
-    except FileNotFoundError:
-        raise InputError(file, "", "no such file") from None
-    except OSError as err:
-        raise InputError(file, "", f"cannot read the file: {err.strerror or err}") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise InputError(file, "", f"the file is too large: more than {MAX_FILE_BYTES} bytes")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as err:
-        raise InputError(file, "", f"not a UTF-8 text file (bad byte at offset {err.start})") from None
-    return parse_yaml_text(text, file)
-
-
-def parse_yaml_text(text: str, file: str | None = None) -> object:
-    """``yaml.safe_load`` with its errors turned into InputError (with line and column where YAML gives them)."""
-    try:
-        return yaml.load(text, Loader=_UniqueKeySafeLoader)  # a SafeLoader subclass: plain data only
-    except yaml.MarkedYAMLError as err:
-        mark = err.problem_mark or err.context_mark
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
-        problem = err.problem or err.context or "syntax error"
-        raise InputError(file, "", f"not YAML: {where}{problem}") from None
-    except yaml.YAMLError as err:
-        raise InputError(file, "", f"not YAML: {one_line(str(err))}") from None
-    except RecursionError:
-        raise InputError(file, "", "not YAML this loader accepts: nested too deeply") from None
-    except Exception as err:  # a backstop: PyYAML is third-party code run on user input
-        raise InputError(
-            file, "", f"not YAML this loader accepts: {one_line(str(err)) or type(err).__name__}"
-        ) from None
-
-
-class _UniqueKeySafeLoader(yaml.SafeLoader):
-    """yaml.SafeLoader (plain data only, no Python objects) that refuses a key given twice.
-
-    Plain safe_load keeps the last of two equal keys without a word, so ``name: a`` then ``name: b``
-    or two ``THEN:`` keys would silently lose half of what the user wrote.
-    """
-
-    def construct_object(self, node: yaml.Node, deep: bool = False) -> object:
-        # PyYAML's constructors raise plain ValueError/IndexError for '!!int abc', a bare '!!int' or the
-        # date 2001-02-30; turning them into a YAML error here keeps the line and column for the user.
-        try:
-            return super().construct_object(node, deep=deep)
-        except (yaml.YAMLError, RecursionError):
-            raise
-        except Exception as err:  # third-party code run on user input: any failure is the input's
-            tag = node.tag.replace("tag:yaml.org,2002:", "!!")
-            value = f" {show(node.value)}" if isinstance(node, yaml.ScalarNode) else ""
-            reason = one_line(str(err)) or type(err).__name__
-            raise yaml.constructor.ConstructorError(
-                None, None, f"cannot make a {tag} of{value}: {reason}", node.start_mark
-            ) from None
-
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
-        seen: dict[object, yaml.Node] = {}
-        for key_node, _ in node.value:
-            if not isinstance(key_node, yaml.ScalarNode):
-                continue  # the base class reports unhashable keys
-            key = self.construct_object(key_node, deep=deep)
-            if key in seen:
-                first = seen[key].start_mark.line + 1
-                raise yaml.constructor.ConstructorError(
-                    None,
-                    None,
-                    f"the key {show(key)} appears twice (first on line {first})",
-                    key_node.start_mark,
-                )
-            seen[key] = key_node
-        return super().construct_mapping(node, deep=deep)
-
-
-def check_keys(
-    data: dict, file: str | None, path: str, required: tuple[str, ...], optional: tuple[str, ...] = ()
-) -> None:
-    """Refuse missing and unknown keys of a mapping, suggesting the nearest known key for a typo."""
-    known = (*required, *optional)
-    for key in data:
-        if key not in known:
-            expected = ", ".join(known)
-            raise InputError(
-                file,
-                join(path, key),
-                f"unknown key {show(key)}{did_you_mean(key, known)}; expected {expected}",
-            )
-    for key in required:
-        if key not in data:
-            raise InputError(file, path, f"missing key {show(key)}")
-
-
-def join(path: str, key: object) -> str:
-    text = key if isinstance(key, str) else show(key)
-    return f"{path}.{text}" if path else text
-
-
-def did_you_mean(word: object, choices) -> str:
-    """' (did you mean 'X'?)' for a near miss, case-insensitively; '' when nothing is close."""
-    if not isinstance(word, str):
-        return ""
-    by_lower = {choice.lower(): choice for choice in choices}
-    close = difflib.get_close_matches(word.lower(), list(by_lower), n=1, cutoff=0.6)
-    return f" (did you mean {show(by_lower[close[0]])}?)" if close else ""
-
-
-def show(value: object, limit: int = 60) -> str:
-    """A short repr for messages: long or nested values must not flood the terminal."""
-    try:
-        text = repr(value)
-    except (RecursionError, ValueError):  # self-referencing data from YAML anchors
-        text = f"<{type(value).__name__}>"
-    return text if len(text) <= limit else text[: limit - 3] + "..."
-
-
-def describe(value: object) -> str:
-    """The kind of a YAML value in the user's words, with the value itself."""
-    names = {
-        dict: "a mapping",
-        list: "a list",
-        str: "a string",
-        bool: "a boolean",
-        int: "a number",
-        float: "a number",
-    }
-    if value is None:
-        return "nothing (null)"
-    kind = names.get(type(value), f"a {type(value).__name__}")
-    return f"{kind} {show(value)}"
-
-
-def one_line(text: str) -> str:
-    return " ".join(text.split())[:200]
