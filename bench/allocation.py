@@ -37,10 +37,11 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from multi_robot_task_tree.experiment import run_kinematic
+from multi_robot_task_tree.instances import write_case
 from multi_robot_task_tree.tree.activation import ActivationParams
 from multi_robot_task_tree.tree.loader import parse_task
 
-from .cases import random_instance, write_files
+from .cases import random_instance
 from .common import Progress, mean, percentile, table, write_result
 from .schedule import Model, Schedule, auction, greedy, optimum, replay
 
@@ -51,7 +52,7 @@ TIE = 0.01
 
 
 def our_run(case: dict, tmp: Path, speed: float, rate: float, threshold: float, falloff: float) -> dict:
-    task, scenario = write_files(case, tmp / f"{case['name']}_{threshold:g}_{falloff:g}")
+    task, scenario = write_case(case, tmp / f"{case['name']}_{threshold:g}_{falloff:g}")
     extra = {robot: {"--threshold": threshold, "--falloff": falloff} for robot in case["robots"]}
     return run_kinematic(task, scenario, real_time_factor=speed, loop_hz=rate, timeout=60.0, extra_args=extra)
 

@@ -21,9 +21,10 @@ import tempfile
 from pathlib import Path
 
 from multi_robot_task_tree.experiment import run_kinematic
+from multi_robot_task_tree.instances import write_case
 from multi_robot_task_tree.tree.loader import load_task
 
-from .cases import REPO, sized_case, write_files
+from .cases import REPO, sized_case
 from .common import Progress, mean, percentile, table, write_result
 from .latency import decision_latencies
 
@@ -42,7 +43,7 @@ def cases(tmp: Path, eight_leaves: int, two_leaves: int, scenarios: list[int]) -
             continue
         case = sized_case(n_leaves=leaves, n_robots=robots, seed=7)
         case["name"] = f"{case['name']}_{robots}"
-        task, scenario = write_files(case, tmp)
+        task, scenario = write_case(case, tmp)
         out.append((robots, f"{case['name']} ({case['leaves']} leaves)", task, scenario))
     return out
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import yaml
 
 from multi_robot_task_tree.experiment import run_kinematic
-from multi_robot_task_tree.instances import count_leaves, random_scenario, random_tree, write_case
+from multi_robot_task_tree.instances import random_case, write_case
 
 ROOT = Path(__file__).resolve().parents[1]
 TEA_ITEMS = {"Cup", "Sugar", "Tea"}
@@ -41,9 +41,7 @@ def test_task_no_robot_can_finish_is_refused_at_start(tmp_path):
 
 def test_eight_robots_share_one_task():
     rng = random.Random(8)
-    tree = random_tree(rng)
-    scenario = random_scenario(rng, count_leaves(tree), 8)
-    task_file, scenario_file = write_case(ROOT / "build", tree, scenario)
+    task_file, scenario_file = write_case(random_case(rng, 8), ROOT / "build")
     run = run_kinematic(task_file, scenario_file, real_time_factor=25, loop_hz=50, timeout=60)
     assert run["completed"] and run["violations"] == [], run["violations"]
     assert len(run["robots"]) == 8

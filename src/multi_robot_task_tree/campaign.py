@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from .experiment import STARTUP_S, run_kinematic
-from .instances import count_leaves, random_scenario, random_tree, write_case
+from .instances import random_case, write_case
 
 SPEED = 25.0  # simulated seconds per wall second
 RATE_HZ = 50.0
@@ -107,10 +107,9 @@ def run_one(case_name: str, seed: int) -> RunOutcome:
     case = CASES[case_name]
     rng = random.Random(f"{case_name}:{seed}")
     n_robots = rng.randint(2, 6)
-    tree = random_tree(rng)
-    n_leaves = count_leaves(tree)
-    scenario = random_scenario(rng, n_leaves, n_robots)
-    robots = list(scenario["robots"])
+    instance = random_case(rng, n_robots)
+    n_leaves = instance["leaves"]
+    robots = list(instance["robots"])
     est = STEP_S * n_leaves / n_robots + STEP_S  # a rough makespan, to place faults inside the run
     faults = case.faults(rng, robots, est) if case.faults else None
     kill = restart = None
@@ -123,7 +122,7 @@ def run_one(case_name: str, seed: int) -> RunOutcome:
             restart = {victim: round(rng.uniform(1.0, 15.0), 2)}
             fault_info.update(restart_after=restart[victim])
     with tempfile.TemporaryDirectory(prefix="mrtt_campaign_") as tmp:
-        task_file, scenario_file = write_case(Path(tmp), tree, scenario)
+        task_file, scenario_file = write_case(instance, Path(tmp))
         extra = {r: {"--on-silence": case.on_silence} for r in robots}
         run = run_kinematic(task_file, scenario_file, real_time_factor=SPEED, loop_hz=RATE_HZ, timeout=90.0,
                             faults=faults, kill=kill, restart=restart, extra_args=extra)
