@@ -6,11 +6,9 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
-import xmlrpc.client
 from pathlib import Path
 
 import pytest
@@ -64,12 +62,6 @@ time.sleep(0.5)
 """
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def recorder_binary() -> str:
     for candidate in ("/opt/ros/noetic/lib/rosbag/record", "/usr/lib/rosbag/record"):
         if os.access(candidate, os.X_OK):
@@ -78,28 +70,8 @@ def recorder_binary() -> str:
 
 
 @pytest.fixture
-def ros_env(tmp_path):
-    port = free_port()
-    env = dict(os.environ)
-    env.update(ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_IP="127.0.0.1", ROS_LOG_DIR=str(tmp_path / "log"))
-    env.pop("ROS_HOSTNAME", None)
-    master = subprocess.Popen(
-        ["rosmaster", "--core", "-p", str(port)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
-    )
-    proxy = xmlrpc.client.ServerProxy(env["ROS_MASTER_URI"])
-    deadline = time.time() + 15
-    while True:
-        try:
-            proxy.getSystemState("/test")
-            break
-        except OSError:
-            if time.time() > deadline or master.poll() is not None:
-                master.kill()
-                raise AssertionError("rosmaster did not come up") from None
-            time.sleep(0.1)
-    yield env
-    master.terminate()
-    master.wait(10)
+def ros_env(ros_master):
+    return ros_master.env
 
 
 def start_publisher(env, wait_for: list[str], until: float = UNTIL) -> subprocess.Popen:

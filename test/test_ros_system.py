@@ -107,28 +107,16 @@ print("STATE", client.get_state(), "SUCCESS", result.success, "REASON", result.r
 """
 
 
-def test_goal_for_unknown_object_is_aborted_with_the_reason(tmp_path):
-    master = free_ports(1)[0]
-    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{master}")
-    core = subprocess.Popen(["roscore", "-p", str(master)], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
-    sim = None
-    try:
-        wait_for(lambda: subprocess.run(["rosparam", "list"], env=env, capture_output=True).returncode == 0,
-                 30, "the master")
-        subprocess.run(["rosparam", "set", "/use_sim_time", "true"], env=env, check=True)
-        sim = subprocess.Popen(["rosrun", "multi_robot_task_tree", "sim_node",
-                                f"_scenario:={ROOT / 'config/scenarios/simple_1.yaml'}"],
-                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-        client = subprocess.run([sys.executable, "-c", GOAL_FOR_UNKNOWN_OBJECT], env=env, capture_output=True,
-                                text=True, timeout=120)
-        assert "STATE 4 SUCCESS False" in client.stdout, client.stdout + client.stderr  # 4: ABORTED
-        assert "unknown object 'Unicorn'" in client.stdout and "Left_Bread" in client.stdout
-    finally:
-        for proc in (sim, core):
-            if proc is not None:
-                os.killpg(proc.pid, signal.SIGINT)
-                proc.wait(timeout=30)
+def test_goal_for_unknown_object_is_aborted_with_the_reason(ros_master):
+    env = ros_master.env
+    subprocess.run(["rosparam", "set", "/use_sim_time", "true"], env=env, check=True)
+    ros_master.start(["rosrun", "multi_robot_task_tree", "sim_node",
+                      f"_scenario:={ROOT / 'config/scenarios/simple_1.yaml'}"],
+                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    client = subprocess.run([sys.executable, "-c", GOAL_FOR_UNKNOWN_OBJECT], env=env, capture_output=True,
+                            text=True, timeout=120)
+    assert "STATE 4 SUCCESS False" in client.stdout, client.stdout + client.stderr  # 4: ABORTED
+    assert "unknown object 'Unicorn'" in client.stdout and "Left_Bread" in client.stdout
 
 
 def bad_scenario(tmp_path, edit):

@@ -5,17 +5,14 @@ camera topics, the saved PNGs, and a second vision node fed only by those camera
 from __future__ import annotations
 
 import math
-import os
-import signal
-import socket
 import subprocess
 import sys
 import time
-import xmlrpc.client
 from pathlib import Path
 
 import pytest
 import yaml
+from processes import stop
 
 from multi_robot_task_tree.scenario import load_scenario
 from multi_robot_task_tree.sim.world import World
@@ -36,51 +33,9 @@ objects:
 """
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def stop(proc: subprocess.Popen, sig: int = signal.SIGINT, timeout: float = 10.0) -> None:
-    """Stop a process group this test started: SIGINT first (clean ROS shutdown), then SIGKILL."""
-    if proc.poll() is not None:
-        return
-    try:
-        os.killpg(proc.pid, sig)
-        proc.wait(timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait(5)
-    except ProcessLookupError:
-        pass
-
-
 @pytest.fixture
-def ros(tmp_path):
-    port = free_port()
-    env = dict(os.environ)
-    env.update(ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_IP="127.0.0.1", ROS_LOG_DIR=str(tmp_path / "log"),
-               ROS_HOME=str(tmp_path / "ros_home"))
-    env.pop("ROS_HOSTNAME", None)
-    core = subprocess.Popen(["roscore", "-p", str(port)], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
-    master = xmlrpc.client.ServerProxy(env["ROS_MASTER_URI"])
-    deadline = time.time() + 20
-    while True:
-        try:
-            master.getSystemState("/test")
-            break
-        except OSError:
-            if time.time() > deadline or core.poll() is not None:
-                stop(core, signal.SIGKILL)
-                raise AssertionError("roscore did not come up") from None
-            time.sleep(0.1)
-    started: list[subprocess.Popen] = []
-    yield env, master, started
-    for proc in reversed(started):
-        stop(proc)
-    stop(core)
+def ros(ros_master):
+    return ros_master.env, ros_master.proxy, ros_master.started
 
 
 def start(env, started, args, log: Path) -> subprocess.Popen:

@@ -16,7 +16,6 @@ from multi_robot_task_tree.vision.classifier import UNKNOWN
 from multi_robot_task_tree.vision.dataset import Distractor, PlacedObject, SceneLayout, Studio
 from multi_robot_task_tree.vision.features import FeatureExtractor, FeatureSettings, hog
 from multi_robot_task_tree.vision.localise import pixels_to_world, world_to_pixels
-from multi_robot_task_tree.vision.model_file import load_model
 from multi_robot_task_tree.vision.pipeline import VisionPipeline, annotate
 from multi_robot_task_tree.vision.regions import RegionSettings, find_regions
 from multi_robot_task_tree.vision.rendering import Lighting
@@ -32,11 +31,6 @@ def studio():
     s = Studio()
     yield s
     s.close()
-
-
-@pytest.fixture(scope="module")
-def model():
-    return load_model()
 
 
 def regions_of(studio: Studio, layout: SceneLayout, settings: RegionSettings | None = None):

@@ -12,7 +12,6 @@ import pytest
 from multi_robot_task_tree.scenario import load_scenario
 from multi_robot_task_tree.sim.world import World
 from multi_robot_task_tree.vision.frames import world_render_fn
-from multi_robot_task_tree.vision.model_file import load_model
 from multi_robot_task_tree.vision.service import VisionService
 
 SCENARIO = """\
@@ -36,11 +35,6 @@ def world(tmp_path_factory):
     w = World(load_scenario(str(path)))
     yield w
     w.close()
-
-
-@pytest.fixture(scope="module")
-def model():
-    return load_model()
 
 
 def test_every_object_on_the_table_is_found_within_a_centimetre(world, model):
