@@ -60,8 +60,9 @@ def _random_node(rng: random.Random, counter: list[int], depth: int, budget: int
         counter[0] += 1
         return f"PickAndPlace(O{counter[0] - 1})"
     width = rng.randint(shape.min_width, min(MAX_WIDTH, budget))
-    return {rng.choice(list(GOAL_KINDS)): [_random_node(rng, counter, depth + 1, share, shape)
-                                           for share in _split(budget, width, rng)]}
+    kinds = [keyword for keyword, kind in GOAL_KINDS.items() if kind.min_children <= width]
+    return {rng.choice(kinds): [_random_node(rng, counter, depth + 1, share, shape)
+                                for share in _split(budget, width, rng)]}
 
 
 def _split(total: int, parts: int, rng: random.Random) -> list[int]:

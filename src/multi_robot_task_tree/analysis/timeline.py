@@ -170,9 +170,11 @@ def _missing(node: Node, done: set[str]) -> list[str]:
         return []
     if node.is_leaf:
         return [f"{node.label} never ran successfully"]
-    if node.needed() < len(node.children):  # a choice among alternatives: none of them is enough
+    if node.needed() < len(node.children):  # a choice among alternatives: too few of them are satisfied
+        have = sum(_satisfied(child, done) for child in node.children)
         options = " | ".join(child.label for child in node.children)
-        return [f"{node.label} has no child satisfied (options: {options})"]
+        what = "no child" if have == 0 else f"{have} of the {node.needed()} children it needs"
+        return [f"{node.label} has {what} satisfied (options: {options})"]
     return [reason for child in node.children for reason in _missing(child, done)]
 
 
