@@ -1,4 +1,4 @@
-"""Benchmarks: the figures a robotics engineer asks for (issue 7), each a script that prints a table.
+"""Benchmarks: the figures a robotics engineer asks for, each a script that prints a table.
 
 Run one with ``./rosenv python -m bench.<name>`` from the repository root, or all of them with
 ``bench/run_all``; each writes ``bench/results/<name>.json`` stamped with the machine, date and commit.

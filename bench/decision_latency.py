@@ -6,7 +6,7 @@ and the robot's previous step ended) and the latency to its logged start. Times 
 dividing by the clock's speed gives wall seconds. Reported per team size and rate: median, 95th
 percentile, mean and range, in milliseconds and in loop periods. Aim: at most two loop periods.
 
-The published implementation, measured the same way (DESIGN.md section 6): 0.40-0.45 s on average
+The published implementation, measured the same way: 0.40-0.45 s on average
 (0.19-0.58 s), at a 50 ms loop.
 
     ./rosenv python -m bench.decision_latency [--rates 20,100] [--repeats 1] [--speed 4] [--scenarios 1,2,3]

@@ -10,7 +10,7 @@ over real ZeroMQ on loopback) for a measured window in the middle of a run, and 
   machine is loaded), mean and 95th percentile;
 * ``rss``: the process's resident memory at the end.
 
-Aims (issue 7): 200 Hz on the tea-time tree at under 5% of a core per robot; 1,000 nodes with 8 robots at
+Aims: 200 Hz on the tea-time tree at under 5% of a core per robot; 1,000 nodes with 8 robots at
 20 Hz or more on this 2-core machine.
 
     ./rosenv python -m bench.loop_cost [--rates 20,100,200] [--trees tea_time,100,1000] [--teams 2,4,8]

@@ -10,7 +10,7 @@ Each run goes to completion (phase ``run``), then the team loops on with nothing
 transport counts every message and byte it hands to ZeroMQ, once per destination. The allocations of the
 two modes are compared as sets of (robot, behaviour). Aim: at least 10 times fewer bytes, same allocations.
 
-The published implementation (DESIGN.md section 6): about 320 pickled messages/s, about 69 kB/s each way
+The published implementation: about 320 pickled messages/s, about 69 kB/s each way
 across its ZeroMQ bridge, at a 20 Hz loop, tea-time tree, two robots.
 
     ./rosenv python -m bench.traffic [--rate 20] [--speed 2] [--scenarios 1,2,3] [--idle 3]

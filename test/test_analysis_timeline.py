@@ -223,7 +223,7 @@ def test_satisfied_rules():
     assert satisfied(tree, ["PickAndPlace(Left_Bread)", "PickAndPlace(Lettuce)", "PickAndPlace(Right_Bread)"])
 
 
-def test_json_round_trip_matches_foundation_form():
+def test_json_round_trip_matches_the_run_json_form():
     e = Execution("baxter", "PickAndPlace(Left_Bread)", "Left_Bread", 0.0, 4.2)
     assert e.to_dict() == {
         "robot": "baxter",

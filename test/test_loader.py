@@ -1,4 +1,5 @@
-"""Task files: the shipped ones load as the trees the issue describes; every mistake is located."""
+"""Task files: the shipped ones load as the trees README and docs/task_files.md describe; every mistake
+is located."""
 
 from __future__ import annotations
 

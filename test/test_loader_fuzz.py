@@ -1,4 +1,4 @@
-"""Fuzzing the task and scenario loaders (issue 6, "Bad input, tried on purpose").
+"""Fuzzing the task and scenario loaders (bad input, tried on purpose).
 
 Whatever a file holds, loading it either succeeds or raises InputError with a message; never another
 exception, never a hang (each example runs under a hypothesis deadline).
@@ -149,7 +149,7 @@ _names = itertools.count()
 
 
 def trees(depth: int = 4) -> st.SearchStrategy:
-    """Random valid task trees as plain data, leaves named uniquely (depth up to 4 as in issue 2)."""
+    """Random valid task trees as plain data, leaves named uniquely (depth up to 4, as the property tests draw them)."""
     leaf = st.builds(lambda: f"PickAndPlace(O{next(_names)})")
     if depth == 1:
         return leaf

@@ -1,6 +1,6 @@
 """The ROS system end to end: roslaunch on a master of its own, pybullet, actionlib, robot nodes.
 
-Each run checks the foundation's constraints on the timeline and the physical outcome: every object
+Each run checks the task's rules on the timeline and the physical outcome: every object
 whose behaviour ran lies at its place (within 2 cm), every other object where it started.
 """
 

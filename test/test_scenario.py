@@ -1,4 +1,5 @@
-"""Scenarios: the shipped layouts match the issue's descriptions; every bad field is located."""
+"""Scenarios: the shipped layouts match their descriptions (docs/task_files.md); every bad field is
+located."""
 
 from __future__ import annotations
 

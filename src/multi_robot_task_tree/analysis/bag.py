@@ -109,7 +109,7 @@ class BagRun:
         return summary(self.executions, self.makespan, robots=self.robots)
 
     def to_json(self) -> dict:
-        """The foundation issue's JSON (executions, makespan, violations) plus what the bag adds."""
+        """``run_experiment``'s JSON (executions, makespan, violations) plus what the bag adds."""
         return {
             "bag": str(self.path),
             "robots": self.robots,
