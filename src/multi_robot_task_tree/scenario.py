@@ -3,8 +3,8 @@
 One file serves every consumer: the kinematic team of ``run_experiment``, the pybullet world and the
 analysis all read the same :class:`Scenario`, so a layout is described once.
 
-Frame (docs/task_files.md): the table's centre is the origin, its top at z = 0.62 m, 1.2 m long in x
-and 0.8 m wide in y; ``pr2`` stands on the -x side facing +x, ``baxter`` on the +x side facing -x;
+Frame (docs/task_files.md): the table's centre is the origin, its top at z = 0.62 m, 0.9 m along x
+(between the robots) and 1.2 m along y; ``pr2`` stands on the -x side facing +x, ``baxter`` on the +x side facing -x;
 "left" and "right" are as seen from the PR2 (its left is +y). Distances are metres.
 
 Like task files, every mistake is one :class:`InputError` naming the file, the field
