@@ -2,11 +2,12 @@
 SHELL := /bin/bash
 .DEFAULT_GOAL := help
 
-.PHONY: help setup demo test lint unit clean
+.PHONY: help setup demo test check lint unit clean
 
 help:
 	@echo "make demo   - run the two-robot tea-time demo (sets everything up the first time)"
 	@echo "make test   - run the whole test suite (sets everything up the first time)"
+	@echo "make check  - the fast part: every test not marked slow (under a minute)"
 	@echo "make setup  - only the set-up: Debian packages, venv, catkin workspace under build/"
 	@echo "make lint   - ruff over the Python sources"
 	@echo "make clean  - remove build/ (venv and workspace)"
@@ -22,6 +23,9 @@ lint: setup
 
 test: setup lint
 	./rosenv python -m pytest test
+
+check: setup lint
+	./rosenv python -m pytest -m "not slow" test
 
 clean:
 	rm -rf build

@@ -20,6 +20,8 @@ from multi_robot_task_tree.peers.team import TEAM_FILE, write_team
 from multi_robot_task_tree.peers.transport import Endpoint
 from multi_robot_task_tree.tree.loader import load_task
 
+pytestmark = pytest.mark.slow  # two network namespaces and robot processes
+
 ROOT = Path(__file__).resolve().parents[1]
 HOSTS = {"pr2": "192.0.2.1", "baxter": "192.0.2.2"}
 

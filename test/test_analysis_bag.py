@@ -76,6 +76,7 @@ def clean_bag(tree, path, **kwargs):
     ), states
 
 
+@pytest.mark.slow
 def test_clean_two_robot_run(tea_time, tmp_path):
     path, states = clean_bag(tea_time, tmp_path / "clean.bag")
     run = read_bag(path)
@@ -135,6 +136,7 @@ def test_one_robot_only(tea_time, tmp_path):
     assert any("topics not recorded" in w and "/pr2/gripper_pose" in w for w in run.warnings)
 
 
+@pytest.mark.slow
 def test_failed_attempt_and_violation_come_out_of_the_bag(tea_time, tmp_path):
     runs = [
         ex("pr2", "Cup", 0.5, 2.0, success=False),
@@ -154,6 +156,7 @@ def test_failed_attempt_and_violation_come_out_of_the_bag(tea_time, tmp_path):
     assert len(violations) == 1, violations
 
 
+@pytest.mark.slow
 def test_active_leaves_used_when_running_is_never_filled(tea_time, tmp_path):
     states = scripted_states(tea_time, CLEAN, ["pr2", "baxter"], rate_hz=RATE)
     for frames in states.values():
@@ -163,6 +166,7 @@ def test_active_leaves_used_when_running_is_never_filled(tea_time, tmp_path):
     assert_same_executions(run.executions, CLEAN)
 
 
+@pytest.mark.slow
 def test_zero_stamps_fall_back_to_record_time(tea_time, tmp_path):
     path, _ = clean_bag(tea_time, tmp_path / "zero.bag", zero_stamps=True)
     run = read_bag(path)
@@ -188,6 +192,7 @@ def test_cut_bag_is_read_as_far_as_it_goes(tea_time, tmp_path):
     assert any(e.end is None for e in run.executions)  # work under way at the cut
 
 
+@pytest.mark.slow
 def test_recorder_killed_bag_active(tea_time, tmp_path):
     path, _ = clean_bag(tea_time, tmp_path / "rec.bag", chunk_bytes=64 * 1024)
     full = read_bag(path)
@@ -201,6 +206,7 @@ def test_recorder_killed_bag_active(tea_time, tmp_path):
     assert ended and all(e in run.executions for e in ended)
 
 
+@pytest.mark.slow
 def test_recorder_killed_with_everything_flushed_reads_all(tea_time, tmp_path):
     path, _ = clean_bag(tea_time, tmp_path / "rec.bag")
     full = read_bag(path)
@@ -210,6 +216,7 @@ def test_recorder_killed_with_everything_flushed_reads_all(tea_time, tmp_path):
     assert run.executions == full.executions
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("compression", ["bz2", "lz4"])
 def test_compressed_cut_bag(tea_time, tmp_path, compression):
     from rosbags.rosbag1 import Writer
@@ -353,6 +360,7 @@ def test_our_md5sums_match_the_generated_ros_messages():
         assert store.generate_msgdef(f"{msgtypes.PACKAGE}/msg/{name}")[1] == getattr(generated, name)._md5sum, name
 
 
+@pytest.mark.slow
 def test_embedded_copy_used_without_msg_folder(tea_time, tmp_path, monkeypatch):
     path, _ = clean_bag(tea_time, tmp_path / "clean.bag")
     monkeypatch.setattr(msgtypes, "msg_dir", lambda: None)

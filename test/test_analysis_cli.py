@@ -14,6 +14,8 @@ from synthetic_bags import scripted_states, unfinished_copy, write_bag
 from multi_robot_task_tree.analysis.timeline import Execution
 from multi_robot_task_tree.tree.loader import load_task
 
+pytestmark = pytest.mark.slow  # runs analyze_bag as a process
+
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "analyze_bag"
 

@@ -23,6 +23,8 @@ from multi_robot_task_tree.analysis.snapshot import NodePhase
 from multi_robot_task_tree.analysis.timeline import Execution
 from multi_robot_task_tree.tree.loader import load_task
 
+pytestmark = pytest.mark.slow  # matplotlib figures
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -16,6 +16,8 @@ import pytest
 from multi_robot_task_tree.analysis.bag import read_bag
 from multi_robot_task_tree.analysis.timeline import Execution
 
+pytestmark = pytest.mark.slow  # a roscore, the real recorder, watch_tree
+
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ["pr2", "baxter"]
 RUN = [

@@ -47,6 +47,7 @@ def load(out: Path, name: str) -> dict:
     return doc
 
 
+@pytest.mark.slow
 def test_loop_cost_json(quick_results):
     doc = load(quick_results, "loop_cost")
     (row,) = doc["results"]
@@ -59,6 +60,7 @@ def test_loop_cost_json(quick_results):
     assert "| tree" in doc["table_md"]
 
 
+@pytest.mark.slow
 def test_decision_latency_json(quick_results):
     doc = load(quick_results, "decision_latency")
     (row,) = doc["results"]
@@ -68,6 +70,7 @@ def test_decision_latency_json(quick_results):
     assert doc["published"]["mean_s"] == [0.40, 0.45]
 
 
+@pytest.mark.slow
 def test_traffic_json(quick_results):
     doc = load(quick_results, "traffic")
     (row,) = doc["results"]
@@ -80,6 +83,7 @@ def test_traffic_json(quick_results):
     assert row["bytes_ratio_run"] > 1 and isinstance(row["same_allocation"], bool)
 
 
+@pytest.mark.slow
 def test_allocation_json(quick_results):
     doc = load(quick_results, "allocation")
     summary = doc["results"]["summary"]
@@ -91,6 +95,7 @@ def test_allocation_json(quick_results):
     assert {(s["threshold"], s["falloff"]) for s in doc["results"]["sweep"]} == {(0.1, 0.02), (0.3, 0.02)}
 
 
+@pytest.mark.slow
 def test_scale_json_and_plot(quick_results):
     doc = load(quick_results, "scale")
     results = doc["results"]
@@ -102,6 +107,7 @@ def test_scale_json_and_plot(quick_results):
     assert (quick_results / "scale.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_simulator_json(quick_results):
     doc = load(quick_results, "simulator")
     (row,) = [r for r in doc["results"]["rows"] if not r["vision"]]
@@ -109,6 +115,7 @@ def test_simulator_json(quick_results):
     assert {r["vision"] for r in doc["results"]["rows"]} == {False, True}
 
 
+@pytest.mark.slow
 def test_summary_table(quick_results):
     text = (quick_results / "summary.md").read_text()
     assert "| figure" in text and "decision latency" in text and "peer traffic" in text

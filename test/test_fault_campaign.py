@@ -1,8 +1,11 @@
 """The fault campaign in short form: 5 randomised runs under each fault case, judged like the full one."""
 
+import pytest
+
 from multi_robot_task_tree.campaign import CASES, duplicates_of, run_campaign, summarise
 
 
+@pytest.mark.slow
 def test_short_fault_campaign_completes_without_duplicates_violations_or_loss():
     outcomes = run_campaign(5, workers=2, seed=7)
     rows = summarise(outcomes)

@@ -355,6 +355,7 @@ def test_not_yaml_on_disk_reports_file_line_and_column(tmp_path):
     assert caught.value.path == ""
 
 
+@pytest.mark.slow
 def test_a_yaml_mapping_nested_thousands_deep_is_an_input_error():
     with pytest.raises(InputError, match="not YAML"):
         parse_yaml_text("[" * 5000 + "]" * 5000)

@@ -11,6 +11,7 @@ import os
 import tempfile
 from datetime import timedelta
 
+import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -19,6 +20,8 @@ from multi_robot_task_tree.errors import InputError
 from multi_robot_task_tree.scenario import check_task_against_scenario, load_scenario, parse_scenario
 from multi_robot_task_tree.tree.loader import load_task, parse_task
 from multi_robot_task_tree.validation import parse_yaml_text
+
+pytestmark = pytest.mark.slow  # thousands of hypothesis examples
 
 FUZZ = settings(
     max_examples=300,

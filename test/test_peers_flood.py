@@ -24,6 +24,8 @@ import pytest
 from multi_robot_task_tree.peers.team import curve_for, load_team, write_team
 from multi_robot_task_tree.peers.transport import Endpoint, PeerTransport, free_ports
 
+pytestmark = pytest.mark.slow  # real ZeroMQ floods
+
 FLOOD_S = float(os.environ.get("MRTT_FLOOD_S", "4"))  # 10 for the figure in docs/wire.md
 QUIET_S = 2.0
 LOOP_HZ = 50.0

@@ -9,10 +9,13 @@ from __future__ import annotations
 import json
 import math
 
+import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from multi_robot_task_tree.peers.wire import SCHEMA, WIRE_VERSION, WireError, decode, encode, validate
+
+pytestmark = pytest.mark.slow  # thousands of hypothesis examples
 
 FUZZ = settings(max_examples=600, deadline=200, suppress_health_check=[HealthCheck.too_slow])
 # Structured inputs cost more to generate; fewer of them still reach every field check.

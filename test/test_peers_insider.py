@@ -23,6 +23,8 @@ from multi_robot_task_tree.peers.team import curve_for, load_key_pair, load_team
 from multi_robot_task_tree.peers.transport import Endpoint, PeerTransport, free_ports
 from multi_robot_task_tree.peers.wire import encode
 
+pytestmark = pytest.mark.slow  # real ZeroMQ links and impostors
+
 LINK_UP_S = 5.0
 
 

@@ -22,6 +22,8 @@ from multi_robot_task_tree.peers.team import curve_for, load_key_pair, load_team
 from multi_robot_task_tree.peers.transport import Endpoint, PeerTransport, TransportError, free_ports
 from multi_robot_task_tree.peers.wire import WireError, encode
 
+pytestmark = pytest.mark.slow  # real ZeroMQ sockets and timeouts
+
 LINK_UP_S = 3.0
 
 

@@ -21,6 +21,8 @@ from multi_robot_task_tree.peers.team import TEAM_FILE, write_team
 from multi_robot_task_tree.peers.transport import Endpoint, free_ports
 from multi_robot_task_tree.scenario import load_scenario
 
+pytestmark = pytest.mark.slow  # roslaunch, pybullet, robot nodes
+
 ROOT = Path(__file__).resolve().parents[1]
 TOLERANCE_M = 0.02
 

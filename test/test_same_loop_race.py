@@ -17,6 +17,8 @@ from multi_robot_task_tree.robot.clocks import ScaledClock
 from multi_robot_task_tree.robot.controller import Controller, ControllerParams
 from multi_robot_task_tree.tree.loader import parse_task
 
+pytestmark = pytest.mark.slow  # two controllers over real ZeroMQ
+
 
 class HeldLink:
     """A real transport whose incoming messages can be held back, then delivered all at once."""

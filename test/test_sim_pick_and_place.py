@@ -13,6 +13,8 @@ from multi_robot_task_tree.sim.objects import OBJECT_NAMES
 from multi_robot_task_tree.sim.pick_and_place import MotionResult, Phase, PickAndPlaceMotion
 from multi_robot_task_tree.sim.world import World
 
+pytestmark = pytest.mark.slow  # pybullet physics
+
 PHASES = [Phase.APPROACH, Phase.GRASP, Phase.LIFT, Phase.CARRY, Phase.PLACE, Phase.RETREAT]
 # eight spots in two rows in front of a robot (x is mirrored for the Baxter); seven hold an object
 SPOTS = [(x, y) for x in (0.40, 0.22) for y in (-0.30, -0.10, 0.10, 0.30)]

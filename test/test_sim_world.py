@@ -18,6 +18,8 @@ from multi_robot_task_tree.sim.reach import ReachChecker, check_scenario_reach, 
 from multi_robot_task_tree.sim.table import TABLE_TOP_Z
 from multi_robot_task_tree.sim.world import World
 
+pytestmark = pytest.mark.slow  # pybullet worlds and IK
+
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted((REPO / "config" / "scenarios").glob("*.yaml"))
 

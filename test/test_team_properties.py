@@ -9,11 +9,14 @@ import random
 import tempfile
 from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from multi_robot_task_tree.experiment import run_kinematic
 from multi_robot_task_tree.instances import random_case, write_case
+
+pytestmark = pytest.mark.slow  # robot processes
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=list(HealthCheck), derandomize=False)

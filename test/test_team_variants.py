@@ -5,10 +5,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import yaml
 
 from multi_robot_task_tree.experiment import run_kinematic
 from multi_robot_task_tree.instances import random_case, write_case
+
+pytestmark = pytest.mark.slow  # robot processes
 
 ROOT = Path(__file__).resolve().parents[1]
 TEA_ITEMS = {"Cup", "Sugar", "Tea"}

@@ -26,6 +26,8 @@ from multi_robot_task_tree.vision.model_file import (
     object_digest,
 )
 
+pytestmark = pytest.mark.slow  # trains and loads models
+
 ROOT = Path(__file__).resolve().parents[1]
 TRAIN = [sys.executable, str(ROOT / "scripts" / "train_vision")]
 

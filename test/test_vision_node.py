@@ -17,6 +17,8 @@ from processes import stop
 from multi_robot_task_tree.scenario import load_scenario
 from multi_robot_task_tree.sim.world import World
 
+pytestmark = pytest.mark.slow  # a roscore, the sim and vision nodes
+
 ROOT = Path(__file__).resolve().parents[1]
 NODE = [sys.executable, str(ROOT / "scripts" / "vision_node")]
 SCENARIO = """\

@@ -20,6 +20,8 @@ from multi_robot_task_tree.vision.pipeline import VisionPipeline, annotate
 from multi_robot_task_tree.vision.regions import RegionSettings, find_regions
 from multi_robot_task_tree.vision.rendering import Lighting
 
+pytestmark = pytest.mark.slow  # the renderer
+
 # five objects in clear view of the PR2's head camera, away from its arm (on the -y side)
 FIVE = [PlacedObject("Cup", -0.15, 0.20, 0.4), PlacedObject("Tea", 0.10, 0.05, 1.1),
         PlacedObject("Left_Bread", 0.25, 0.30, 0.3), PlacedObject("Meat", 0.05, 0.35, 0.0),

@@ -14,6 +14,8 @@ from multi_robot_task_tree.sim.world import World
 from multi_robot_task_tree.vision.frames import world_render_fn
 from multi_robot_task_tree.vision.service import VisionService
 
+pytestmark = pytest.mark.slow  # pybullet and the renderer
+
 SCENARIO = """\
 name: vision_test
 description: four objects in clear view of the PR2's head camera, away from its arm
