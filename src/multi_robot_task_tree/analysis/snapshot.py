@@ -77,7 +77,9 @@ class TreeSnapshot:
         return tuple((n.id, n.kind, n.label) for n in self.tree.nodes)
 
 
-def tree_from_nodes(nodes: list, name: str = "task", where: str = "TreeState", file: str | None = None) -> TaskTree:
+def tree_from_nodes(
+    nodes: list, name: str = "task", where: str = "TreeState", file: str | None = None
+) -> TaskTree:
     """Rebuild the task tree from ``NodeState`` messages: node ids (dotted pre-order paths), kinds, labels
     and states.
 

@@ -15,9 +15,10 @@ registered in :mod:`multi_robot_task_tree.tree.goals`); a leaf is the string
 structure, so every robot that loads the file names each node alike.
 
 Everything a user can get wrong is reported as one :class:`InputError` naming the file, the path inside
-it (``root.AND[0].THEN[1]``) and the reason (reading the file and the wording of mistakes are shared
-with the other loaders: :mod:`multi_robot_task_tree.validation`). The loader never lets another exception out, whatever the
-input: task files come from users and must not be able to crash a robot (test/test_loader_fuzz.py).
+it (``root.AND[0].THEN[1]``) and the reason; reading the file and the wording of mistakes are shared
+with the other loaders (:mod:`multi_robot_task_tree.validation`). The loader never lets another
+exception out, whatever the input: task files come from users and must not be able to crash a robot
+(test/test_loader_fuzz.py).
 """
 
 from __future__ import annotations

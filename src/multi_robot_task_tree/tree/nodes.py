@@ -174,7 +174,8 @@ class Goal(Node):
         raise NotImplementedError
 
     def share(self, inflow: float, allowed: int) -> float:
-        """The activation each of ``allowed`` children receives from this goal's ``inflow`` (default: all of it)."""
+        """The activation each of the ``allowed`` children receives of this goal's ``inflow`` (default:
+        all of it)."""
         return inflow
 
     def potential(self, allowed: list[Node]) -> float:
