@@ -3,8 +3,8 @@
 One file serves every consumer: the kinematic team of ``run_experiment``, the pybullet world and the
 analysis all read the same :class:`Scenario`, so a layout is described once.
 
-Frame (docs/task_files.md): the table's centre is the origin, its top at z = 0.62 m, 1.2 m long in x
-and 0.8 m wide in y; ``pr2`` stands on the -x side facing +x, ``baxter`` on the +x side facing -x;
+Frame (docs/task_files.md): the table's centre is the origin, its top at z = 0.62 m, 0.9 m along x
+(between the robots) and 1.2 m along y; ``pr2`` stands on the -x side facing +x, ``baxter`` on the +x side facing -x;
 "left" and "right" are as seen from the PR2 (its left is +y). Distances are metres.
 
 Like task files, every mistake is one :class:`InputError` naming the file, the field
@@ -18,19 +18,18 @@ import re
 from dataclasses import dataclass, field
 
 from multi_robot_task_tree.errors import InputError
-from multi_robot_task_tree.tree.loader import (
-    BEHAVIOURS,
+from multi_robot_task_tree.tree.loader import BEHAVIOURS, node_path
+from multi_robot_task_tree.tree.nodes import Behaviour, Node, TaskTree
+from multi_robot_task_tree.validation import (
     IDENTIFIER,
-    TASK_NAME,
+    NAME,
     check_keys,
     describe,
     did_you_mean,
     join,
-    node_path,
     read_yaml,
     show,
 )
-from multi_robot_task_tree.tree.nodes import Behaviour, Node, TaskTree
 
 Vector = tuple[float, float, float]
 
@@ -131,7 +130,7 @@ def parse_scenario(data: object, file: str | None = None) -> Scenario:
         )
     check_keys(data, file, "", TOP_LEVEL_REQUIRED, TOP_LEVEL_OPTIONAL)
     name = data["name"]
-    if not isinstance(name, str) or not TASK_NAME.fullmatch(name):
+    if not isinstance(name, str) or not NAME.fullmatch(name):
         raise InputError(
             file,
             "name",
