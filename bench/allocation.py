@@ -46,11 +46,12 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from multi_robot_task_tree.experiment import run_kinematic
+from multi_robot_task_tree.instances import write_case
 from multi_robot_task_tree.robot import allocation as product_allocation
 from multi_robot_task_tree.tree.activation import ActivationParams
 from multi_robot_task_tree.tree.loader import parse_task
 
-from .cases import random_instance, write_files
+from .cases import random_instance
 from .common import Progress, mean, percentile, table, write_result
 from .schedule import Model, Schedule, auction, greedy, optimum, replay
 from .simulated_team import chained, lookahead, simulate
@@ -117,7 +118,7 @@ def baselines(case: dict, optimum_timeout_s: float) -> dict:
 
 # --- team runs ---------------------------------------------------------------------------------------------
 def our_run(case: dict, tmp: Path, mode: str, speed: float, rate: float, threshold: float, falloff: float) -> dict:
-    task, scenario = write_files(case, tmp / f"{case['name']}_{mode}_{threshold:g}_{falloff:g}")
+    task, scenario = write_case(case, tmp / f"{case['name']}_{mode}_{threshold:g}_{falloff:g}")
     extra = {robot: {"--threshold": threshold, "--falloff": falloff, "--allocation": mode} for robot in case["robots"]}
     return run_kinematic(task, scenario, real_time_factor=speed, loop_hz=rate, timeout=60.0, extra_args=extra)
 

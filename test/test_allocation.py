@@ -180,8 +180,8 @@ def test_the_allocation_mode_is_checked():
 @pytest.mark.timeout(300)  # a hang guard, not a speed bound
 def test_a_team_run_gives_the_chain_to_the_robot_by_it_and_the_paper_rule_does_not(tmp_path):
     """The chain case as real robot processes over ZeroMQ: who did what, in each mode."""
-    from bench.cases import write_files
     from multi_robot_task_tree.experiment import run_kinematic
+    from multi_robot_task_tree.instances import write_case
 
     _, _, _, objects, places = chain_case()
     shift = -0.45  # r0 stands at the table's near end, r1 at the far end (0.9 m apart, as in chain_case)
@@ -191,7 +191,7 @@ def test_a_team_run_gives_the_chain_to_the_robot_by_it_and_the_paper_rule_does_n
                        "r1": {"base": [0.75, 0.0, 0.0], "gripper_start": [shift + 0.9, 0.0, Z_GRIP]}},
             "objects": {name: {"position": [x + shift, y, z], "place": [places[name][0] + shift, places[name][1], z]}
                         for name, (x, y, z) in objects.items()}}
-    task_file, scenario_file = write_files(case, tmp_path)
+    task_file, scenario_file = write_case(case, tmp_path)
     who = {}
     for mode in ("lookahead", "paper"):
         run = run_kinematic(task_file, scenario_file, real_time_factor=10.0, loop_hz=50.0, timeout=60.0,

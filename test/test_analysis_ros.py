@@ -6,17 +6,17 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
-import xmlrpc.client
 from pathlib import Path
 
 import pytest
 
 from multi_robot_task_tree.analysis.bag import read_bag
 from multi_robot_task_tree.analysis.timeline import Execution
+
+pytestmark = pytest.mark.slow  # a roscore, the real recorder, watch_tree
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ["pr2", "baxter"]
@@ -34,8 +34,10 @@ UNTIL = 3.2
 PUBLISHER = r"""
 import sys, time
 import rospy
-from multi_robot_task_tree.msg import NodeState, TreeState
-from multi_robot_task_tree.analysis.synthetic import scripted_states
+sys.path.insert(0, TEST_DIR)
+from synthetic_bags import scripted_states
+from multi_robot_task_tree.msg import TreeState
+from multi_robot_task_tree.ros.conversions import tree_state_msg
 from multi_robot_task_tree.analysis.timeline import Execution
 from multi_robot_task_tree.tree.loader import load_task
 
@@ -54,21 +56,12 @@ for t, robot, snap in frames:
     delay = t0 + t - time.time()
     if delay > 0:
         time.sleep(delay)
-    msg = TreeState(robot=snap.robot, cycle=snap.cycle, busy=snap.busy, running=snap.running)
-    msg.header.stamp = rospy.Time.now()
-    msg.nodes = [NodeState(id=n.id, label=n.label, kind=n.kind, activation_level=n.activation_level,
-                           activation_potential=n.activation_potential, active=n.active, done=n.done,
-                           peer_active=n.peer_active, peer_done=n.peer_done, owner=n.owner) for n in snap.nodes]
+    msg = tree_state_msg(snap.tree, robot=snap.robot, cycle=snap.cycle, busy=snap.busy, running=snap.running,
+                         threshold=snap.threshold, stamp=rospy.Time.now())
     pubs[robot].publish(msg)
 print("published", len(frames), flush=True)
 time.sleep(0.5)
 """
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def recorder_binary() -> str:
@@ -79,33 +72,13 @@ def recorder_binary() -> str:
 
 
 @pytest.fixture
-def ros_env(tmp_path):
-    port = free_port()
-    env = dict(os.environ)
-    env.update(ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_IP="127.0.0.1", ROS_LOG_DIR=str(tmp_path / "log"))
-    env.pop("ROS_HOSTNAME", None)
-    master = subprocess.Popen(
-        ["rosmaster", "--core", "-p", str(port)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
-    )
-    proxy = xmlrpc.client.ServerProxy(env["ROS_MASTER_URI"])
-    deadline = time.time() + 15
-    while True:
-        try:
-            proxy.getSystemState("/test")
-            break
-        except OSError:
-            if time.time() > deadline or master.poll() is not None:
-                master.kill()
-                raise AssertionError("rosmaster did not come up") from None
-            time.sleep(0.1)
-    yield env
-    master.terminate()
-    master.wait(10)
+def ros_env(ros_master):
+    return ros_master.env
 
 
 def start_publisher(env, wait_for: list[str], until: float = UNTIL) -> subprocess.Popen:
     """Publish the scripted run once each robot in ``wait_for`` has a subscriber."""
-    code = f"RUN = {RUN!r}\nROBOTS = {ROBOTS!r}\n" + PUBLISHER
+    code = f"RUN = {RUN!r}\nROBOTS = {ROBOTS!r}\nTEST_DIR = {str(ROOT / 'test')!r}\n" + PUBLISHER
     return subprocess.Popen(
         [sys.executable, "-c", code, str(ROOT / "config/tasks/tea_time.yaml"), ",".join(wait_for), str(until)],
         env=env,

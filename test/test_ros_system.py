@@ -1,6 +1,6 @@
 """The ROS system end to end: roslaunch on a master of its own, pybullet, actionlib, robot nodes.
 
-Each run checks the foundation's constraints on the timeline and the physical outcome: every object
+Each run checks the task's rules on the timeline and the physical outcome: every object
 whose behaviour ran lies at its place (within 2 cm), every other object where it started.
 """
 
@@ -20,6 +20,8 @@ from multi_robot_task_tree.experiment import run_pybullet
 from multi_robot_task_tree.peers.team import TEAM_FILE, write_team
 from multi_robot_task_tree.peers.transport import Endpoint, free_ports
 from multi_robot_task_tree.scenario import load_scenario
+
+pytestmark = pytest.mark.slow  # roslaunch, pybullet, robot nodes
 
 ROOT = Path(__file__).resolve().parents[1]
 TOLERANCE_M = 0.02
@@ -107,28 +109,16 @@ print("STATE", client.get_state(), "SUCCESS", result.success, "REASON", result.r
 """
 
 
-def test_goal_for_unknown_object_is_aborted_with_the_reason(tmp_path):
-    master = free_ports(1)[0]
-    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{master}")
-    core = subprocess.Popen(["roscore", "-p", str(master)], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
-    sim = None
-    try:
-        wait_for(lambda: subprocess.run(["rosparam", "list"], env=env, capture_output=True).returncode == 0,
-                 30, "the master")
-        subprocess.run(["rosparam", "set", "/use_sim_time", "true"], env=env, check=True)
-        sim = subprocess.Popen(["rosrun", "multi_robot_task_tree", "sim_node",
-                                f"_scenario:={ROOT / 'config/scenarios/simple_1.yaml'}"],
-                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-        client = subprocess.run([sys.executable, "-c", GOAL_FOR_UNKNOWN_OBJECT], env=env, capture_output=True,
-                                text=True, timeout=120)
-        assert "STATE 4 SUCCESS False" in client.stdout, client.stdout + client.stderr  # 4: ABORTED
-        assert "unknown object 'Unicorn'" in client.stdout and "Left_Bread" in client.stdout
-    finally:
-        for proc in (sim, core):
-            if proc is not None:
-                os.killpg(proc.pid, signal.SIGINT)
-                proc.wait(timeout=30)
+def test_goal_for_unknown_object_is_aborted_with_the_reason(ros_master):
+    env = ros_master.env
+    subprocess.run(["rosparam", "set", "/use_sim_time", "true"], env=env, check=True)
+    ros_master.start(["rosrun", "multi_robot_task_tree", "sim_node",
+                      f"_scenario:={ROOT / 'config/scenarios/simple_1.yaml'}"],
+                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    client = subprocess.run([sys.executable, "-c", GOAL_FOR_UNKNOWN_OBJECT], env=env, capture_output=True,
+                            text=True, timeout=120)
+    assert "STATE 4 SUCCESS False" in client.stdout, client.stdout + client.stderr  # 4: ABORTED
+    assert "unknown object 'Unicorn'" in client.stdout and "Left_Bread" in client.stdout
 
 
 def bad_scenario(tmp_path, edit):
@@ -167,7 +157,7 @@ def test_teammate_that_never_answers_warns_and_the_robot_goes_on(tmp_path):
     write_team(tmp_path, [Endpoint("pr2", "127.0.0.1", ports[0]), Endpoint("baxter", "127.0.0.1", ports[1])])
     with tempfile.NamedTemporaryFile(suffix=".json") as out:
         result = subprocess.run(
-            [sys.executable, "-m", "multi_robot_task_tree.robot.standalone", "--task",
+            [sys.executable, "-m", "multi_robot_task_tree.apps.kinematic_robot", "--task",
              str(ROOT / "config/tasks/and.yaml"), "--scenario", str(ROOT / "config/scenarios/simple_1.yaml"),
              "--robot", "pr2", "--team-file", str(tmp_path / TEAM_FILE), "--real-time-factor", "20", "--out", out.name,
              "--timeout", "60"], capture_output=True, text=True, timeout=90)

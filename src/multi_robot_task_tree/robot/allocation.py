@@ -37,7 +37,6 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from ..behaviours.base import Point
-from ..scenario import Scenario
 from ..tree import activation
 from ..tree.nodes import Behaviour, Node, TaskTree
 
@@ -557,20 +556,3 @@ class LookAhead:
         makespan = self._plan.makespan if self._plan is not None else view.now
         return Choice(leaf, plan_priority(makespan))
 
-
-def for_scenario(mode: str, robot: str, tree: TaskTree, scenario: Scenario, *, robot_speed: float = 0.1,
-                 grasp_s: float = 0.5, can_do: Callable[[str, Behaviour], bool] | None = None) -> Allocator:
-    """The allocator ``mode`` names for ``robot`` of a team that runs ``scenario``'s kinematic behaviours.
-
-    Every robot reads the same scenario, so every robot knows where its teammates start and what they
-    may do (``can_do`` replaces the scenario's rule, e.g. to add reach). ``robot_speed``/``grasp_s``:
-    the kinematic PickAndPlace's.
-    """
-    if mode == "paper":
-        return NearestFirst()
-    if mode != "lookahead":
-        raise ValueError(f"allocation must be one of {MODES}, got {mode!r}")
-    model = KinematicSteps({name: tuple(o.position) for name, o in scenario.objects.items()},
-                           {name: tuple(o.place) for name, o in scenario.objects.items()}, robot_speed, grasp_s)
-    rule = can_do or (lambda name, leaf: scenario.can_do(name, leaf.label, leaf.obj))
-    return LookAhead(robot, tree, model, {r.name: tuple(r.gripper_start) for r in scenario.robots}, rule)
