@@ -15,6 +15,7 @@ import pytest
 
 from multi_robot_task_tree.analysis.bag import read_bag
 from multi_robot_task_tree.analysis.timeline import Execution
+from multi_robot_task_tree.errors import InputError
 
 pytestmark = pytest.mark.slow  # a roscore, the real recorder, watch_tree
 
@@ -76,9 +77,9 @@ def ros_env(ros_master):
     return ros_master.env
 
 
-def start_publisher(env, wait_for: list[str], until: float = UNTIL) -> subprocess.Popen:
+def start_publisher(env, wait_for: list[str], until: float = UNTIL, run: list = RUN) -> subprocess.Popen:
     """Publish the scripted run once each robot in ``wait_for`` has a subscriber."""
-    code = f"RUN = {RUN!r}\nROBOTS = {ROBOTS!r}\nTEST_DIR = {str(ROOT / 'test')!r}\n" + PUBLISHER
+    code = f"RUN = {run!r}\nROBOTS = {ROBOTS!r}\nTEST_DIR = {str(ROOT / 'test')!r}\n" + PUBLISHER
     return subprocess.Popen(
         [sys.executable, "-c", code, str(ROOT / "config/tasks/tea_time.yaml"), ",".join(wait_for), str(until)],
         env=env,
@@ -126,16 +127,23 @@ def test_recorded_bag_of_a_live_run(ros_env, tmp_path):
 def test_recorder_killed_leaves_bag_active_that_is_still_analysed(ros_env, tmp_path):
     path = tmp_path / "killed.bag"
     recorder = start_recorder(ros_env, path)
-    publisher = start_publisher(ros_env, wait_for=ROBOTS, until=UNTIL)
-    # Kill the recorder mid-run, about 2 s into the publishing.
-    deadline = time.time() + 30
-    while time.time() < deadline and not (tmp_path / "killed.bag.active").exists():
+    slow = [(robot, obj, 5 * start, 5 * end) for robot, obj, start, end in RUN]  # completes at 14 s
+    publisher = start_publisher(ros_env, wait_for=ROBOTS, until=5 * UNTIL, run=slow)
+    # Kill the recorder mid-run: as soon as the file it is writing holds the first executions (from 1 s;
+    # the run completes at 14 s), whatever the machine's load makes of the timing.
+    active = tmp_path / "killed.bag.active"
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        try:
+            if active.exists() and read_bag(active).executions:
+                break
+        except InputError:
+            pass  # no complete message on disk yet
         time.sleep(0.05)
-    time.sleep(2.5)
     recorder.kill()
     recorder.wait(10)
+    publisher.kill()  # the rest of the run is not wanted
     publisher.communicate(timeout=60)
-    active = tmp_path / "killed.bag.active"
     assert active.exists() and not path.exists()
     run = read_bag(active)
     assert run.truncated and run.warnings
