@@ -61,7 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="simulated seconds per wall second: the kinematic clock's, or the pybullet "
                              "sim's (0 with pybullet: as fast as it goes) (default 1)")
     parser.add_argument("--loop-hz", type=float, default=20.0,
-                        help="the robots' update loop, cycles per second (default 20)")
+                        help="the robots' update loop, cycles per simulated second (default 20)")
     parser.add_argument("--robot-speed", type=float, default=0.1,
                         help="kinematic: gripper speed in m/s of simulated time (default 0.1, the paper's "
                              "simulated robots)")

@@ -9,7 +9,7 @@ Parameters (private):
     ~key           this robot's secret key file               default: <team dir>/<robot>.key_secret
     ~plain         plain ZeroMQ links, no authentication (logged)          default false
     ~team          with ~plain: every robot's endpoint, name@host:port,...
-    ~loop_hz       update-loop rate, cycles per second                     default 20
+    ~loop_hz       update-loop rate, cycles per simulated second           default 20
     ~lease         seconds of silence before a teammate is presumed gone   default 2.0
     ~object_source where object poses come from: "vision" (the /vision/list_objects service, as the
                    PR2 did in the paper) or "ground_truth" (the sim's /sim/object_poses)   default ground_truth
