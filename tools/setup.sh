@@ -31,6 +31,8 @@ if [ -f "$NOETIC" ]; then
 fi
 
 # apt-get's output (with -o APT::Status-Fd=1) to a log, and one line per phase with a mark every 10 %.
+# (Not with -o Dpkg::Use-Pty=0: together with Status-Fd=1 that leaves dpkg's maintainer scripts an
+# unwritable stdout, and fontconfig's fails with 'printf: I/O error'.)
 # It must never stop reading (dpkg's scripts would then write into a closed pipe and fail), so it
 # runs without errexit/nounset, and takes the percentage only from a field that is one.
 apt_progress() {
@@ -83,7 +85,7 @@ if [ ${#missing[@]} -gt 0 ]; then
     log "    nothing new to fetch: configuring what an earlier install left unfinished"
   fi
   set +e
-  $SUDO apt-get install -y -q --no-install-recommends -o APT::Status-Fd=1 -o Dpkg::Use-Pty=0 "${missing[@]}" \
+  $SUDO apt-get install -y -q --no-install-recommends -o APT::Status-Fd=1 "${missing[@]}" \
     2>>"$BUILD/apt.log" | apt_progress "$BUILD/apt.log"
   status=${PIPESTATUS[0]}
   set -e
