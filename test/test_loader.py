@@ -1,4 +1,5 @@
-"""Task files: the shipped ones load as the trees the issue describes; every mistake is located."""
+"""Task files: the shipped ones load as the trees README and docs/task_files.md describe; every mistake
+is located."""
 
 from __future__ import annotations
 
@@ -15,9 +16,9 @@ from multi_robot_task_tree.tree.loader import (
     load_task,
     node_path,
     parse_task,
-    parse_yaml_text,
 )
 from multi_robot_task_tree.tree.nodes import Behaviour
+from multi_robot_task_tree.validation import parse_yaml_text
 
 REPO = Path(__file__).resolve().parents[1]
 TASKS = REPO / "config" / "tasks"
@@ -354,6 +355,7 @@ def test_not_yaml_on_disk_reports_file_line_and_column(tmp_path):
     assert caught.value.path == ""
 
 
+@pytest.mark.slow
 def test_a_yaml_mapping_nested_thousands_deep_is_an_input_error():
     with pytest.raises(InputError, match="not YAML"):
         parse_yaml_text("[" * 5000 + "]" * 5000)

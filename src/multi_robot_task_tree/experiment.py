@@ -1,9 +1,10 @@
 """``run_experiment``: a team of robot processes on one task, then the execution table and JSON.
 
-Kinematic mode (the default) starts one :mod:`multi_robot_task_tree.apps.kinematic_robot` process per robot
-of the scenario, each with its own ZeroMQ endpoint on ``--host`` (loopback by default), waits for them,
-merges what they did into one timeline and checks it (THEN order, no step twice, one OR child, no robot
-doing two things at once, the task complete). The result goes to stdout as a table and to ``--json``.
+Kinematic mode (the default) is the team launcher's (:mod:`multi_robot_task_tree.apps.team`): one
+:mod:`multi_robot_task_tree.apps.kinematic_robot` process per robot of the scenario, each with its own
+ZeroMQ endpoint on ``--host`` (loopback by default); what they did, from their journals of events, is
+merged into one timeline and checked (THEN order, no step twice, one OR child, no robot doing two things
+at once, the task complete). The result goes to stdout as a table and to ``--json``.
 """
 
 from __future__ import annotations
@@ -17,21 +18,17 @@ import sys
 import tempfile
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 
-from .analysis.executions import executions_from_events
-from .analysis.timeline import check_executions, execution_table, executions_from_dicts, makespan_of
-from .apps.journal import Journal
+from .analysis.timeline import execution_table, executions_from_dicts
+from .apps.team import STARTUP_S, kinematic_run, stop_process
 from .errors import InputError, exit_on_input_error
-from .peers.team import TEAM_FILE, write_team
-from .peers.transport import Endpoint, free_ports
-from .robot.events import Event, EventKind
+from .peers.transport import free_ports
+from .robot.allocation import MODES as ALLOCATION_MODES
 from .scenario import check_starts_apart, check_task_against_scenario, load_scenario
 from .tree.loader import load_task
 
-# Time the robot processes get to import and bind before the run's clock starts.
-STARTUP_S = 1.0
+__all__ = ["STARTUP_S", "build_parser", "main", "run_kinematic", "run_pybullet", "stop_process"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -65,6 +62,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--robot-speed", type=float, default=0.1,
                         help="kinematic: gripper speed in m/s of simulated time (default 0.1, the paper's "
                              "simulated robots)")
+    parser.add_argument("--allocation", choices=ALLOCATION_MODES, default="lookahead",
+                        help="which free step a robot claims: lookahead (default: every robot plans the team's "
+                             "remaining work and claims its own part) or paper (the published nearest-first rule)")
     parser.add_argument("--traffic", choices=("changes", "paper"), default="changes",
                         help="peer traffic: state on change (default) or every node every cycle (paper)")
     parser.add_argument("--host", default="127.0.0.1", help="address the robots bind and reach (default 127.0.0.1)")
@@ -116,52 +116,15 @@ def interruptible():
             signal.signal(s, handler)
 
 
-def stop_process(proc: subprocess.Popen, first: int = signal.SIGTERM, grace_s: float = 5.0) -> None:
-    """Signal ``proc``'s process group, then SIGKILL it if it has not ended within ``grace_s``."""
-    if proc.poll() is not None:
-        return
-    try:
-        os.killpg(proc.pid, first)
-        proc.wait(timeout=grace_s)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
-    except ProcessLookupError:
-        proc.wait()
-
-
-@dataclass
-class RobotProcess:
-    """One robot's OS process (and its earlier incarnations, if it was restarted)."""
-
-    name: str
-    cmd: list[str]
-    journal: Path
-    report: Path
-    proc: subprocess.Popen | None = None
-    killed_at: float | None = None  # run time (simulated seconds) of the SIGKILL
-    restart_at: float | None = None
-    restarts: int = 0
-
-    def start(self) -> None:
-        # Its own process group: a Ctrl-C in the terminal reaches run_experiment only, which stops
-        # the robots itself (stop_process) and then removes what it made.
-        self.proc = subprocess.Popen(self.cmd, start_new_session=True)
-
-    def kill(self, now: float) -> None:
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGKILL)
-            self.proc.wait()
-            self.killed_at = now
-
-
 def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, real_time_factor: float = 1.0,
                   robot_speed: float = 0.1, loop_hz: float = 20.0, traffic: str = "changes",
                   host: str = "127.0.0.1", log_level: str = "WARNING", extra_args: dict | None = None,
                   faults: dict | None = None, kill: dict[str, float] | None = None,
                   kill_at_start: dict[str, int] | None = None,
-                  restart: dict[str, float] | None = None, plain: bool = False) -> dict:
-    """Run the team once and return the run's JSON document (see README).
+                  restart: dict[str, float] | None = None, plain: bool = False,
+                  allocation: str = "lookahead") -> dict:
+    """Run the team once and return the run's JSON document (see README): the team launcher's kinematic
+    run (:func:`~multi_robot_task_tree.apps.team.kinematic_run`).
 
     ``faults``: fault injection for every robot's sends (peers/faults.py fields). ``kill``: robot ->
     run time (simulated seconds) at which its process gets SIGKILL; ``kill_at_start``: robot -> n,
@@ -173,114 +136,10 @@ def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, real
     """
     check_run_values(real_time_factor=real_time_factor, loop_hz=loop_hz, robot_speed=robot_speed,
                      timeout=timeout)
-    tree = load_task(task)
-    scenario = load_scenario(scenario_file)
-    check_task_against_scenario(tree, scenario)
-    names = [robot.name for robot in scenario.robots]
-    for name in (*(kill or {}), *(kill_at_start or {}), *(restart or {})):
-        scenario.robot(name)  # an unknown robot name is an InputError
-    team = [Endpoint(name, host, port) for name, port in zip(names, free_ports(len(names)), strict=True)]
-    t0 = time.time() + STARTUP_S
-
-    def run_time() -> float:
-        return (time.time() - t0) * real_time_factor
-
-    with tempfile.TemporaryDirectory(prefix="mrtt_run_") as tmp:
-        if plain:
-            links = ["--plain", "--team", ",".join(f"{e.robot}@{e.host}:{e.port}" for e in team)]
-        else:
-            write_team(Path(tmp, "keys"), team)
-            links = ["--team-file", str(Path(tmp, "keys", TEAM_FILE))]
-        robots: dict[str, RobotProcess] = {}
-        for name in names:
-            journal, report = Path(tmp, f"{name}.journal"), Path(tmp, f"{name}.json")
-            cmd = [sys.executable, "-m", "multi_robot_task_tree.apps.kinematic_robot",
-                   "--task", task, "--scenario", scenario_file, "--robot", name, *links,
-                   "--out", str(report), "--journal", str(journal), "--t0", repr(t0),
-                   "--real-time-factor", str(real_time_factor), "--robot-speed", str(robot_speed),
-                   "--loop-hz", str(loop_hz), "--timeout", str(timeout),
-                   "--traffic", traffic, "--log-level", log_level]
-            if faults:
-                cmd += ["--faults", json.dumps(faults)]
-            for flag, value in (extra_args or {}).get(name, {}).items():
-                cmd += [flag, str(value)]
-            robots[name] = RobotProcess(name, cmd, journal, report)
-        try:
-            for robot in robots.values():
-                robot.start()
-            _supervise(robots, run_time, STARTUP_S + timeout + 10.0, dict(kill or {}), dict(kill_at_start or {}),
-                       restart or {})
-        finally:  # past the time budget, or interrupted: SIGTERM lets a robot write its report
-            for robot in robots.values():
-                if robot.proc is not None:
-                    stop_process(robot.proc)
-        reports = {name: json.loads(r.report.read_text()) if r.report.exists() else None
-                   for name, r in robots.items()}
-        events = [e for r in robots.values() for e in _journal_events(r)]
-    records = executions_from_events(events)
-    # The run is complete when the robots alive at the end all saw the task done.
-    finals = {name: reports[name] for name, r in robots.items() if r.killed_at is None or r.restarts}
-    completed = bool(finals) and all(rep is not None and rep["completed"] for rep in finals.values())
-    violations = check_executions(tree, records, completed=completed)
-    lost = [name for name in finals if reports[name] is None]
-    if lost:
-        violations.append(f"no report from robot(s) {', '.join(lost)} (crashed)")
-    return {
-        "task": tree.name,
-        "scenario": scenario.name,
-        "robots": names,
-        "executions": [e.to_dict() for e in records],
-        "makespan": round(makespan_of(records), 3),
-        "completed": completed,
-        "violations": violations,
-        "killed": {name: round(r.killed_at, 3) for name, r in robots.items() if r.killed_at is not None},
-        "restarted": sorted(name for name, r in robots.items() if r.restarts),
-        "robot_stats": {name: rep and {k: rep[k] for k in ("stats", "transport", "cycles")}
-                        for name, rep in reports.items()},
-        "robot_done": {name: rep["done"] for name, rep in reports.items() if rep is not None},
-    }
-
-
-def _supervise(robots: dict[str, RobotProcess], run_time, budget_s: float, kill_plan: dict[str, float],
-               kill_at_start: dict[str, int], restart: dict[str, float]) -> None:
-    """Wait for the robots to end, killing and restarting them as planned, within ``budget_s``."""
-    deadline = time.monotonic() + budget_s
-    while time.monotonic() < deadline:
-        now = run_time()
-        due = [name for name, at in kill_plan.items() if now >= at]
-        due += [name for name, n in kill_at_start.items() if _starts(robots[name]) >= n]
-        for name in due:
-            robots[name].kill(now)
-            kill_plan.pop(name, None)
-            kill_at_start.pop(name, None)
-            # A robot that had already finished and left is not brought back: alone, with
-            # nobody left to tell it what was done, it would do the whole task again.
-            if name in restart and robots[name].killed_at is not None:
-                robots[name].restart_at = now + restart[name]
-        for robot in robots.values():
-            if robot.restart_at is not None and now >= robot.restart_at:
-                robot.restart_at = None
-                if all(r.proc.poll() is not None for r in robots.values() if r is not robot):
-                    continue  # the rest of the team has finished and left: nobody to rejoin
-                robot.restarts += 1
-                robot.start()
-        pending = kill_plan or kill_at_start or any(r.restart_at is not None for r in robots.values())
-        if not pending and all(r.proc.poll() is not None for r in robots.values()):
-            return
-        time.sleep(0.02)
-
-
-def _starts(robot: RobotProcess) -> int:
-    """How many steps the robot's journal shows it has started."""
-    return sum(1 for event in Journal.read(str(robot.journal)) if event.kind is EventKind.START)
-
-
-def _journal_events(robot: RobotProcess) -> list[Event]:
-    """The robot's events from its journal, and its kill: a behaviour under way then was interrupted."""
-    events = Journal.read(str(robot.journal))
-    if robot.killed_at is not None:
-        events.append(Event(robot.killed_at, robot.name, EventKind.END, reason="killed"))
-    return events
+    return kinematic_run(task, scenario_file, timeout=timeout, real_time_factor=real_time_factor,
+                         robot_speed=robot_speed, loop_hz=loop_hz, traffic=traffic, host=host, log_level=log_level,
+                         extra_args=extra_args, faults=faults, kill=kill, kill_at_start=kill_at_start,
+                         restart=restart, plain=plain, allocation=allocation)
 
 
 def default_bag(task_name: str, scenario_name: str) -> str:
@@ -290,13 +149,15 @@ def default_bag(task_name: str, scenario_name: str) -> str:
 
 def run_pybullet(task: str, scenario_file: str, *, timeout: float = 300.0, real_time_factor: float = 1.0,
                  loop_hz: float = 20.0, host: str = "127.0.0.1", plain: bool = False, gui: bool = False,
-                 record: bool = False, bag: str | None = None, quiet: bool = True, vision: bool = False) -> dict:
+                 record: bool = False, bag: str | None = None, quiet: bool = True, vision: bool = False,
+                 allocation: str = "lookahead") -> dict:
     """Run the roslaunch demo once on a master of its own (a free port) and return the run's JSON.
 
     The launch makes the run's keys itself (and removes them). The master, the sim and the robot nodes
     all end with the run, also when it is interrupted. roslaunch's output goes to the terminal unless
     ``quiet``; then it goes to a log whose error lines the returned document carries as
-    ``launch_errors`` when the task did not complete.
+    ``launch_errors`` when the task did not complete. ``allocation``: the robots' rule (``paper`` for the
+    published one).
     """
     check_run_values(sim="pybullet", real_time_factor=real_time_factor, loop_hz=loop_hz, timeout=timeout)
     tree = load_task(task)
@@ -317,7 +178,7 @@ def run_pybullet(task: str, scenario_file: str, *, timeout: float = 300.0, real_
                        f"real_time_factor:={real_time_factor:g}", f"loop_hz:={loop_hz:g}", f"json:={out}",
                        f"timeout:={timeout:g}", f"gui:={str(gui).lower()}", f"record:={str(record).lower()}",
                        f"vision:={str(vision).lower()}", f"host:={host}", f"pr2_port:={pr2_port}",
-                       f"baxter_port:={baxter_port}", f"plain:={str(plain).lower()}"]
+                       f"baxter_port:={baxter_port}", f"plain:={str(plain).lower()}", f"allocation:={allocation}"]
         if record:
             bag = bag or default_bag(tree.name, scenario.name)
             Path(bag).parent.mkdir(parents=True, exist_ok=True)
@@ -368,12 +229,12 @@ def main(argv: list[str] | None = None) -> int:
                 run = run_pybullet(args.task, args.scenario, timeout=args.timeout,
                                    real_time_factor=args.real_time_factor, loop_hz=args.loop_hz, host=args.host,
                                    plain=args.plain, gui=args.gui, record=args.record, bag=bag,
-                                   quiet=args.quiet, vision=args.vision)
+                                   quiet=args.quiet, vision=args.vision, allocation=args.allocation)
             else:
                 run = run_kinematic(args.task, args.scenario, timeout=args.timeout,
                                     real_time_factor=args.real_time_factor, robot_speed=args.robot_speed,
                                     loop_hz=args.loop_hz, traffic=args.traffic, host=args.host,
-                                    log_level=args.log_level, plain=args.plain)
+                                    log_level=args.log_level, plain=args.plain, allocation=args.allocation)
     except InputError as err:
         exit_on_input_error(err, "run_experiment")
     except Interrupted as stop:

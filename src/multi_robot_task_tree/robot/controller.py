@@ -36,6 +36,8 @@ from ..behaviours.base import BehaviourExecutor, Point
 from ..tree import activation
 from ..tree.activation import ActivationParams
 from ..tree.nodes import Behaviour, TaskTree
+from . import allocation
+from .allocation import Allocator, Choice
 from .claims import ClaimBook, ClaimEvents, OwnClaim, Priority
 from .clocks import TeamClock
 from .events import Event, EventKind
@@ -45,6 +47,9 @@ log = logging.getLogger("multi_robot_task_tree.robot")
 TRAFFIC_MODES = ("changes", "paper")
 SILENCE_POLICIES = ("takeover", "wait")
 STATES_PER_MESSAGE = 200  # a node's status is ~110 bytes of JSON: 200 stay well under the 64 KiB limit
+# After a stall, activation catches up at most this much team time at once (levels are near their
+# steady state by then, and a long pause should not cost a long burst of spreading).
+MAX_CATCH_UP_S = 1.0
 
 
 class Link(Protocol):
@@ -75,6 +80,11 @@ class ControllerParams:
     # "takeover": released, the team carries on (a cut-off robot that still works may be duplicated);
     # "wait": kept, and its grant still awaited (never a duplicate; a dead robot stalls its part).
     on_silence: str = "takeover"
+    # Which free step a robot claims (robot/allocation.py): "paper", the published nearest-first rule;
+    # "lookahead", every robot plans the team's remaining work and claims its own part. The look-ahead
+    # needs a model of the team (where each robot starts, how long steps take), so the Controller is
+    # given the allocator built from it; without one only "paper" can be chosen here.
+    allocation: str = "paper"
 
     def __post_init__(self) -> None:
         if self.loop_hz <= 0:
@@ -87,6 +97,8 @@ class ControllerParams:
             raise ValueError(f"traffic must be one of {TRAFFIC_MODES}, got {self.traffic!r}")
         if self.on_silence not in SILENCE_POLICIES:
             raise ValueError(f"on_silence must be one of {SILENCE_POLICIES}, got {self.on_silence!r}")
+        if self.allocation not in allocation.MODES:
+            raise ValueError(f"allocation must be one of {allocation.MODES}, got {self.allocation!r}")
 
 
 @dataclass
@@ -121,6 +133,7 @@ class Controller:
         team_clock: TeamClock,
         wall_clock: Callable[[], float] = time.monotonic,
         incarnation: int | None = None,
+        allocator: Allocator | None = None,
     ):
         self.robot = robot
         self.tree = tree
@@ -147,6 +160,7 @@ class Controller:
         self.running: Behaviour | None = None  # holding the work mutex
         self.running_claim: OwnClaim | None = None
         self.failures: dict[str, int] = {}
+        self._spread_at: float | None = None  # team time up to which activation has been spread
         self._denied: set[tuple[str, int]] = set()  # (claimant, claim) already denied: one DENY event each
         self.cycle = 0
         self._claim_counter = 0
@@ -155,6 +169,12 @@ class Controller:
         self._last_digest = now
         self._announced: dict[str, tuple] = {}
         self.stats = {"claims": 0, "won": 0, "lost": 0, "timeouts": 0, "rejected_tree": 0, "closer": 0}
+        # The seam to the allocation rule: told the team's state every cycle, asked when free.
+        self.allocator = allocator if allocator is not None else allocation.NearestFirst()
+        if self.allocator.mode != self.params.allocation:
+            raise ValueError(f"allocation {self.params.allocation!r} asked for, but the allocator given is "
+                             f"{self.allocator.mode!r} (a look-ahead is built from the team's model: "
+                             f"allocation.LookAhead)")
         self.link.send(self._hello())
 
     # --- the loop -------------------------------------------------------------------------------
@@ -184,7 +204,8 @@ class Controller:
         self.handle(self.link.poll(0.0))
         self._check_liveness(now)
         self._poll_behaviour()
-        self._refresh_tree()
+        self._refresh_tree(cycles=self._due_cycles())
+        self.allocator.observe(self.team_clock.now(), self.claims.done, self._held())
         own = self.claims.own
         if own is not None and not own.won:
             if now - own.since > self.params.claim_timeout_s:
@@ -247,6 +268,7 @@ class Controller:
         now = self.wall_clock()
         for mate in self.team.values():
             mate.last_heard = max(mate.last_heard, now)
+        self._spread_at = self.team_clock.now() - 1.0 / self.params.loop_hz  # the first step spreads once
         self._emit(EventKind.BEGIN)
 
     def run(self, should_stop: Callable[[], bool], after_step: Callable[[], None] | None = None) -> None:
@@ -263,7 +285,8 @@ class Controller:
             if after_step is not None:
                 after_step()
             next_tick += period
-            # should_stop here too: a team clock that stops (the sim ended first) must not hold the loop.
+            # should_stop is asked while waiting too: a team clock that stops (the sim shut down
+            # first) must not keep the robot waiting for a tick that never comes.
             while (remaining := next_tick - clock.now()) > 0 and not should_stop():
                 self.handle(self.link.poll(clock.wall_for(remaining)))
             if clock.now() - next_tick > period:  # fell behind: do not try to catch up in a burst
@@ -394,22 +417,35 @@ class Controller:
         return {name for name, mate in self.team.items() if mate.alive}
 
     def _closer_for(self, node: str, claimant: str, potential: float) -> bool:
-        """Free, synced, claiming nothing, and ``node`` is our best candidate, where we outrank the claimant."""
+        """Free, synced, claiming nothing, and ``node`` is what our allocation rule would claim, outranking the claimant."""
         if self.busy or self.claims.own is not None or self.complete or not self._synced():
             return False
         if self.claims.blocked(node) is not None:
             return False
-        best = activation.best_candidate(activation.candidates(self.tree, self.params.activation))
-        return best is not None and best.id == node and (
-            Priority.of(best.state.activation_potential, self.robot) > Priority.of(potential, claimant))
+        choice = self._choose()
+        return choice is not None and choice.leaf.id == node and (
+            Priority.of(choice.potential, self.robot) > Priority.of(potential, claimant))
+
+    def _held(self) -> dict[str, str]:
+        return {hold.node: hold.robot for hold in self.claims.holds.values()}
+
+    def _choose(self) -> Choice | None:
+        """The allocation rule's pick among the candidates, and the priority to claim it with."""
+        candidates = [leaf for leaf in activation.candidates(self.tree, self.params.activation)
+                      if leaf.state.activation_potential > 0.0]
+        able = frozenset(leaf.id for leaf in self.tree.leaves if leaf.state.activation_potential > 0.0)
+        return self.allocator.choose(allocation.View(
+            self.team_clock.now(), self.wall_clock(), tuple(self.executor.gripper_position()),
+            tuple(sorted(self._live_peers())),
+            self.claims.done, self._held(), tuple(candidates), able))
 
     def _try_claim(self, now: float) -> None:
-        leaf = activation.best_candidate(activation.candidates(self.tree, self.params.activation))
-        if leaf is None:
+        choice = self._choose()
+        if choice is None:
             return
+        leaf, potential = choice.leaf, choice.potential
         self._claim_counter += 1
         claim_id = self.incarnation * 1000 + self._claim_counter
-        potential = leaf.state.activation_potential
         own = self.claims.start_claim(leaf, claim_id, potential, self._live_peers(), now)
         self.stats["claims"] += 1
         self._claim_sent_at = now
@@ -490,7 +526,27 @@ class Controller:
             return potential
         return 1.0 / (1.0 / potential + detour)  # the branch's extra work, added to this leaf's cost
 
-    def _refresh_tree(self) -> None:
+    def _due_cycles(self) -> int:
+        """Loop periods of team time since activation last spread: what this step must spread.
+
+        Activation moves per period of *team* time, not per call: a loop that fell behind (a loaded
+        machine, a sim running many times faster than real time) spreads the periods it missed, and
+        one woken early spreads none, so the curves per simulated second do not depend on the pace.
+        """
+        period = 1.0 / self.params.loop_hz
+        now = self.team_clock.now()
+        if self._spread_at is None:
+            self._spread_at = now - period
+        due = int((now - self._spread_at) / period + 1e-6)
+        cap = max(1, round(MAX_CATCH_UP_S * self.params.loop_hz))
+        if due > cap:
+            self._spread_at, due = now, cap
+        else:
+            self._spread_at += due * period
+        return due
+
+    def _refresh_tree(self, cycles: int = 0) -> None:
+        """Team flags from the claim book, goals, potentials; then ``cycles`` periods of spreading."""
         book = self.claims
         for leaf in self.tree.leaves:
             state = leaf.state
@@ -498,12 +554,13 @@ class Controller:
             holder = book.holder_of(leaf.id)
             state.peer_done = done_by is not None
             state.peer_active = holder is not None and done_by is None
-            state.owner = done_by or holder
+            state.owner = done_by or holder or ""
         activation.refresh_goals(self.tree)
         if self.work is not None:
             self._detours = activation.or_detours(self.tree, self.work)
         activation.update_potentials(self.tree, self._leaf_potential)
-        activation.spread_activation(self.tree, self.params.activation, self.root_inflow)
+        for _ in range(cycles):
+            activation.spread_activation(self.tree, self.params.activation, self.root_inflow)
 
     # --- outgoing -------------------------------------------------------------------------------
     def _hello(self) -> dict:

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import rospy
 
-from ..apps.kinematic_robot import parse_team
+from ..apps.assembly import parse_team
 from ..errors import InputError
 from ..peers.team import TEAM_FILE, write_team
 from .cli import init_node, start_node
