@@ -16,6 +16,8 @@ import pytest
 
 from multi_robot_task_tree.peers.transport import free_ports
 
+pytestmark = pytest.mark.slow  # a catkin build and a launch
+
 ROOT = Path(__file__).resolve().parents[1]
 VENV = ROOT / "build" / "venv"
 PACKAGE = "multi_robot_task_tree"

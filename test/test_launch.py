@@ -17,6 +17,8 @@ import pytest
 
 from multi_robot_task_tree.peers.transport import free_ports
 
+pytestmark = pytest.mark.slow  # roslaunch, pybullet, robot processes
+
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH = ["multi_robot_task_tree", "two_robot_demo.launch"]
 # What a clean run never shows: roslaunch's banner for a died required node, its escalation to

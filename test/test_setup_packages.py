@@ -31,8 +31,11 @@ OUR_PACKAGE = "multi_robot_task_tree"
 # Given on the machine README's two commands start from: the clone they run in was made with git.
 GIVEN = {"git"}
 
-pytestmark = pytest.mark.skipif(Path("/opt/ros/noetic/setup.bash").exists() or shutil.which("dpkg") is None,
-                                reason="set-up takes ROS from /opt/ros/noetic here, not from Debian's packages")
+pytestmark = [
+    pytest.mark.slow,  # a dpkg query per command and library
+    pytest.mark.skipif(Path("/opt/ros/noetic/setup.bash").exists() or shutil.which("dpkg") is None,
+                       reason="set-up takes ROS from /opt/ros/noetic here, not from Debian's packages"),
+]
 
 
 # --- what set-up installs ---------------------------------------------------------------------------
