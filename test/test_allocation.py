@@ -177,6 +177,7 @@ def test_the_allocation_mode_is_checked():
         link.close()
 
 
+@pytest.mark.slow  # robot processes
 @pytest.mark.timeout(300)  # a hang guard, not a speed bound
 def test_a_team_run_gives_the_chain_to_the_robot_by_it_and_the_paper_rule_does_not(tmp_path):
     """The chain case as real robot processes over ZeroMQ: who did what, in each mode."""
