@@ -15,6 +15,8 @@
   <arg name="real_time_factor" default="1.0"
        doc="simulated seconds per wall second; 0: as fast as the machine goes"/>
   <arg name="loop_hz" default="20" doc="task-tree update loop, cycles per simulated second"/>
+  <arg name="allocation" default="lookahead"
+       doc="which free step a robot claims: lookahead (every robot plans the team's remaining work and claims its own part) or paper (the published nearest-first rule)"/>
   <arg name="team_file" default="none"
        doc="team file from make_team_keys (endpoints, CURVE keys); none: keys are made for this run in a private temporary directory, removed when the launch ends"/>
   <arg name="plain" default="false" doc="plain ZeroMQ links without authentication, on host and the ports below"/>
@@ -77,6 +79,7 @@
       <param name="plain" value="$(arg plain)"/>
       <param name="team" value="$(arg team)"/>
       <param name="loop_hz" value="$(arg loop_hz)"/>
+      <param name="allocation" value="$(arg allocation)"/>
       <param name="min_subscribers" value="$(eval 2 if arg('record') else 1)"/>
     </node>
   </group>
@@ -94,6 +97,7 @@
       <param name="plain" value="$(arg plain)"/>
       <param name="team" value="$(arg team)"/>
       <param name="loop_hz" value="$(arg loop_hz)"/>
+      <param name="allocation" value="$(arg allocation)"/>
       <param name="min_subscribers" value="$(eval 2 if arg('record') else 1)"/>
     </node>
   </group>

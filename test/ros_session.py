@@ -1,71 +1,32 @@
-"""A ROS master of its own on a free port, and the processes a test starts on it (each in its own process
-group, logged to a file, stopped SIGINT first). Checks that need rospy run as separate client scripts
-(``run_client``), because rospy's node can be initialised only once per process."""
+"""A roscore of the test's own (``processes.start_roscore``) with what the sim-side tests do on it: the
+robots' descriptions and robot_state_publishers as the launch file sets them up, logged processes,
+waiting for a topic, and rospy checks run as client scripts (rospy's node can be initialised only once
+per process, so a check that needs rospy runs in a process of its own)."""
 
 from __future__ import annotations
 
 import json
-import os
-import signal
-import socket
 import subprocess
 import sys
 import time
-import xmlrpc.client
 from pathlib import Path
+
+from processes import start_roscore
 
 ROOT = Path(__file__).resolve().parents[1]
 RSP = "/usr/lib/robot_state_publisher/robot_state_publisher"
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def stop(proc: subprocess.Popen, sig: int = signal.SIGINT, timeout: float = 15.0) -> None:
-    """Stop a process group this test started: ``sig`` first (SIGINT: a clean ROS shutdown), then SIGKILL."""
-    if proc.poll() is not None:
-        return
-    try:
-        os.killpg(proc.pid, sig)
-        proc.wait(timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait(5)
-    except ProcessLookupError:
-        pass
-
-
 class RosSession:
     def __init__(self, tmp: Path):
         self.tmp = tmp
-        self.port = free_port()
-        self.env = dict(os.environ)
-        self.env.update(ROS_MASTER_URI=f"http://127.0.0.1:{self.port}", ROS_IP="127.0.0.1",
-                        ROS_LOG_DIR=str(tmp / "log"), ROS_HOME=str(tmp / "ros_home"))
-        self.env.pop("ROS_HOSTNAME", None)
-        self.procs: list[tuple[subprocess.Popen, Path]] = []
-        core = self.start(["roscore", "-p", str(self.port)], "roscore")
-        self.master = xmlrpc.client.ServerProxy(self.env["ROS_MASTER_URI"])
-        deadline = time.time() + 30
-        while True:
-            try:
-                self.master.getSystemState("/test")
-                break
-            except OSError:
-                if time.time() > deadline or core.poll() is not None:
-                    self.close()
-                    raise AssertionError("roscore did not come up") from None
-                time.sleep(0.1)
+        self.ros = start_roscore(tmp)
+        self.env = self.ros.env
+        self.master = self.ros.proxy
 
     def start(self, args: list[str], name: str) -> subprocess.Popen:
-        log = self.tmp / f"{name}.log"
-        proc = subprocess.Popen(args, env=self.env, stdout=log.open("w"), stderr=subprocess.STDOUT,
-                                start_new_session=True, cwd=self.tmp)
-        self.procs.append((proc, log))
-        return proc
+        """Start a process against this master, its output in ``<tmp>/<name>.log``."""
+        return self.ros.start(args, log=self.tmp / f"{name}.log", cwd=self.tmp)
 
     def log(self, name: str) -> str:
         path = self.tmp / f"{name}.log"
@@ -108,5 +69,4 @@ class RosSession:
         return json.loads(lines[-1])
 
     def close(self) -> None:
-        for proc, _ in reversed(self.procs):
-            stop(proc)
+        self.ros.stop_all()

@@ -12,17 +12,19 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from synthetic_bags import START_STAMP, scripted_events, scripted_states, write_bag
 
 from multi_robot_task_tree.analysis import msgtypes
 from multi_robot_task_tree.analysis.bag import read_bag
 from multi_robot_task_tree.analysis.frames import Transforms, write_frames
-from multi_robot_task_tree.analysis.synthetic import START_STAMP, scripted_events, scripted_states, write_bag
 from multi_robot_task_tree.analysis.timeline import Execution
 from multi_robot_task_tree.scenario import load_scenario
 from multi_robot_task_tree.sim.world import World
 from multi_robot_task_tree.tree.loader import load_task
 from multi_robot_task_tree.vision.camera import compose, invert
 from multi_robot_task_tree.vision.localise import world_to_pixels
+
+pytestmark = pytest.mark.slow  # a pybullet render
 
 ROOT = Path(__file__).resolve().parents[1]
 OPTICAL = "pr2/head_camera_optical_frame"

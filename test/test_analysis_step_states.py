@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from multi_robot_task_tree.analysis.snapshot import NodeSnapshot, TreeSnapshot
+from types import SimpleNamespace
+
+from multi_robot_task_tree.analysis.snapshot import TreeSnapshot, tree_from_nodes
 from multi_robot_task_tree.analysis.step_states import StepEvent, StepState, step_states, task_summary
 
 # THEN(PickAndPlace(Cup), OR(PickAndPlace(Tea), PickAndPlace(Sugar)))
@@ -10,10 +12,15 @@ NODES = [("0", "THEN 0", "THEN"), ("0.0", "PickAndPlace(Cup)", "BEHAVIOUR"), ("0
          ("0.1.0", "PickAndPlace(Tea)", "BEHAVIOUR"), ("0.1.1", "PickAndPlace(Sugar)", "BEHAVIOUR")]
 
 
+UNSET = {"activation_level": 0.0, "activation_potential": 0.0, "active": False, "done": False,
+         "peer_active": False, "peer_done": False, "owner": ""}
+
+
 def snapshot(robot: str, running: str = "", **flags: dict) -> TreeSnapshot:
-    """``flags``: "_" + node id with dots as underscores ("_0_1_0") -> NodeSnapshot fields."""
-    nodes = [NodeSnapshot(i, label, kind, **flags.get("_" + i.replace(".", "_"), {})) for i, label, kind in NODES]
-    return TreeSnapshot(robot, 1, 1.0, bool(running), running, nodes)
+    """``flags``: "_" + node id with dots as underscores ("_0_1_0") -> NodeState fields (as a message has them)."""
+    nodes = [SimpleNamespace(id=i, label=label, kind=kind, **{**UNSET, **flags.get("_" + i.replace(".", "_"), {})})
+             for i, label, kind in NODES]
+    return TreeSnapshot(robot, 1, 1.0, bool(running), running, 0.1, tree_from_nodes(nodes))
 
 
 def test_a_fresh_tree_waits_everywhere():

@@ -1,4 +1,4 @@
-"""Fuzzing the task and scenario loaders (issue 6, "Bad input, tried on purpose").
+"""Fuzzing the task and scenario loaders (bad input, tried on purpose).
 
 Whatever a file holds, loading it either succeeds or raises InputError with a message; never another
 exception, never a hang (each example runs under a hypothesis deadline).
@@ -11,13 +11,17 @@ import os
 import tempfile
 from datetime import timedelta
 
+import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from multi_robot_task_tree.errors import InputError
 from multi_robot_task_tree.scenario import check_task_against_scenario, load_scenario, parse_scenario
-from multi_robot_task_tree.tree.loader import load_task, parse_task, parse_yaml_text
+from multi_robot_task_tree.tree.loader import load_task, parse_task
+from multi_robot_task_tree.validation import parse_yaml_text
+
+pytestmark = pytest.mark.slow  # thousands of hypothesis examples
 
 FUZZ = settings(
     max_examples=300,
@@ -148,7 +152,7 @@ _names = itertools.count()
 
 
 def trees(depth: int = 4) -> st.SearchStrategy:
-    """Random valid task trees as plain data, leaves named uniquely (depth up to 4 as in issue 2)."""
+    """Random valid task trees as plain data, leaves named uniquely (depth up to 4, as the property tests draw them)."""
     leaf = st.builds(lambda: f"PickAndPlace(O{next(_names)})")
     if depth == 1:
         return leaf

@@ -8,6 +8,8 @@ from ros_session import ROOT, RosSession
 
 from multi_robot_task_tree.analysis.step_states import STATE_COLOURS, StepState
 
+pytestmark = pytest.mark.slow  # a roscore and the markers node
+
 CLIENT = r'''
 import json, sys, time
 import rospy

@@ -10,6 +10,8 @@ import math
 import pytest
 from ros_session import ROOT, RosSession
 
+pytestmark = pytest.mark.slow  # a roscore, the sim, robot_state_publisher
+
 SCENARIO = ROOT / "config/scenarios/simple_1.yaml"
 
 CLIENT = r'''

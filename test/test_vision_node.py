@@ -17,6 +17,8 @@ from ros_session import ROOT, RosSession
 from multi_robot_task_tree.ros.vision_node import DEFAULT_TABLE_SIZE
 from multi_robot_task_tree.sim.table import TABLE_SIZE
 
+pytestmark = pytest.mark.slow  # a roscore, the sim, robot_state_publisher and the vision node
+
 NODE = [sys.executable, str(ROOT / "scripts" / "vision_node")]
 SCENARIO = """\
 name: vision_node_test

@@ -16,6 +16,8 @@ from multi_robot_task_tree.vision.localise import pixels_to_world
 from multi_robot_task_tree.vision.self_filter import SelfFilter, rpy_quat, visual_shapes
 from multi_robot_task_tree.vision.synthetic.dataset import PlacedObject, SceneLayout, Studio
 
+pytestmark = pytest.mark.slow  # pybullet and the renderer
+
 
 def link_poses(world, robot: str) -> dict:
     """Every link's URDF frame in the world, as TF would give it (frame names <robot>/<link>)."""

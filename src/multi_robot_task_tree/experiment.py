@@ -24,7 +24,8 @@ from .analysis.timeline import execution_table, executions_from_dicts
 from .apps.team import STARTUP_S, kinematic_run, stop_process
 from .errors import InputError, exit_on_input_error
 from .peers.transport import free_ports
-from .scenario import check_task_against_scenario, load_scenario
+from .robot.allocation import MODES as ALLOCATION_MODES
+from .scenario import check_starts_apart, check_task_against_scenario, load_scenario
 from .tree.loader import load_task
 
 __all__ = ["STARTUP_S", "build_parser", "main", "run_kinematic", "run_pybullet", "stop_process"]
@@ -57,10 +58,13 @@ def build_parser() -> argparse.ArgumentParser:
                         help="simulated seconds per wall second: the kinematic clock's, or the pybullet "
                              "sim's (0 with pybullet: as fast as it goes) (default 1)")
     parser.add_argument("--loop-hz", type=float, default=20.0,
-                        help="the robots' update loop, cycles per second (default 20)")
+                        help="the robots' update loop, cycles per simulated second (default 20)")
     parser.add_argument("--robot-speed", type=float, default=0.1,
                         help="kinematic: gripper speed in m/s of simulated time (default 0.1, the paper's "
                              "simulated robots)")
+    parser.add_argument("--allocation", choices=ALLOCATION_MODES, default="lookahead",
+                        help="which free step a robot claims: lookahead (default: every robot plans the team's "
+                             "remaining work and claims its own part) or paper (the published nearest-first rule)")
     parser.add_argument("--traffic", choices=("changes", "paper"), default="changes",
                         help="peer traffic: state on change (default) or every node every cycle (paper)")
     parser.add_argument("--host", default="127.0.0.1", help="address the robots bind and reach (default 127.0.0.1)")
@@ -117,7 +121,8 @@ def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, real
                   host: str = "127.0.0.1", log_level: str = "WARNING", extra_args: dict | None = None,
                   faults: dict | None = None, kill: dict[str, float] | None = None,
                   kill_at_start: dict[str, int] | None = None,
-                  restart: dict[str, float] | None = None, plain: bool = False) -> dict:
+                  restart: dict[str, float] | None = None, plain: bool = False,
+                  allocation: str = "lookahead") -> dict:
     """Run the team once and return the run's JSON document (see README): the team launcher's kinematic
     run (:func:`~multi_robot_task_tree.apps.team.kinematic_run`).
 
@@ -134,7 +139,7 @@ def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, real
     return kinematic_run(task, scenario_file, timeout=timeout, real_time_factor=real_time_factor,
                          robot_speed=robot_speed, loop_hz=loop_hz, traffic=traffic, host=host, log_level=log_level,
                          extra_args=extra_args, faults=faults, kill=kill, kill_at_start=kill_at_start,
-                         restart=restart, plain=plain)
+                         restart=restart, plain=plain, allocation=allocation)
 
 
 def default_bag(task_name: str, scenario_name: str) -> str:
@@ -144,13 +149,15 @@ def default_bag(task_name: str, scenario_name: str) -> str:
 
 def run_pybullet(task: str, scenario_file: str, *, timeout: float = 300.0, real_time_factor: float = 1.0,
                  loop_hz: float = 20.0, host: str = "127.0.0.1", plain: bool = False, gui: bool = False,
-                 record: bool = False, bag: str | None = None, quiet: bool = True, vision: bool = False) -> dict:
+                 record: bool = False, bag: str | None = None, quiet: bool = True, vision: bool = False,
+                 allocation: str = "lookahead") -> dict:
     """Run the roslaunch demo once on a master of its own (a free port) and return the run's JSON.
 
     The launch makes the run's keys itself (and removes them). The master, the sim and the robot nodes
     all end with the run, also when it is interrupted. roslaunch's output goes to the terminal unless
     ``quiet``; then it goes to a log whose error lines the returned document carries as
-    ``launch_errors`` when the task did not complete.
+    ``launch_errors`` when the task did not complete. ``allocation``: the robots' rule (``paper`` for the
+    published one).
     """
     check_run_values(sim="pybullet", real_time_factor=real_time_factor, loop_hz=loop_hz, timeout=timeout)
     tree = load_task(task)
@@ -160,6 +167,7 @@ def run_pybullet(task: str, scenario_file: str, *, timeout: float = 300.0, real_
     if sorted(names) != ["baxter", "pr2"]:
         raise InputError(scenario.file, "robots", f"the pybullet demo runs pr2 and baxter; this scenario has "
                                                   f"{', '.join(names)}")
+    check_starts_apart(scenario)
     from .sim.reach import check_scenario_reach  # pybullet is needed here only
 
     check_scenario_reach(scenario)
@@ -170,7 +178,7 @@ def run_pybullet(task: str, scenario_file: str, *, timeout: float = 300.0, real_
                        f"real_time_factor:={real_time_factor:g}", f"loop_hz:={loop_hz:g}", f"json:={out}",
                        f"timeout:={timeout:g}", f"gui:={str(gui).lower()}", f"record:={str(record).lower()}",
                        f"vision:={str(vision).lower()}", f"host:={host}", f"pr2_port:={pr2_port}",
-                       f"baxter_port:={baxter_port}", f"plain:={str(plain).lower()}"]
+                       f"baxter_port:={baxter_port}", f"plain:={str(plain).lower()}", f"allocation:={allocation}"]
         if record:
             bag = bag or default_bag(tree.name, scenario.name)
             Path(bag).parent.mkdir(parents=True, exist_ok=True)
@@ -221,12 +229,12 @@ def main(argv: list[str] | None = None) -> int:
                 run = run_pybullet(args.task, args.scenario, timeout=args.timeout,
                                    real_time_factor=args.real_time_factor, loop_hz=args.loop_hz, host=args.host,
                                    plain=args.plain, gui=args.gui, record=args.record, bag=bag,
-                                   quiet=args.quiet, vision=args.vision)
+                                   quiet=args.quiet, vision=args.vision, allocation=args.allocation)
             else:
                 run = run_kinematic(args.task, args.scenario, timeout=args.timeout,
                                     real_time_factor=args.real_time_factor, robot_speed=args.robot_speed,
                                     loop_hz=args.loop_hz, traffic=args.traffic, host=args.host,
-                                    log_level=args.log_level, plain=args.plain)
+                                    log_level=args.log_level, plain=args.plain, allocation=args.allocation)
     except InputError as err:
         exit_on_input_error(err, "run_experiment")
     except Interrupted as stop:

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 from multi_robot_task_tree.analysis.snapshot import TreeSnapshot
-from multi_robot_task_tree.tree.nodes import Behaviour
 
 
 class StepState(StrEnum):
@@ -83,9 +82,8 @@ def step_states(snapshots: Mapping[str, TreeSnapshot], events: Iterable[StepEven
     """
     leaves: dict[str, str] = {}
     for snap in snapshots.values():
-        for n in snap.nodes:
-            if n.kind == Behaviour.kind:
-                leaves.setdefault(n.id, n.label)
+        for leaf in snap.tree.leaves:
+            leaves.setdefault(leaf.id, leaf.label)
     status: dict[str, StepStatus] = {i: StepStatus(i, label, StepState.WAITING) for i, label in leaves.items()}
     from_events: dict[str, StepStatus] = {}
     for event in events:
@@ -102,9 +100,10 @@ def step_states(snapshots: Mapping[str, TreeSnapshot], events: Iterable[StepEven
     for node_id, label in leaves.items():
         done_by = running_on = held_by = None
         for robot, snap in sorted(snapshots.items()):
-            n = snap.by_id.get(node_id)
-            if n is None:
+            node = snap.tree.by_id.get(node_id)
+            if node is None:
                 continue
+            n = node.state
             if n.done or n.peer_done:
                 if done_by is None or (n.done and n.owner):
                     done_by = n.owner or (robot if n.done else "")
@@ -133,7 +132,8 @@ def _ancestors(node_id: str) -> list[str]:
 
 
 def _goal_done(snapshots: Mapping[str, TreeSnapshot], node_id: str) -> bool:
-    return any((n := snap.by_id.get(node_id)) is not None and (n.done or n.peer_done) for snap in snapshots.values())
+    return any((n := snap.tree.by_id.get(node_id)) is not None and (n.state.done or n.state.peer_done)
+               for snap in snapshots.values())
 
 
 def task_summary(statuses: Mapping[str, StepStatus]) -> str:

@@ -21,6 +21,7 @@ from ..errors import InputError
 from ..peers.curve import CurveConfig
 from ..peers.team import curve_for, load_team
 from ..peers.transport import Endpoint, PeerTransport
+from ..robot import allocation
 from ..robot.clocks import TeamClock
 from ..robot.controller import Controller, Link
 from ..robot.events import Event
@@ -41,19 +42,27 @@ class ObjectLocator(Protocol):
 
 @dataclass(frozen=True)
 class Layout:
-    """Where the task's objects start and must go, and what this robot may do."""
+    """Where the task's objects start and must go, and what this robot may do.
+
+    ``starts`` and ``team_can_do``: every robot's gripper start and abilities (every robot reads the same
+    scenario), which the look-ahead allocation plans the team's work with.
+    """
 
     objects: Mapping[str, Point]  # start positions
     places: Mapping[str, Point]
     gripper_start: Point
     can_do: Callable[[Behaviour], bool] = lambda leaf: True
+    starts: Mapping[str, Point] = field(default_factory=dict)
+    team_can_do: Callable[[str, Behaviour], bool] = lambda robot, leaf: True
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, robot: str) -> Layout:
         spec = scenario.robot(robot)
         return cls({name: obj.position for name, obj in scenario.objects.items()},
                    {name: obj.place for name, obj in scenario.objects.items()}, spec.gripper_start,
-                   lambda leaf: scenario.can_do(robot, leaf.label, leaf.obj))
+                   lambda leaf: scenario.can_do(robot, leaf.label, leaf.obj),
+                   {r.name: r.gripper_start for r in scenario.robots},
+                   lambda name, leaf: scenario.can_do(name, leaf.label, leaf.obj))
 
 
 def load_files(config: RobotConfig) -> tuple[TaskTree, Scenario]:
@@ -147,12 +156,14 @@ class Robot:
 def build_robot(config: RobotConfig, *, tree: TaskTree, layout: Layout, executor: BehaviourExecutor,
                 world: ObjectLocator, team_clock: TeamClock, wall_clock: Callable[[], float] = time.monotonic,
                 can_do: Callable[[Behaviour], bool] | None = None, link: Link | None = None,
-                teammates: list[str] | None = None) -> Robot:
+                teammates: list[str] | None = None, steps: allocation.StepModel | None = None) -> Robot:
     """Wire one robot: potentials from ``world``, places and work from ``layout``, links from ``config``.
 
     ``link`` and ``teammates`` replace the transport the config describes (tests pass a fake link).
     ``can_do`` narrows what the layout allows (e.g. what the arm reaches). With ``config.journal``, the
     steps the journal says this robot finished stay done (a restart), and every event is appended.
+    ``steps``: how long the robot's steps take, for the look-ahead allocation (default: the kinematic
+    PickAndPlace's at ``config.robot_speed``).
     """
     if link is None:
         link, teammates = open_link(config)
@@ -168,7 +179,8 @@ def build_robot(config: RobotConfig, *, tree: TaskTree, layout: Layout, executor
         config.robot, tree, teammates, link, executor, potential,
         place_of=lambda leaf: layout.places[leaf.obj], params=config.controller_params(), can_do=allowed,
         work=lambda leaf: carry_work(layout.objects[leaf.obj], layout.places[leaf.obj]),
-        team_clock=team_clock, wall_clock=wall_clock)
+        team_clock=team_clock, wall_clock=wall_clock,
+        allocator=make_allocator(config, tree, layout, teammates, steps))
     journal = None
     if config.journal:
         remembered = Journal.done_labels(config.journal, config.robot)
@@ -179,6 +191,20 @@ def build_robot(config: RobotConfig, *, tree: TaskTree, layout: Layout, executor
     robot = Robot(config, tree, link, executor, controller, journal)
     controller.on_event = robot._emit
     return robot
+
+
+def make_allocator(config: RobotConfig, tree: TaskTree, layout: Layout, teammates: list[str],
+                   steps: allocation.StepModel | None = None) -> allocation.Allocator:
+    """The allocation rule ``config.allocation`` names; the look-ahead plans with every teammate's start."""
+    if config.allocation == "paper":
+        return allocation.NearestFirst()
+    missing = [name for name in teammates if name not in layout.starts and name != config.robot]
+    if missing:
+        raise InputError(config.scenario or None, "robots", f"the look-ahead allocation needs every robot's "
+                         f"gripper start; the layout has none for {', '.join(missing)}")
+    starts = {**layout.starts, config.robot: layout.gripper_start}
+    model = steps or allocation.KinematicSteps(layout.objects, layout.places, config.robot_speed)
+    return allocation.LookAhead(config.robot, tree, model, starts, layout.team_can_do)
 
 
 def run_in_threads(robots: list[Robot], should_stop: Callable[[], bool],

@@ -46,7 +46,9 @@ def report(robot: Robot, link_stats) -> dict:
         "events": [e.to_dict() for e in robot.events],
         "executions": [e.to_dict() for e in executions_from_events(robot.events, run_start=0.0)],
         "done": sorted(controller.tree.by_id[n].label for n in controller.claims.done),
-        "stats": controller.stats,
+        # With how often the allocation rule planned, and fell back to the paper's rule after a stall.
+        "stats": {**controller.stats, "plans": controller.allocator.plans,
+                  "fallbacks": controller.allocator.fallbacks},
         "cycles": controller.cycle,
         "transport": {key: ({str(k): v for k, v in value.items()} if isinstance(value, dict) else value)
                       for key, value in vars(link_stats).items()},

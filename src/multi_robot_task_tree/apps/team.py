@@ -166,7 +166,7 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real
                   host: str = "127.0.0.1", log_level: str = "WARNING", extra_args: dict | None = None,
                   faults: dict | None = None, kill: dict[str, float] | None = None,
                   kill_at_start: dict[str, int] | None = None, restart: dict[str, float] | None = None,
-                  plain: bool = False) -> dict:
+                  plain: bool = False, allocation: str = "lookahead") -> dict:
     """Run the team once, kinematically, and return the run's JSON document (see README).
 
     ``faults``: fault injection for every robot's sends (peers/faults.py fields). ``kill``,
@@ -191,7 +191,7 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real
         for name in names:
             journal, report = Path(tmp, f"{name}.journal"), Path(tmp, f"{name}.json")
             config = RobotConfig(task=task, scenario=scenario_file, robot=name, **links, loop_hz=loop_hz,
-                                 traffic=traffic, journal=str(journal), faults=json.dumps(faults) if faults else "",
+                                 traffic=traffic, allocation=allocation, journal=str(journal), faults=json.dumps(faults) if faults else "",
                                  real_time_factor=real_time_factor, robot_speed=robot_speed, t0=clock.t0,
                                  timeout=timeout, out=str(report), log_level=log_level)
             cmd = [sys.executable, "-m", "multi_robot_task_tree.apps.kinematic_robot", *config.to_argv(PROCESS)]

@@ -23,11 +23,12 @@ import rospy
 from ..apps.assembly import Layout, build_robot, load_files
 from ..apps.params import ROS, RobotConfig, text_table
 from ..errors import InputError
-from ..msg import NodeState, ObjectPoses, TaskEvent, TreeState
+from ..msg import ObjectPoses, TaskEvent, TreeState
 from ..peers.transport import TransportError
 from ..robot.controller import Controller
 from ..robot.events import Event
 from ..srv import ListObjects
+from . import conversions
 from .action_executor import ActionExecutor
 from .cli import init_node, start_node
 from .run_keys import use_run_keys
@@ -139,20 +140,10 @@ def reachable_objects(robot: str, scenario) -> set[str]:
 
 
 def tree_state_msg(controller: Controller, stamp: rospy.Time) -> TreeState:
-    msg = TreeState()
-    msg.header.stamp = stamp
-    msg.robot = controller.robot
-    msg.cycle = controller.cycle
-    msg.busy = controller.busy
-    msg.running = controller.running.id if controller.running is not None else ""
-    for node in controller.tree.nodes:
-        s = node.state
-        msg.nodes.append(NodeState(
-            id=node.id, label=node.label, kind=node.kind,
-            activation_level=s.activation_level, activation_potential=s.activation_potential,
-            active=s.active, done=s.done, peer_active=s.peer_active, peer_done=s.peer_done,
-            owner=s.owner or ""))
-    return msg
+    return conversions.tree_state_msg(
+        controller.tree, robot=controller.robot, cycle=controller.cycle, busy=controller.busy,
+        running=controller.running.id if controller.running is not None else "",
+        threshold=controller.params.activation.threshold, stamp=stamp)
 
 
 BEGIN_MARGIN_S = 1.0

@@ -127,7 +127,7 @@ class RunMonitor:
         self._check_nodes()
         with self._lock:
             live = [r for r in self.robots if not self._left(r)]
-            done = [r for r in live if r in self.latest and self.latest[r].by_id["0"].peer_done
+            done = [r for r in live if r in self.latest and self.latest[r].tree.root.state.peer_done
                     and not self.latest[r].busy]
             return bool(done) and len(done) == len(live)
 

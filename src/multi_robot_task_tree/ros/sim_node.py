@@ -51,7 +51,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from ..errors import InputError
 from ..msg import ObjectPoses, PickAndPlaceAction, PickAndPlaceFeedback, PickAndPlaceResult
-from ..scenario import check_task_against_scenario, load_scenario
+from ..scenario import check_starts_apart, check_task_against_scenario, load_scenario
 from ..sim import PickAndPlaceMotion, World, check_scenario_reach
 from ..sim.robots import model_for
 from ..sim.table import LEG_SIZE, TABLE_COLOUR, TABLE_SIZE, TABLE_THICKNESS, TABLE_TOP_Z
@@ -368,6 +368,7 @@ def main(argv: list[str] | None = None) -> int:
         task_file = rospy.get_param("~task", "")
         if task_file:
             check_task_against_scenario(load_task(task_file), scenario)
+        check_starts_apart(scenario)
         check_scenario_reach(scenario)
         world = World(scenario, gui=gui)
     except InputError as err:
