@@ -212,9 +212,11 @@ class HeadCameraPublisher:
                 and any(pub.get_num_connections() for pub in self._pubs))
 
     def publish(self, stamp) -> None:
+        frame = self.world.render_head_camera(robot=self.robot, segmentation=False)
+        # the next frame a period after this one is done: the world is held while a frame renders, so a
+        # period counted from the start would leave physics only what the rendering does not take
         self._next = time.monotonic() + self.period
         self._next_sim = self.world.sim_time + self.period
-        frame = self.world.render_head_camera(robot=self.robot, segmentation=False)
         k = frame.intrinsics
         self.rgb_pub.publish(image_msg(frame.rgb, "rgb8", stamp, self.frame_id))
         self.depth_pub.publish(image_msg(frame.depth, "32FC1", stamp, self.frame_id))
