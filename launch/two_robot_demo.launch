@@ -28,7 +28,7 @@
   <arg name="vision_rate" default="2" doc="head-camera frames per second (at most, of the wall and the simulated clock), rendered while someone subscribes"/>
   <arg name="rviz" default="false"
        doc="open rviz (needs a display) with config/rviz/two_robot_demo.rviz: robots, TF, table, objects in their steps' states, places, the camera's view"/>
-  <arg name="markers" default="true" doc="publish /task_markers: each object coloured by its step's state, with the robot's name"/>
+  <arg name="markers" default="false" doc="publish /task_markers (on with rviz:=true): each object coloured by its step's state, with the robot's name"/>
   <arg name="json" default="none" doc="write the run's JSON to this file; none: do not write it"/>
   <arg name="timeout" default="300" doc="wall seconds after which the run monitor stops an unfinished run"/>
 
