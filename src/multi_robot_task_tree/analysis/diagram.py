@@ -219,9 +219,11 @@ def conversation(ax, run: BagRun, robots: Sequence[str]) -> None:
     for m in messages_of(run.events):
         if m.sender not in lane or m.receiver not in lane:
             continue
+        # arcs bend to the left of their travel, so a claim and its answer (milliseconds apart: one
+        # vertical line on a run's time axis) show as two arrows, one each way
         ax.annotate("", xy=(m.received, lane[m.receiver]), xytext=(m.sent, lane[m.sender]),
                     arrowprops={"arrowstyle": "->", "color": MESSAGE_COLOURS[m.kind], "linewidth": 0.9,
-                                "shrinkA": 0, "shrinkB": 0}, zorder=3)
+                                "shrinkA": 0, "shrinkB": 0, "connectionstyle": "arc3,rad=0.25"}, zorder=3)
         if m.kind in ("claim", "deny") and m.label:
             ax.text(m.sent, lane[m.sender] + (-0.12 if lane[m.receiver] > lane[m.sender] else 0.12), m.label,
                     fontsize=6, color=MESSAGE_COLOURS[m.kind], ha="center",
