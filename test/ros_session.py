@@ -39,7 +39,9 @@ class RosSession:
     def robot_descriptions(self, robots=("pr2", "baxter")) -> None:
         """``/<robot>/robot_description`` from urdf/, as the launch file sets it."""
         for robot in robots:
-            self.set_param(f"/{robot}/robot_description", (ROOT / "urdf" / f"{robot}.urdf").read_text())
+            out = subprocess.run([sys.executable, str(ROOT / "scripts" / "robot_description"),
+                                  str(ROOT / "urdf" / f"{robot}.urdf")], capture_output=True, text=True, check=True)
+            self.set_param(f"/{robot}/robot_description", out.stdout)
 
     def robot_state_publishers(self, robots=("pr2", "baxter")) -> None:
         for robot in robots:

@@ -74,7 +74,7 @@ def test_then_on_simple_1_prints_table_and_writes_json(tmp_path):
 
 SCRIPTS = sorted(p.name for p in (ROOT / "scripts").iterdir() if p.is_file() and p.stat().st_mode & 0o111)
 # Scripts that need no ROS master: run_experiment starts its own (pybullet) or none (kinematic).
-NO_MASTER_NEEDED = {"analyze_bag", "make_team_keys", "run_experiment", "train_vision"}
+NO_MASTER_NEEDED = {"analyze_bag", "make_team_keys", "robot_description", "run_experiment", "train_vision"}
 # What a ROS script needs on its command line to get as far as looking for the master.
 ARGS_TO_REACH_THE_MASTER = {"after_clock": ["rosbag", "record", "-a"]}
 NO_MASTER = "http://127.0.0.1:9"  # the discard port: nothing listens there

@@ -3,7 +3,7 @@
 - ``world``: the scenario frame (table centre on the floor, z up); every pose topic is stamped in it.
 - ``<robot>/<link>``: the links of each robot's URDF, as ``robot_state_publisher`` publishes them with
   ``tf_prefix`` = the robot's name (two robots share link names such as ``base_link``). The sim places
-  ``<robot>/base_link`` in ``world``.
+  each robot's root, ``<robot>/base_footprint`` (``ros/robot_description.py``), in ``world``.
 - ``table``: the centre of the table top, z up.
 - ``object/<name>``: each object's body frame (its centre); ``place/<name>``: where that object belongs.
 """
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 WORLD = "world"
 TABLE = "table"
+ROBOT_ROOT = "base_footprint"  # the root link of every robot_description (ros/robot_description.py)
 
 
 def robot_frame(robot: str, link: str) -> str:

@@ -16,7 +16,7 @@ Topics:
                                          (robot_state_publisher turns it into the robot's TF frames)
     /<robot>/gripper_pose                geometry_msgs/PoseStamped, the working gripper's tool frame
     /sim/object_poses                    multi_robot_task_tree/ObjectPoses, ground truth (tests and analysis)
-    /tf, /tf_static                      world -> <robot>/base_link, table, place/<object> (static) and
+    /tf, /tf_static                      world -> <robot>/base_footprint, table, place/<object> (static) and
                                          object/<object> (ros/frames.py names them)
     /sim/scene                           visualization_msgs/MarkerArray, latched: the table, for rviz
     /<robot>/head_camera/frustum         visualization_msgs/Marker, latched: the camera's view pyramid
@@ -257,7 +257,7 @@ class SimNode:
         transforms = [to_transform(frames.WORLD, frames.TABLE, (0.0, 0.0, TABLE_TOP_Z), (0, 0, 0, 1), stamp)]
         for robot in self.world.robot_names:
             base, yaw = self.world.base_pose(robot)
-            transforms.append(to_transform(frames.WORLD, frames.robot_frame(robot, "base_link"), base,
+            transforms.append(to_transform(frames.WORLD, frames.robot_frame(robot, frames.ROBOT_ROOT), base,
                                            yaw_quat(yaw), stamp))
         for name, place in places.items():
             transforms.append(to_transform(frames.WORLD, frames.place_frame(name),
