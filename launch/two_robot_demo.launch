@@ -64,9 +64,11 @@
     <param name="robots" value="pr2,baxter"/>
   </node>
 
-  <!-- Each robot's URDF and its TF frames (<robot>/<link>), from the joint states the sim publishes. -->
+  <!-- Each robot's URDF (under a massless root, base_footprint: robot_description) and its TF frames
+       (<robot>/<link>), from the joint states the sim publishes. -->
   <group ns="pr2">
-    <param name="robot_description" textfile="$(find multi_robot_task_tree)/urdf/pr2.urdf"/>
+    <param name="robot_description"
+           command="rosrun multi_robot_task_tree robot_description $(find multi_robot_task_tree)/urdf/pr2.urdf"/>
     <node name="robot_state_publisher" pkg="robot_state_publisher" type="robot_state_publisher" required="true">
       <param name="tf_prefix" value="pr2"/>
     </node>
@@ -84,7 +86,8 @@
     </node>
   </group>
   <group ns="baxter">
-    <param name="robot_description" textfile="$(find multi_robot_task_tree)/urdf/baxter.urdf"/>
+    <param name="robot_description"
+           command="rosrun multi_robot_task_tree robot_description $(find multi_robot_task_tree)/urdf/baxter.urdf"/>
     <node name="robot_state_publisher" pkg="robot_state_publisher" type="robot_state_publisher" required="true">
       <param name="tf_prefix" value="baxter"/>
     </node>
@@ -119,7 +122,10 @@
   </node>
 
   <!-- The recorder starts once /clock ticks, so its first message has a simulated time. -->
-  <arg name="image_topics" value="$(eval '/pr2/head_camera/rgb/image_raw /pr2/head_camera/depth/image_raw /pr2/head_camera/rgb/camera_info /vision/detections /tf /tf_static' if arg('record_images') else '')"/>
-  <node if="$(arg record)" name="recorder" pkg="multi_robot_task_tree" type="after_clock" required="true"
-        args="rosbag record -O $(arg bag_path) /clock /pr2/task_tree/state /baxter/task_tree/state /pr2/task_tree/events /baxter/task_tree/events /pr2/gripper_pose /baxter/gripper_pose /sim/object_poses /vision/object_poses /pr2/pick_and_place/status /baxter/pick_and_place/status /pr2/pick_and_place/feedback /baxter/pick_and_place/feedback $(arg image_topics)"/>
+  <arg name="run_topics" value="/clock /pr2/task_tree/state /baxter/task_tree/state /pr2/task_tree/events /baxter/task_tree/events /pr2/gripper_pose /baxter/gripper_pose /sim/object_poses /vision/object_poses /pr2/pick_and_place/status /baxter/pick_and_place/status /pr2/pick_and_place/feedback /baxter/pick_and_place/feedback"/>
+  <arg name="camera_topics" value="/pr2/head_camera/rgb/image_raw /pr2/head_camera/depth/image_raw /pr2/head_camera/rgb/camera_info /vision/detections /tf /tf_static"/>
+  <node if="$(eval arg('record') and not arg('record_images'))" name="recorder" pkg="multi_robot_task_tree"
+        type="after_clock" required="true" args="rosbag record -O $(arg bag_path) $(arg run_topics)"/>
+  <node if="$(eval arg('record') and arg('record_images'))" name="recorder" pkg="multi_robot_task_tree"
+        type="after_clock" required="true" args="rosbag record -O $(arg bag_path) $(arg run_topics) $(arg camera_topics)"/>
 </launch>
