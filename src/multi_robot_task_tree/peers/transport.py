@@ -137,10 +137,10 @@ class ReceiveLimits:
 
     frames_per_s: float = 50_000.0  # frames read, all connections together
     frame_burst: float = 10_000.0
-    messages_per_s: float = 2_000.0  # decoded, per sender key
-    message_burst: float = 4_000.0
-    bytes_per_s: float = 4 * 1024 * 1024  # decoded, per sender key
-    byte_burst: float = 4 * 1024 * 1024
+    messages_per_s: float = 1_000.0  # decoded, per sender key
+    message_burst: float = 2_000.0
+    bytes_per_s: float = 2 * 1024 * 1024  # decoded, per sender key
+    byte_burst: float = 2 * 1024 * 1024
 
     @classmethod
     def unlimited(cls) -> ReceiveLimits:
@@ -522,12 +522,14 @@ class PeerTransport:
         # is only itself).
         key_robot = frame.get("User-Id") if self._curve is not None else None
         budget_key = key_robot if key_robot is not None else connection
-        shown = key_robot or "a plain connection"
         if not self._within_budget(budget_key, len(frame), now):
             self.stats.over_budget += 1
-            self._throttle.warning(f"budget {budget_key!r}", f"robot {self.me.robot}: dropped unread a "
-                                   f"message from {shown}: over its budget of {self._limits.messages_per_s:g} "
-                                   f"messages and {self._limits.bytes_per_s / 1e6:g} MB per second")
+            shown = f"{key_robot}'s key" if key_robot else "a plain connection"
+            limits = self._limits
+            self._throttle.warning(f"budget {key_robot or _UNKNOWN_SENDER}",
+                                   f"robot {self.me.robot}: dropped unread a message from {shown}: over its "
+                                   f"budget of {limits.messages_per_s:g} messages and "
+                                   f"{limits.bytes_per_s / 2**20:g} MiB per second")
             return
         if extra:
             self._reject("malformed", connection, key_robot, f"{extra + 1} frames instead of 1")
