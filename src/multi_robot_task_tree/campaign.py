@@ -1,5 +1,7 @@
 """The fault campaign: many randomised team runs under message loss, delay, duplication and reordering,
-killed and restarted robots, and partitions that heal; each run judged from its merged timeline.
+killed and restarted robots, partitions that heal and partitions that outlast the lease, a robot killed
+right after a step, and hostile connections holding a team key (spoofing, handover attempts, a flood);
+each run judged from its merged timeline.
 
 ``bench/fault_campaign`` runs it at full size; ``test/test_fault_campaign.py`` runs a short form. Each
 run is a real ``run_kinematic`` (one OS process per robot, CURVE-authenticated ZeroMQ on loopback) with
@@ -10,14 +12,23 @@ the kinematic clock sped up. What is measured per run:
 * violations: any broken rule of the tree (analysis/timeline.py), duplicates included;
 * lost steps: leaves some robot finished that a robot alive at the end does not know as done;
 * recovery: for a kill, a restart or a partition, the run time from the fault (the kill, or the heal)
-  to the next step started anywhere on the team.
+  to the next step started anywhere on the team;
+* crashes: robots that died without being killed (no report);
+* under a flood: the flooded robot's loop period (median and 99th percentile, wall milliseconds), to
+  hold against the nominal ``1000 / RATE_HZ``.
+
+The attackers are ``peers/flood.py`` processes started beside the robots with a key of the run's team
+(a stolen key file): they target one robot's ROUTER for the whole run.
 """
 
 from __future__ import annotations
 
 import random
 import statistics
+import subprocess
+import sys
 import tempfile
+import time
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
@@ -37,8 +48,9 @@ class FaultCase:
 
     name: str
     faults: Callable[[random.Random, list[str], float], dict] | None = None
-    process: str | None = None  # "kill" or "restart"
+    process: str | None = None  # "kill", "restart" or "kill_after_step"
     on_silence: str = "takeover"
+    attacks: Callable[[random.Random, list[str]], list[dict]] | None = None  # flood.py arguments per attacker
 
 
 def _loss(rng, robots, est):
@@ -63,6 +75,33 @@ def _partition(rng, robots, est):
             "partition_end_s": round(start + rng.uniform(0.3, 1.5), 3), "seed": rng.randrange(2**31)}
 
 
+def _partition_long(rng, robots, est):
+    shuffled = robots[:]
+    rng.shuffle(shuffled)
+    cut = rng.randint(1, len(robots) - 1)
+    start = STARTUP_S + rng.uniform(0.1, 0.3)
+    # Longer than the lease (2 s of wall time): each side presumes the other gone and may take over.
+    return {"partitions": [[shuffled[:cut], shuffled[cut:]]], "partition_start_s": round(start, 3),
+            "partition_end_s": round(start + rng.uniform(2.5, 4.0), 3), "seed": rng.randrange(2**31)}
+
+
+def _insider(rng, robots):
+    """With one robot's key, at another robot's ROUTER: speak as a third robot under its routing id, and
+    hold connections named after the key's robot (a handover attempt against its real link)."""
+    key, target = rng.sample(robots, 2)
+    others = [r for r in robots if r != key]
+    name = rng.choice(others)  # with two robots: the target itself
+    # Not a flood (that is the next case): a steady 200 messages per second.
+    return [{"kind": "spoof", "as": key, "target": target, "name": name, "rate": 200},
+            {"kind": "silent", "as": key, "target": target, "name": key}]
+
+
+def _flood(rng, robots):
+    """With one robot's key, 60 KB invalid frames from one connection at another robot, all run long."""
+    key, target = rng.sample(robots, 2)
+    return [{"kind": "junk", "as": key, "target": target, "size": 60_000}]
+
+
 CASES = {
     "loss_20": FaultCase("loss_20", _loss),
     "delay_0_100ms": FaultCase("delay_0_100ms", _delay),
@@ -70,7 +109,35 @@ CASES = {
     "kill_one": FaultCase("kill_one", process="kill"),
     "restart_one": FaultCase("restart_one", process="restart"),
     "partition_heals": FaultCase("partition_heals", _partition),
+    "insider_spoof_handover": FaultCase("insider_spoof_handover", attacks=_insider),
+    "flood": FaultCase("flood", attacks=_flood),
+    "kill_after_step": FaultCase("kill_after_step", process="kill_after_step"),
+    "partition_long": FaultCase("partition_long", _partition_long),
 }
+NEEDS_WORLD_CHECK = ("kill_after_step", "partition_long")
+"""Cases whose 'no duplicate' rests on the world check (a robot looks at the object before it takes over
+a step): from the messages alone a step whose 'done' died with its robot, or one done on the far side of
+a long partition, looks open."""
+ATTACK_S = 30.0  # attackers outlast every run (they are killed when it ends)
+
+
+def attackers(attacks: list[dict]) -> Callable:
+    """A ``companions`` callback for ``run_kinematic``: one ``peers/flood.py`` process per attack."""
+
+    def start(team_file, endpoints, t0) -> list[subprocess.Popen]:
+        if team_file is None:
+            raise ValueError("the campaign's attackers need a CURVE team (keys to steal)")
+        procs = []
+        for attack in attacks:
+            cmd = [sys.executable, "-m", "multi_robot_task_tree.peers.flood", "--team-file", str(team_file),
+                   "--target", attack["target"], "--as", attack["as"], "--kind", attack["kind"],
+                   "--name", attack.get("name", ""), "--size", str(attack.get("size", 60_000)),
+                   "--rate", str(attack.get("rate", 0)), "--seconds", str(ATTACK_S),
+                   "--delay-s", str(max(0.0, t0 - time.time()))]
+            procs.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL))
+        return procs
+
+    return start
 
 
 @dataclass
@@ -86,6 +153,8 @@ class RunOutcome:
     recovery_s: float | None
     makespan: float
     fault: dict = field(default_factory=dict)
+    crashes: int = 0  # robots that died without being killed (no report)
+    loop_period_ms: dict | None = None  # the flooded robot's loop period: median, p99, max
 
 
 def duplicates_of(executions: list[dict]) -> int:
@@ -113,9 +182,16 @@ def run_one(case_name: str, seed: int) -> RunOutcome:
     robots = list(scenario["robots"])
     est = STEP_S * n_leaves / n_robots + STEP_S  # a rough makespan, to place faults inside the run
     faults = case.faults(rng, robots, est) if case.faults else None
-    kill = restart = None
+    kill = restart = kill_after_step = None
     fault_info: dict = dict(faults or {})
-    if case.process:
+    attacks = case.attacks(rng, robots) if case.attacks else []
+    if attacks:
+        fault_info["attacks"] = attacks
+    if case.process == "kill_after_step":
+        victim = rng.choice(robots)
+        kill_after_step = {victim: rng.randint(1, 2)}
+        fault_info.update(victim=victim, kill_after_step=kill_after_step[victim])
+    elif case.process:
         victim = rng.choice(robots)
         kill = {victim: round(rng.uniform(0.5, 0.8 * est), 2)}
         fault_info.update(victim=victim, kill_at=kill[victim])
@@ -126,19 +202,26 @@ def run_one(case_name: str, seed: int) -> RunOutcome:
         task_file, scenario_file = write_case(Path(tmp), tree, scenario)
         extra = {r: {"--on-silence": case.on_silence} for r in robots}
         run = run_kinematic(task_file, scenario_file, speed=SPEED, rate=RATE_HZ, timeout=90.0,
-                            faults=faults, kill=kill, restart=restart, extra_args=extra)
+                            faults=faults, kill=kill, restart=restart, extra_args=extra,
+                            kill_after_step=kill_after_step,
+                            companions=attackers(attacks) if attacks else None)
     executions = run["executions"]
     fault_time = None
-    if kill:
-        fault_time = run["killed"].get(next(iter(kill)))
+    if kill or kill_after_step:
+        fault_time = run["killed"].get(next(iter(kill or kill_after_step)))
+        if kill_after_step:
+            fault_info.update(killed_at=fault_time, kill_delay_ms=run["kill_delays_ms"].get(victim))
     elif faults and faults.get("partitions"):
         fault_time = (faults["partition_end_s"] - STARTUP_S) * SPEED
     recovery = None
     if fault_time is not None:
         later = [e["start"] for e in executions if e["start"] > fault_time]
         recovery = round(min(later) - fault_time, 3) if later else None
+    crashes = sum(1 for name, stats in run["robot_stats"].items() if stats is None and name not in run["killed"])
+    flooded = next((a["target"] for a in attacks if a["kind"] == "junk"), None)
+    period = (run["robot_stats"].get(flooded) or {}).get("loop_period_ms") if flooded else None
     return RunOutcome(case_name, seed, n_robots, n_leaves, run["completed"], duplicates_of(executions),
-                      run["violations"], lost_steps(run), recovery, run["makespan"], fault_info)
+                      run["violations"], lost_steps(run), recovery, run["makespan"], fault_info, crashes, period)
 
 
 def lost_steps(run: dict) -> int:
@@ -168,12 +251,24 @@ def summarise(outcomes: list[RunOutcome]) -> list[dict]:
             "violations": sum(len(o.violations) for o in runs),
             "lost": sum(o.lost for o in runs),
             "median_recovery_s": round(statistics.median(recoveries), 2) if recoveries else None,
+            "crashes": sum(o.crashes for o in runs),
+            "flood_period_ms": _flood_period(runs),
         })
     return rows
 
 
+def _flood_period(runs: list[RunOutcome]) -> str | None:
+    """The flooded robots' loop period over the runs: median of medians / worst p99, in ms."""
+    periods = [o.loop_period_ms for o in runs if o.loop_period_ms]
+    if not periods:
+        return None
+    return (f"{statistics.median(p['median'] for p in periods):.0f} / {max(p['p99'] for p in periods):.0f} "
+            f"(nominal {1000 / RATE_HZ:.0f})")
+
+
 def table(rows: list[dict]) -> str:
-    head = ["case", "runs", "completed", "duplicates", "violations", "lost", "median_recovery_s"]
+    head = ["case", "runs", "completed", "duplicates", "violations", "lost", "crashes", "median_recovery_s",
+            "flood_period_ms"]
     lines = [" | ".join(head), " | ".join("---" for _ in head)]
     for row in rows:
         lines.append(" | ".join("-" if row[h] is None else str(row[h]) for h in head))

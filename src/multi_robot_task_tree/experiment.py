@@ -15,7 +15,9 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -93,13 +95,20 @@ def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, spee
                   robot_speed: float = 0.1, rate: float = 20.0, traffic: str = "changes",
                   host: str = "127.0.0.1", log_level: str = "WARNING", extra_args: dict | None = None,
                   faults: dict | None = None, kill: dict[str, float] | None = None,
-                  restart: dict[str, float] | None = None, plain: bool = False) -> dict:
+                  restart: dict[str, float] | None = None, plain: bool = False,
+                  kill_after_step: dict[str, int] | None = None,
+                  companions: Callable[[Path | None, list[Endpoint], float], list[subprocess.Popen]] | None = None,
+                  ) -> dict:
     """Run the team once and return the run's JSON document (see README).
 
     ``faults``: fault injection for every robot's sends (peers/faults.py fields). ``kill``: robot ->
-    run time (simulated seconds) at which its process gets SIGKILL; ``restart``: robot -> seconds after
-    its kill at which a new process takes its place (same endpoint, new incarnation). Links are
-    CURVE-authenticated with keys made for this run, unless ``plain``.
+    run time (simulated seconds) at which its process gets SIGKILL; ``kill_after_step``: robot -> n, its
+    process gets SIGKILL as soon as its journal shows its n-th finished step (a watcher reads the journal
+    every half millisecond; ``kill_delays_ms`` in the result says how long after the journal line). ``restart``:
+    robot -> seconds after its kill at which a new process takes its place (same endpoint, new
+    incarnation). Links are CURVE-authenticated with keys made for this run, unless ``plain``.
+    ``companions(team_file, endpoints, t0)`` starts processes beside the robots (the fault campaign's
+    attackers: ``team_file`` is None with plain links); they are killed when the run ends.
     """
     tree = load_task(task)
     scenario = load_scenario(scenario_file)
@@ -133,6 +142,8 @@ def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, spee
                 cmd += [flag, str(value)]
             robots[name] = RobotProcess(name, cmd, journal, report)
             robots[name].start()
+        watchers = [_KillAfterStep(robots[name], n, run_time) for name, n in (kill_after_step or {}).items()]
+        extra = companions(None if plain else Path(tmp, "keys", TEAM_FILE), team, t0) if companions else []
         deadline = time.monotonic() + STARTUP_S + timeout + 10.0
         kill_plan = dict(kill or {})
         while time.monotonic() < deadline:
@@ -152,14 +163,22 @@ def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, spee
                         continue  # the rest of the team has finished and left: nobody to rejoin
                     robot.restarts += 1
                     robot.start()
-            pending = kill_plan or any(r.restart_at is not None for r in robots.values())
+            for watcher in watchers:
+                if watcher.robot.killed_at is not None and watcher.robot.restart_at is None and restart \
+                        and watcher.robot.name in restart and not watcher.robot.restarts:
+                    watcher.robot.restart_at = watcher.robot.killed_at + restart[watcher.robot.name]
+            pending = kill_plan or any(r.restart_at is not None for r in robots.values()) or any(
+                w.robot.killed_at is None and w.is_alive() for w in watchers)
             if not pending and all(r.proc.poll() is not None for r in robots.values()):
                 break
             time.sleep(0.02)
-        for robot in robots.values():
-            if robot.proc.poll() is None:
-                robot.proc.kill()
-                robot.proc.wait()
+        for watcher in watchers:
+            watcher.stop.set()
+            watcher.join()
+        for process in [*extra, *(robot.proc for robot in robots.values())]:
+            if process.poll() is None:
+                process.kill()
+                process.wait()
         reports = {name: json.loads(r.report.read_text()) if r.report.exists() else None
                    for name, r in robots.items()}
         executions = [e for r in robots.values() for e in _journal_records(r)]
@@ -182,10 +201,42 @@ def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, spee
         "violations": violations,
         "killed": {name: round(r.killed_at, 3) for name, r in robots.items() if r.killed_at is not None},
         "restarted": sorted(name for name, r in robots.items() if r.restarts),
-        "robot_stats": {name: rep and {k: rep[k] for k in ("stats", "transport", "cycles")}
+        "kill_delays_ms": {w.robot.name: w.delay_ms for w in watchers if w.delay_ms is not None},
+        "robot_stats": {name: rep and {k: rep.get(k) for k in ("stats", "transport", "cycles", "loop_period_ms")}
                         for name, rep in reports.items()},
         "robot_done": {name: rep["done"] for name, rep in reports.items() if rep is not None},
     }
+
+
+class _KillAfterStep(threading.Thread):
+    """SIGKILLs a robot as soon as its journal shows its n-th finished step: the worst moment to die.
+
+    The controller journals a finished step before it tells its teammates, so a kill right after the
+    journal line may come before the step's 'done' has left the process.
+    """
+
+    def __init__(self, robot: RobotProcess, n: int, run_time: Callable[[], float]):
+        super().__init__(daemon=True)
+        self.robot, self.n, self.run_time = robot, n, run_time
+        self.stop = threading.Event()
+        self.delay_ms: float | None = None
+        self.start()
+
+    def run(self) -> None:
+        size = -1
+        while not self.stop.is_set() and self.robot.proc is not None and self.robot.proc.poll() is None:
+            try:
+                stat = os.stat(self.robot.journal)
+            except OSError:
+                time.sleep(0.001)
+                continue
+            if stat.st_size != size:
+                size = stat.st_size
+                if len(Journal.finished(str(self.robot.journal), self.robot.name)) >= self.n:
+                    self.delay_ms = round(1000 * (time.time() - stat.st_mtime), 2)  # journal line to SIGKILL
+                    self.robot.kill(self.run_time())
+                    return
+            time.sleep(0.0005)
 
 
 def _journal_records(robot: RobotProcess) -> list[dict]:

@@ -54,8 +54,9 @@ def node_ids(depth: int = 3, width: int = 8) -> list[str]:
 
 
 def flood(url: str, curve: tuple[bytes, bytes, bytes] | None, kind: str, seconds: float, *, robot: str = "",
-          name: str = "", size: int = 60_000, reconnect_s: float = 0.06) -> dict:
-    """Send for ``seconds``; returns counts of what was sent and what ZeroMQ refused to queue."""
+          name: str = "", size: int = 60_000, reconnect_s: float = 0.06, rate: float = 0.0) -> dict:
+    """Send for ``seconds`` (at most ``rate`` frames per second; 0: as fast as ZeroMQ takes them);
+    returns counts of what was sent and what ZeroMQ refused to queue."""
     context = zmq.Context()
     sent = refused = connections = 0
     deadline = time.monotonic() + seconds
@@ -77,8 +78,12 @@ def flood(url: str, curve: tuple[bytes, bytes, bytes] | None, kind: str, seconds
                 frames = [encode({"v": 1, "type": mtype, "robot": sender, "seq": seq, "time": 0.0, "node": node,
                                   "claim": 1}) for seq, node in enumerate(node_ids())]
             seq = 0
+            batch = 100 if rate <= 0 else max(1, int(rate / 100))
+            started = time.monotonic()
             while time.monotonic() < deadline:
-                for _ in range(100):
+                if rate > 0 and (ahead := seq / rate - (time.monotonic() - started)) > 0:
+                    time.sleep(ahead)
+                for _ in range(batch):
                     try:
                         sock.send(frames[seq % len(frames)], zmq.NOBLOCK, copy=False)
                         sent += 1
@@ -104,6 +109,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--size", type=int, default=60_000, help="junk: bytes per frame (default 60000)")
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--reconnect-s", type=float, default=0.06, help="silent: seconds between connections")
+    parser.add_argument("--rate", type=float, default=0.0,
+                        help="frames per second at most (default 0: as fast as ZeroMQ takes them)")
     parser.add_argument("--delay-s", type=float, default=0.0, help="wait this long before starting")
     args = parser.parse_args(argv)
     try:
@@ -119,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
         exit_on_input_error(err, parser.prog)
     time.sleep(max(0.0, args.delay_s))
     result = flood(url, curve, args.kind, args.seconds, robot=args.robot or "", name=args.name, size=args.size,
-                   reconnect_s=args.reconnect_s)
+                   reconnect_s=args.reconnect_s, rate=args.rate)
     print(json.dumps(result), flush=True)
     return 0
 

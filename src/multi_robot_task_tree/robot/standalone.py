@@ -97,6 +97,16 @@ class Journal:
                 if r.get("robot") == robot and r.get("end") is not None and r.get("success", True)}
 
 
+def loop_periods(ticks: list[float]) -> dict[str, float] | None:
+    """Median, 99th percentile and largest wall-clock period between cycles, in milliseconds."""
+    periods = sorted(1000 * (b - a) for a, b in zip(ticks, ticks[1:], strict=False))
+    if not periods:
+        return None
+    return {"median": round(periods[len(periods) // 2], 2),
+            "p99": round(periods[min(len(periods) - 1, int(0.99 * len(periods)))], 2),
+            "max": round(periods[-1], 2)}
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="multi_robot_task_tree.robot.standalone",
@@ -204,7 +214,8 @@ def main(argv: list[str] | None = None) -> int:
     def should_stop() -> bool:
         return stop["signal"] or time.monotonic() > deadline or controller.finished
 
-    controller.run(should_stop)
+    ticks: list[float] = []  # wall time of every cycle: the loop's period, for the fault campaign's flood case
+    controller.run(should_stop, after_step=lambda: ticks.append(time.monotonic()))
     controller.farewell()
     result = {
         "robot": args.robot,
@@ -213,6 +224,7 @@ def main(argv: list[str] | None = None) -> int:
         "done": sorted(controller.tree.by_id[n].label for n in controller.claims.done),
         "stats": controller.stats,
         "cycles": controller.cycle,
+        "loop_period_ms": loop_periods(ticks),
         "transport": {key: ({str(k): v for k, v in value.items()} if isinstance(value, dict) else value)
                       for key, value in vars(link.stats).items()},
     }
