@@ -75,8 +75,10 @@ def summary(values: list[float]) -> str:
 @pytest.mark.parametrize("case", [
     ("junk", "pr2", 60_000),  # 60 KB invalid frames with pr2's own key
     ("done", "youbot", 0),  # well-formed 'done' messages, as fast as they go, with youbot's key
+    ("costly", "youbot", 0),  # the dearest invalid frames, each on a new connection, with youbot's key
     ("junk", "plain", 60_000),  # plain links: any local process
-], ids=["junk with pr2's key", "valid dones with youbot's key", "junk on plain links"])
+], ids=["junk with pr2's key", "valid dones with youbot's key", "costly junk with youbot's key",
+        "junk on plain links"])
 def test_a_flood_from_one_connection_leaves_a_teammates_messages_and_the_loop_alone(tmp_path, case):
     kind, key, size = case
     plain = key == "plain"
@@ -126,11 +128,14 @@ def test_a_flood_from_one_connection_leaves_a_teammates_messages_and_the_loop_al
           f"pr2 heard every {summary([1000 * g for g in gaps])}; receiver CPU {out['cpu_s']:.2f} s; {stats}")
     # Every message of pr2 arrived, in order: the flood crowded nothing out.
     assert [claim for _, claim in out["heard"]] == list(range(n))
-    assert flood["sent"] > 1000
+    assert flood["sent"] > (100 if kind == "costly" else 1000)
     assert stats["malformed"] + stats["over_budget"] + stats["bad_connection"] > 0
+    assert flood["connections"] > (100 if kind == "costly" else 0)
     if kind == "junk":
         assert stats["malformed"] == 1  # decoded once; the connection was ignored from then on
         assert stats["messages_received"] == n
-    else:  # youbot's dones are youbot's to send: accepted up to its budget, the rest dropped unread
+    elif kind == "done":  # youbot's dones are youbot's to send: accepted up to its budget, the rest dropped unread
         assert stats["over_budget"] > 0 and stats["messages_received"] > n
+    else:  # each connection's one frame is decoded only while youbot's key has decoding time left
+        assert stats["over_budget"] > 0 and stats["messages_received"] == n
     assert len(flooded) > 0.5 * FLOOD_S * LOOP_HZ  # the loop went on cycling through the flood

@@ -4,6 +4,9 @@ It holds a team key (``--as ROBOT``: that robot's secret key file next to the te
 key would be used) or none (``--plain``), and sends for ``--seconds`` as fast as ZeroMQ takes it:
 
 * ``junk``: invalid frames of ``--size`` bytes (not JSON);
+* ``costly``: invalid frames that are as dear to refuse as a frame can be (a 60 KB digest whose last
+  of some 4,000 entries is wrong), each on a new connection, so that no connection is ignored for having
+  sent one;
 * ``spoof``: well-formed messages in another robot's name (``--name``), with a routing id of that name;
 * ``done``: well-formed ``done`` messages for node ids ``0`` .. ``0.N.N`` in the key's own robot's name;
 * ``silent``: connections that say nothing, one after another (``--reconnect-s`` apart), named ``--name``.
@@ -28,7 +31,7 @@ from ..errors import InputError, exit_on_input_error
 from .team import SECRET_SUFFIX, load_key_pair, load_team
 from .wire import encode
 
-KINDS = ("junk", "spoof", "done", "silent")
+KINDS = ("junk", "costly", "spoof", "done", "silent")
 
 
 def connect(context: zmq.Context, url: str, curve: tuple[bytes, bytes, bytes] | None,
@@ -53,6 +56,14 @@ def node_ids(depth: int = 3, width: int = 8) -> list[str]:
     return ids
 
 
+def costly_frame(robot: str) -> bytes:
+    """A digest that checks out until its very last entry (about 60 KB): the dearest frame to refuse."""
+    entry = ["0.1.2", robot]
+    done = [entry] * (60_000 // len(json.dumps(entry, separators=(",", ":")))) + [["0.1", 5]]
+    return json.dumps({"v": 1, "type": "digest", "robot": robot, "seq": 0, "time": 0.0, "done": done, "held": [],
+                       "last_claim": 0, "tree": "ab"}, separators=(",", ":")).encode()
+
+
 def flood(url: str, curve: tuple[bytes, bytes, bytes] | None, kind: str, seconds: float, *, robot: str = "",
           name: str = "", size: int = 60_000, reconnect_s: float = 0.06, rate: float = 0.0) -> dict:
     """Send for ``seconds`` (at most ``rate`` frames per second; 0: as fast as ZeroMQ takes them);
@@ -61,7 +72,20 @@ def flood(url: str, curve: tuple[bytes, bytes, bytes] | None, kind: str, seconds
     sent = refused = connections = 0
     deadline = time.monotonic() + seconds
     try:
-        if kind == "silent":
+        if kind == "costly":
+            frame, open_socks = costly_frame(robot or "pr2"), []
+            while time.monotonic() < deadline:
+                sock = connect(context, url, curve, None)
+                sock.send(frame, copy=False)
+                sent += 1
+                connections += 1
+                open_socks.append((time.monotonic(), sock))
+                while open_socks and time.monotonic() - open_socks[0][0] > 1.0:  # its frame has gone by then
+                    open_socks.pop(0)[1].close(linger=0)
+                time.sleep(1.0 / (rate or 200.0))  # new connections per second: 200 unless told
+            for _, sock in open_socks:
+                sock.close(linger=0)
+        elif kind == "silent":
             while time.monotonic() < deadline:
                 sock = connect(context, url, curve, name.encode() or None)
                 connections += 1

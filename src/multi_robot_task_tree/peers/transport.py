@@ -126,21 +126,24 @@ class Endpoint:
 class ReceiveLimits:
     """How much work the receive side does at most, whoever sends what.
 
-    Reading a frame and dropping it unread is cheap (a few microseconds); decoding one is not (a 60 KB
-    frame of JSON is half a millisecond). So: a global rate of frames read (each frame read counts,
-    read or dropped), and per sender key (per connection without CURVE) a rate of messages and bytes
-    decoded. Frames beyond a rate are dropped unread and counted in ``over_budget``; when the reads run
-    out, ``poll`` waits and leaves the rest in ZeroMQ's queues (bounded by :data:`RECV_HWM` per
-    connection, the senders' queues fill next). Rates are per second with a burst of as much again, far
-    above what a robot sends (a few messages per cycle) and far below what costs the loop its period.
+    Reading a frame and dropping it unread is cheap (a few microseconds); decoding one is not, and what
+    it costs depends on what is in it, not on its size alone (64 KB of JSON that fails at the last of
+    4,000 list entries takes 10-30 ms to refuse, 64 KB of zeros 0.06 ms). So: a global rate of frames
+    read (each frame read counts, decoded or dropped), and per sender key (per connection without CURVE)
+    a rate of messages decoded and a share of the time spent decoding, measured. Beyond either a frame
+    is dropped unread and counted in ``over_budget``; when the reads run out, ``poll`` waits and leaves
+    the rest in ZeroMQ's queues (bounded by :data:`RECV_HWM` per connection; the senders' queues fill
+    next). Each rate comes with a burst of about as much again, far above what a robot sends (a few
+    messages per cycle, decoded in tens of microseconds each) and far below what costs the loop its
+    period.
     """
 
     frames_per_s: float = 50_000.0  # frames read, all connections together
     frame_burst: float = 10_000.0
     messages_per_s: float = 1_000.0  # decoded, per sender key
     message_burst: float = 2_000.0
-    bytes_per_s: float = 2 * 1024 * 1024  # decoded, per sender key
-    byte_burst: float = 2 * 1024 * 1024
+    decode_share: float = 0.05  # seconds spent decoding per second, per sender key
+    decode_burst_s: float = 0.1
 
     @classmethod
     def unlimited(cls) -> ReceiveLimits:
@@ -150,25 +153,40 @@ class ReceiveLimits:
 
 
 class _Bucket:
-    """A token bucket: ``rate`` tokens per second, at most ``burst`` saved up."""
+    """A token bucket: ``rate`` tokens per second, at most ``burst`` saved up; ``charge`` may go into debt."""
 
     __slots__ = ("rate", "burst", "tokens", "at")
 
     def __init__(self, rate: float, burst: float, now: float):
         self.rate, self.burst, self.tokens, self.at = rate, burst, burst, now
 
-    def take(self, amount: float, now: float) -> bool:
-        if self.rate == math.inf:
-            return True
+    def _refill(self, now: float) -> None:
         self.tokens = min(self.burst, self.tokens + (now - self.at) * self.rate)
         self.at = now
+
+    def take(self, amount: float, now: float) -> bool:
+        """Take ``amount`` if it is there."""
+        if self.rate == math.inf:
+            return True
+        self._refill(now)
         if self.tokens < amount:
             return False
         self.tokens -= amount
         return True
 
+    def solvent(self, now: float) -> bool:
+        """Not in debt (for costs known only afterwards, charged with :meth:`charge`)."""
+        if self.rate == math.inf:
+            return True
+        self._refill(now)
+        return self.tokens > 0
+
+    def charge(self, amount: float) -> None:
+        if self.rate != math.inf:
+            self.tokens -= amount
+
     def wait_s(self, amount: float) -> float:
-        """Seconds until ``amount`` tokens are there (as of the last ``take``)."""
+        """Seconds until ``amount`` tokens are there (as of the last refill)."""
         return max(0.0, (amount - self.tokens) / self.rate) if self.rate != math.inf else 0.0
 
 
@@ -522,23 +540,28 @@ class PeerTransport:
         # is only itself).
         key_robot = frame.get("User-Id") if self._curve is not None else None
         budget_key = key_robot if key_robot is not None else connection
-        if not self._within_budget(budget_key, len(frame), now):
+        budget = self._budget(budget_key, now)
+        messages, decode_time = budget
+        if not (decode_time.solvent(now) and messages.take(1.0, now)):
             self.stats.over_budget += 1
             shown = f"{key_robot}'s key" if key_robot else "a plain connection"
             limits = self._limits
             self._throttle.warning(f"budget {key_robot or _UNKNOWN_SENDER}",
                                    f"robot {self.me.robot}: dropped unread a message from {shown}: over its "
                                    f"budget of {limits.messages_per_s:g} messages and "
-                                   f"{limits.bytes_per_s / 2**20:g} MiB per second")
+                                   f"{limits.decode_share:.0%} of the time decoding")
             return
         if extra:
             self._reject("malformed", connection, key_robot, f"{extra + 1} frames instead of 1")
             return
+        started = time.perf_counter()
         try:
             msg = decode(frame.bytes)
         except WireError as err:
+            decode_time.charge(time.perf_counter() - started)
             self._reject("malformed", connection, key_robot, str(err))
             return
+        decode_time.charge(time.perf_counter() - started)
         robot = msg["robot"]
         if self._curve is not None and robot != key_robot:
             self._reject("spoofed", connection, key_robot, f"message says it is from {robot!r}")
@@ -550,17 +573,17 @@ class PeerTransport:
         self.stats.received_by_type[msg["type"]] += 1
         received.append(msg)
 
-    def _within_budget(self, key: object, size: int, now: float) -> bool:
+    def _budget(self, key: object, now: float) -> tuple[_Bucket, _Bucket]:
+        """The sender's (messages, decoding time) buckets."""
         budget = self._budgets.get(key)
         if budget is None:
             if len(self._budgets) >= _MAX_TRACKED:  # plain mode, many connections: start afresh
                 self._budgets.clear()
             limits = self._limits
             budget = (_Bucket(limits.messages_per_s, limits.message_burst, now),
-                      _Bucket(limits.bytes_per_s, limits.byte_burst, now))
+                      _Bucket(limits.decode_share, limits.decode_burst_s, now))
             self._budgets[key] = budget
-        messages, size_budget = budget
-        return messages.take(1.0, now) and size_budget.take(float(size), now)
+        return budget
 
     def _reject(self, counter: str, connection: bytes, key_robot: str | None, reason: str) -> None:
         """Drop an invalid message, and everything its connection sends from now on.
