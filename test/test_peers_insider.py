@@ -185,7 +185,7 @@ VICTIM = textwrap.dedent("""
     while time.monotonic() < end:
         got += len(link.poll(0.05))
     link.close()
-    print("received", got, flush=True)
+    print("received", got, "restarts", link.stats.receiver_restarts, flush=True)
 """)
 
 
@@ -227,7 +227,65 @@ def test_forged_dones_from_a_connection_that_then_vanishes_do_not_abort_the_rece
     assert sent > 1000
     assert victim.returncode == 0, f"receiver died with {victim.returncode}: {err[-500:]}"
     assert "Assertion failed" not in err
-    assert int(out.split()[-1]) > 0  # and it went on reading what had been queued
+    assert int(out.split()[1]) > 0  # and it went on reading what had been queued
+
+
+PINGING_ATTACKER = textwrap.dedent("""
+    import os, sys, time, zmq
+    from multi_robot_task_tree.peers.team import load_team, load_key_pair
+    from multi_robot_task_tree.peers.wire import encode
+    team = load_team(sys.argv[1])
+    public, secret = load_key_pair(sys.argv[2])
+    sock = zmq.Context().socket(zmq.DEALER)
+    sock.setsockopt(zmq.HEARTBEAT_IVL, 1)  # a ZMTP PING every millisecond, among the messages
+    sock.setsockopt(zmq.SNDHWM, 100000)
+    sock.curve_serverkey, sock.curve_publickey, sock.curve_secretkey = team.public_keys["baxter"], public, secret
+    sock.connect(team.member("baxter").endpoint.url)
+    time.sleep(0.3)
+    for seq in range(3000):
+        msg = {"v": 1, "type": "done", "robot": "pr2", "seq": seq, "time": 1.0, "node": "0.1", "claim": 1}
+        try:
+            sock.send(encode(msg), zmq.NOBLOCK)
+        except zmq.Again:
+            time.sleep(0.0001)
+    time.sleep(0.5)
+    os._exit(0)  # gone at once, with whatever it had not read: the kernel resets the connection
+""")
+
+
+@pytest.mark.timeout(300)
+def test_a_robot_survives_the_abort_that_a_pinging_sender_can_still_cause_in_libzmq(keys):
+    """The second way into the same assertion, which no socket option closes (see peers/inbox.py).
+
+    A sender that sends ZMTP PINGs among its messages, fills the queue and resets the connection makes
+    the receiving engine answer a PING after it marked itself failed: libzmq aborts the process that
+    reads the socket (3 of 10 tries of this test before the reading moved into a process of its own, 2
+    of 10 receive processes after). The robot's
+    transport must survive it: its receive process may die and be replaced, the robot goes on.
+    """
+    team, key_dir = keys
+    restarts, tries = 0, 10
+    for _ in range(tries):
+        victim = subprocess.Popen([sys.executable, "-c", VICTIM, str(key_dir / "team.yaml"), "1.5"],
+                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        attacker = None
+        try:
+            assert victim.stdout.readline().strip() == "up"
+            attacker = subprocess.Popen([sys.executable, "-c", PINGING_ATTACKER, str(key_dir / "team.yaml"),
+                                         str(key_dir / "pr2.key_secret")])
+            time.sleep(0.2)
+            victim.stdin.write("go\n")  # it reads again 1.5 s later, once the attacker is gone
+            victim.stdin.flush()
+            assert attacker.wait(timeout=60) == 0
+            out, err = victim.communicate(timeout=60)
+        finally:
+            for proc in (victim, attacker):
+                if proc is not None and proc.poll() is None:
+                    proc.kill()
+        assert victim.returncode == 0, f"the robot's process died with {victim.returncode}: {err[-500:]}"
+        assert "Assertion failed" not in err or "receive process died" in err
+        restarts += int(out.split()[-1])
+    print(f"\nreceive process restarted {restarts} times in {tries} tries")
 
 
 @pytest.mark.parametrize("how", ["plain", "unknown key"])

@@ -523,15 +523,19 @@ def test_jitter_reorders_and_duplicate_copies_but_nothing_is_lost(team_of):
 
 
 def test_partition_that_heals(team_of):
-    cut = FaultConfig(partitions=[({"pr2"}, {"baxter", "youbot"})], partition_end_s=0.6)
+    heal_s = 6.0  # after the transports started (each starts its receive process first)
+    cut = FaultConfig(partitions=[({"pr2"}, {"baxter", "youbot"})], partition_end_s=heal_s)
+    started = time.monotonic()
     pr2, baxter, youbot = team_of("pr2", "baxter", "youbot", fault=cut)
+    ready = time.monotonic()  # every partition started before this (each at its transport's start)
+    assert ready - started < heal_s - 0.5, "the team took too long to start for this test"
     for robot in (pr2, baxter, youbot):
         robot.send(release(1))
     assert sorted(m["robot"] for m in settle(youbot, 0.1)) == ["baxter"]  # baxter <-> youbot still talk
     assert sorted(m["robot"] for m in settle(baxter, 0.1)) == ["youbot"]
     assert settle(pr2, 0.1) == []
     assert pr2.stats.fault_dropped == 2 and baxter.stats.fault_dropped == 1
-    time.sleep(max(0.0, 0.65 - 0.3))
+    time.sleep(max(0.0, heal_s + 0.05 - (time.monotonic() - ready)))
     for robot in (pr2, baxter, youbot):
         robot.send(release(2))
     assert sorted(m["robot"] for m in poll_until(pr2, 2)) == ["baxter", "youbot"]

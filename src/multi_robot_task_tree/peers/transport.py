@@ -1,7 +1,9 @@
 """ZeroMQ links between the robots of a team.
 
 Shape: every robot binds ONE ``ROUTER`` socket (its receive side) on the endpoint the configuration gives
-it, and connects one ``DEALER`` per teammate to that teammate's ``ROUTER`` (its send side).
+it, and connects one ``DEALER`` per teammate to that teammate's ``ROUTER`` (its send side). The ROUTER
+lives in a process of its own (:mod:`.inbox`: libzmq can be made to abort the process that reads it),
+which passes on checked messages over a pipe and is restarted if it dies.
 
 Who a message is from is decided by the key, never by the connection's name. With CURVE, ZeroMQ tags
 every message with the robot whose key the connection proved (our ZAP handler's ``User-Id``), and a
@@ -17,24 +19,30 @@ What the controller sees is only :meth:`PeerTransport.send` and :meth:`PeerTrans
   restarting, the network is down) or whose queue is full is dropped and counted, not queued: links use
   ``ZMQ_IMMEDIATE``, so a late or restarted peer never receives a burst of stale state. What it missed
   it learns from the next hello, heartbeat or digest; the protocol above must tolerate loss anyway.
-* ``poll`` reads what has arrived, decodes it with :mod:`.wire`, and returns only valid messages from
-  teammates. Everything else is dropped and counted in :attr:`PeerTransport.stats`; a burst of bad
-  input costs at most one log line per second per sender. The work is bounded (:class:`ReceiveLimits`):
-  frames read per second, messages and bytes decoded per second per key, and a connection that sent
-  one invalid frame is never decoded again. A flood from one connection therefore costs the loop a
-  bounded share of its time and the process a bounded amount of memory, and cannot crowd out another
-  connection's messages (ZeroMQ reads the connections in turn).
+* ``poll`` returns what has arrived: only valid messages from teammates, decoded with :mod:`.wire`.
+  Everything else is dropped and counted in :attr:`PeerTransport.stats`; a burst of bad input costs at
+  most one log line per second per sender. The work is bounded (:class:`ReceiveLimits`): frames read
+  per second, messages and decoding time per second per key, and a connection that sent one invalid
+  frame is never decoded again. A flood from one connection therefore costs a bounded share of a core
+  (in the receive process, not in the robot's loop) and a bounded amount of memory, and cannot crowd
+  out another connection's messages (ZeroMQ reads the connections in turn).
 """
 
 from __future__ import annotations
 
 import heapq
 import itertools
+import json
 import logging
 import math
+import os
 import random
 import re
+import select
+import signal
 import socket
+import subprocess
+import sys
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable
@@ -45,34 +53,24 @@ import zmq
 from zmq.utils.monitor import recv_monitor_message
 
 from ..errors import InputError
-from .curve import ZAP_DOMAIN, CurveConfig, ZapHandler
+from .curve import CurveConfig
 from .faults import FaultConfig, FaultInjector
-from .wire import MAX_MESSAGE_BYTES, ROBOT_NAME, WIRE_VERSION, WireError, decode, encode
+from .inbox import COUNTERS, LogThrottle, ReceiveLimits, config_for, tcp_options
+from .wire import ROBOT_NAME, WIRE_VERSION, WireError, encode
+
+__all__ = ["Endpoint", "PeerTransport", "ReceiveLimits", "TransportError", "TransportStats", "free_ports"]
 
 log = logging.getLogger("multi_robot_task_tree.peers")
 
 SEND_HWM = 1000
 """Messages queued per peer before ``send`` drops (about a second of the busiest traffic we make)."""
-RECV_HWM = 32
-"""Messages ZeroMQ queues per inbound connection before it stops reading that connection's socket (the
-sender's queue fills next): with :data:`MAX_FRAME_BYTES`, at most about 2 MiB per connection."""
 RECONNECT_IVL_MS = 50
 RECONNECT_IVL_MAX_MS = 500
 """A peer that starts late or restarts is connected to within about half a second."""
-TCP_KEEPALIVE_IDLE_S = 1
-TCP_KEEPALIVE_INTVL_S = 1
-TCP_KEEPALIVE_CNT = 3
-TCP_MAXRT_MS = 3000
-"""A link to a machine that vanished (no TCP reset) is torn down by the kernel and redialled: after
-about 4 s idle (keepalive probes) or 3 s of unacknowledged data. Not ZeroMQ's own heartbeats: in
-libzmq 4.3.5 a heartbeat written on a connection that was reset while its receive queue was full
-aborts the process (``Assertion failed: !_io_error``), and a peer can bring about both halves."""
-MAX_FRAME_BYTES = MAX_MESSAGE_BYTES + 1024
-"""A frame bigger than any valid message (plus CURVE's framing) makes ZeroMQ drop the sender's connection
-before it is buffered."""
-LOG_INTERVAL_S = 1.0
+INBOX_START_S = 20.0  # the receive process binds within this (it imports zmq: well under a second)
+INBOX_RETRY_S = 0.2  # a receive process that could not bind (its endpoint not free yet) is tried again
+INBOX_STOP_S = 2.0
 
-_UNKNOWN_SENDER = "<unknown>"
 _HOST_CHARS = re.compile(r"[A-Za-z0-9_.:-]+")
 
 
@@ -122,74 +120,6 @@ class Endpoint:
         return f"{self.robot}@{host}:{self.port}"
 
 
-@dataclass(frozen=True)
-class ReceiveLimits:
-    """How much work the receive side does at most, whoever sends what.
-
-    Reading a frame and dropping it unread is cheap (a few microseconds); decoding one is not, and what
-    it costs depends on what is in it, not on its size alone (64 KB of JSON that fails at the last of
-    4,000 list entries takes 10-30 ms to refuse, 64 KB of zeros 0.06 ms). So: a global rate of frames
-    read (each frame read counts, decoded or dropped), and per sender key (per connection without CURVE)
-    a rate of messages decoded and a share of the time spent decoding, measured. Beyond either a frame
-    is dropped unread and counted in ``over_budget``; when the reads run out, ``poll`` waits and leaves
-    the rest in ZeroMQ's queues (bounded by :data:`RECV_HWM` per connection; the senders' queues fill
-    next). Each rate comes with a burst of about as much again, far above what a robot sends (a few
-    messages per cycle, decoded in tens of microseconds each) and far below what costs the loop its
-    period.
-    """
-
-    frames_per_s: float = 50_000.0  # frames read, all connections together
-    frame_burst: float = 10_000.0
-    messages_per_s: float = 1_000.0  # decoded, per sender key
-    message_burst: float = 2_000.0
-    decode_share: float = 0.05  # seconds spent decoding per second, per sender key
-    decode_burst_s: float = 0.1
-
-    @classmethod
-    def unlimited(cls) -> ReceiveLimits:
-        """No limits: for measuring the sockets alone (loopback_bench)."""
-        inf = math.inf
-        return cls(inf, inf, inf, inf, inf, inf)
-
-
-class _Bucket:
-    """A token bucket: ``rate`` tokens per second, at most ``burst`` saved up; ``charge`` may go into debt."""
-
-    __slots__ = ("rate", "burst", "tokens", "at")
-
-    def __init__(self, rate: float, burst: float, now: float):
-        self.rate, self.burst, self.tokens, self.at = rate, burst, burst, now
-
-    def _refill(self, now: float) -> None:
-        self.tokens = min(self.burst, self.tokens + (now - self.at) * self.rate)
-        self.at = now
-
-    def take(self, amount: float, now: float) -> bool:
-        """Take ``amount`` if it is there."""
-        if self.rate == math.inf:
-            return True
-        self._refill(now)
-        if self.tokens < amount:
-            return False
-        self.tokens -= amount
-        return True
-
-    def solvent(self, now: float) -> bool:
-        """Not in debt (for costs known only afterwards, charged with :meth:`charge`)."""
-        if self.rate == math.inf:
-            return True
-        self._refill(now)
-        return self.tokens > 0
-
-    def charge(self, amount: float) -> None:
-        if self.rate != math.inf:
-            self.tokens -= amount
-
-    def wait_s(self, amount: float) -> float:
-        """Seconds until ``amount`` tokens are there (as of the last refill)."""
-        return max(0.0, (amount - self.tokens) / self.rate) if self.rate != math.inf else 0.0
-
-
 @dataclass
 class TransportStats:
     """What went over the links, for tests, benchmarks and the robot's status line."""
@@ -211,31 +141,12 @@ class TransportStats:
     fault_dropped: int = 0  # fault injection: lost by chance or by a partition
     fault_duplicated: int = 0  # fault injection: extra copies
     fault_delayed: int = 0  # fault injection: copies held back
+    receiver_restarts: int = 0  # the receive process died (a libzmq abort) and another took its place
 
     @property
     def rejected(self) -> int:
         """Everything that arrived and was not handed to the controller."""
         return self.malformed + self.spoofed + self.unknown_sender + self.over_budget + self.bad_connection
-
-
-class _LogThrottle:
-    """At most one log line per interval per key; the lines say how many were held back."""
-
-    def __init__(self, logger: logging.Logger, interval_s: float = LOG_INTERVAL_S):
-        self._log = logger
-        self._interval_s = interval_s
-        self._last: dict[str, float] = {}
-        self._held: Counter[str] = Counter()
-
-    def warning(self, key: str, text: str) -> None:
-        now = time.monotonic()
-        if now - self._last.get(key, -math.inf) < self._interval_s:
-            self._held[key] += 1
-            return
-        held = self._held.pop(key, 0)
-        self._last[key] = now
-        more = f" (and {held} more like it in the last {self._interval_s:g} s)" if held else ""
-        self._log.warning("%s%s", text, more)
 
 
 # Ports handed out come from below Linux's ephemeral range (32768-60999): a port the kernel picked
@@ -270,12 +181,6 @@ def free_ports(n: int, host: str = "127.0.0.1") -> list[int]:
     raise TransportError(f"no {n} free ports found on {host} in {_PORT_RANGE[0]}-{_PORT_RANGE[1]}")
 
 
-_REFUSAL_EVENTS = (
-    zmq.EVENT_HANDSHAKE_FAILED_AUTH | zmq.EVENT_HANDSHAKE_FAILED_PROTOCOL | zmq.EVENT_HANDSHAKE_FAILED_NO_DETAIL
-)
-_MAX_EVENTS = 1000  # monitor events read per poll at most
-_MAX_TRACKED = 4096  # sender budgets and bad connections remembered at most
-
 _LINK_EVENTS = (
     zmq.EVENT_HANDSHAKE_SUCCEEDED
     | zmq.EVENT_DISCONNECTED
@@ -285,16 +190,133 @@ _LINK_EVENTS = (
 )
 
 
-def _tcp_options(sock: zmq.Socket, ipv6: bool) -> None:
-    """What every socket of ours sets: no linger, dead links found by TCP (not by ZMTP heartbeats)."""
-    sock.setsockopt(zmq.LINGER, 0)
-    sock.setsockopt(zmq.TCP_KEEPALIVE, 1)
-    sock.setsockopt(zmq.TCP_KEEPALIVE_IDLE, TCP_KEEPALIVE_IDLE_S)
-    sock.setsockopt(zmq.TCP_KEEPALIVE_INTVL, TCP_KEEPALIVE_INTVL_S)
-    sock.setsockopt(zmq.TCP_KEEPALIVE_CNT, TCP_KEEPALIVE_CNT)
-    sock.setsockopt(zmq.TCP_MAXRT, TCP_MAXRT_MS)
-    if ipv6:
-        sock.setsockopt(zmq.IPV6, 1)
+class _Receiver:
+    """The robot's end of its inbox process (:mod:`.inbox`): starts it, reads its lines, restarts it.
+
+    The inbox binds the robot's endpoint and passes on only checked messages; if it dies (libzmq can be
+    made to abort, see :mod:`.inbox`), a new one binds the same endpoint and the robot goes on.
+    """
+
+    def __init__(self, robot: str, config: dict[str, Any]):
+        self.robot = robot
+        self._config = (json.dumps(config) + "\n").encode()
+        self._url = config["url"]
+        self.counts: Counter[str] = Counter()  # this process's counters, as last reported
+        self.earlier: Counter[str] = Counter()  # the sum over inboxes that died
+        self.restarts = 0
+        self._buffer = b""
+        self._retry_at = 0.0
+        self.proc: subprocess.Popen | None = None
+        self._start(first=True)
+
+    def _start(self, first: bool = False) -> None:
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+        # -S: no site scan (the parent's sys.path comes in PYTHONPATH), a quicker start.
+        self.proc = subprocess.Popen([sys.executable, "-S", "-m", "multi_robot_task_tree.peers.inbox"],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, close_fds=True)
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        self.proc.stdin.write(self._config)
+        self.proc.stdin.flush()
+        self._buffer = b""
+        deadline = time.monotonic() + INBOX_START_S
+        while True:  # its first line says whether it is listening
+            for doc in self._lines(max(0.0, deadline - time.monotonic())):
+                if "ready" in doc:
+                    return
+                if "error" in doc:
+                    self._stop()
+                    raise TransportError(f"robot {self.robot} {doc['error']}")
+                self._log(doc)
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                code = self.proc.poll()
+                self._stop()
+                raise TransportError(f"robot {self.robot}: its receive process did not start on {self._url} "
+                                     f"({'exit code ' + str(code) if code is not None else 'no answer'})")
+
+    def fileno(self) -> int:
+        assert self.proc is not None and self.proc.stdout is not None
+        return self.proc.stdout.fileno()
+
+    def _lines(self, timeout_s: float = 0.0) -> list[dict[str, Any]]:
+        """Whole lines the inbox has written so far (waiting up to ``timeout_s`` for the first bytes)."""
+        fd = self.fileno()
+        docs: list[dict[str, Any]] = []
+        wait = timeout_s
+        while select.select([fd], [], [], wait)[0]:
+            wait = 0.0
+            chunk = os.read(fd, 1 << 16)
+            if not chunk:  # the inbox is gone
+                if self._buffer:
+                    docs += self._parse(self._buffer + b"\n")
+                self._buffer = b""
+                break
+            self._buffer += chunk
+            *whole, self._buffer = self._buffer.split(b"\n")
+            for line in whole:
+                docs += self._parse(line)
+        return docs
+
+    def _parse(self, line: bytes) -> list[dict[str, Any]]:
+        try:
+            return [json.loads(line)] if line.strip() else []
+        except ValueError:  # a line cut short by the inbox's death
+            return []
+
+    def read(self, received: list[dict[str, Any]]) -> None:
+        """Pass on what the inbox has checked; notice its death and start another."""
+        if self.proc is None:
+            if time.monotonic() >= self._retry_at:
+                self._restart()
+            return
+        for doc in self._lines():
+            if "m" in doc:
+                received.extend(doc["m"])
+            if "s" in doc:
+                self.counts = Counter(doc["s"])
+            if "log" in doc:
+                self._log(doc)
+        if self.proc.poll() is not None:
+            code = self.proc.returncode
+            how = f"signal {-code} ({signal.Signals(-code).name})" if code < 0 else f"exit code {code}"
+            log.warning("robot %s: its receive process died (%s); starting another on %s", self.robot, how,
+                        self._url)
+            self.earlier += self.counts
+            self.counts = Counter()
+            self.restarts += 1
+            self._stop()
+            self._restart()
+
+    def _restart(self) -> None:
+        try:
+            self._start()
+        except TransportError as err:
+            log.warning("%s; trying again in %.1f s", err, INBOX_RETRY_S)
+            self.proc = None
+            self._retry_at = time.monotonic() + INBOX_RETRY_S
+
+    def _log(self, doc: dict[str, Any]) -> None:
+        log.log(doc.get("level", logging.WARNING), "%s", doc["log"])
+
+    def count(self, name: str) -> int:
+        return self.earlier[name] + self.counts[name]
+
+    def _stop(self) -> None:
+        proc, self.proc = self.proc, None
+        if proc is None:
+            return
+        for stream in (proc.stdin, proc.stdout):
+            try:
+                stream.close()  # its stdin's end ends it
+            except (OSError, ValueError):
+                pass
+        try:
+            proc.wait(timeout=INBOX_STOP_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+    def close(self) -> None:
+        self._stop()
 
 
 class _Link:
@@ -306,7 +328,7 @@ class _Link:
         self.up = False
         # No routing id: the receiver does not go by names (see the module docstring).
         self.dealer = context.socket(zmq.DEALER)
-        _tcp_options(self.dealer, ipv6=":" in peer.host)
+        tcp_options(self.dealer, ipv6=":" in peer.host)
         self.dealer.setsockopt(zmq.SNDHWM, send_hwm)
         self.dealer.setsockopt(zmq.IMMEDIATE, 1)
         self.dealer.setsockopt(zmq.RECONNECT_IVL, RECONNECT_IVL_MS)
@@ -346,7 +368,7 @@ class PeerTransport:
         self._closed = True  # until the sockets exist
         self._clock = clock
         self._seq = 0
-        self._throttle = _LogThrottle(log)
+        self._throttle = LogThrottle(log)
         self._faults = FaultInjector(fault, me.robot) if fault is not None and fault.enabled else None
         self._delayed: list[tuple[float, int, str, bytes, str]] = []  # (due, order, peer, data, type)
         self._order = itertools.count()
@@ -362,42 +384,20 @@ class PeerTransport:
             unknown = sorted(self._team - set(curve.team_public_keys))
             if unknown:
                 raise InputError(None, "team", f"no public key for robot {', '.join(unknown)}")
-            self._robot_of_key = curve.robot_of_key()
-        self._zap: ZapHandler | None = None
-        self._limits = limits or ReceiveLimits()
-        self._reads = _Bucket(self._limits.frames_per_s, self._limits.frame_burst, time.monotonic())
-        self._budgets: dict[object, tuple[_Bucket, _Bucket]] = {}  # sender key -> (messages, bytes)
-        self._bad_connections: dict[bytes, float] = {}  # routing id -> when it sent an invalid frame
-
-        self._context = zmq.Context()
-        self._router = self._context.socket(zmq.ROUTER)
         self._closed = False
+        self._context = zmq.Context()
+        self._receiver: _Receiver | None = None
         try:
-            if curve is not None:  # the handler is up before the ROUTER binds, so no handshake goes unchecked
-                self._zap = ZapHandler(self._context, self._robot_of_key, me.robot)
-            if curve is not None:
-                self._router.setsockopt(zmq.CURVE_SERVER, 1)
-                self._router.setsockopt(zmq.CURVE_SECRETKEY, curve.secret_key)
-                self._router.setsockopt(zmq.ZAP_DOMAIN, ZAP_DOMAIN)
-                self._router.setsockopt(zmq.ZAP_ENFORCE_DOMAIN, 1)  # no handler, no entry
-            # No ROUTER_HANDOVER: a connection presenting a routing id in use is ignored by ZeroMQ, never
-            # given the other's place (our own DEALERs present none and get fresh ids).
-            _tcp_options(self._router, ipv6=":" in me.host)
-            self._router.setsockopt(zmq.RCVHWM, RECV_HWM)
-            self._router.setsockopt(zmq.MAXMSGSIZE, MAX_FRAME_BYTES)
-            self._router_monitor = self._router.get_monitor_socket(_REFUSAL_EVENTS)
-            try:
-                self._router.bind(me.url)
-            except zmq.ZMQError as err:
-                raise TransportError(f"robot {me.robot} cannot listen on {me.url}: {err}") from None
+            config = config_for(me.robot, me.url, ":" in me.host, sorted(self._team), curve,
+                                limits or ReceiveLimits())
+            self._receiver = _Receiver(me.robot, config)
             for peer in self.peers:
                 self._links[peer.robot] = _Link(self._context, me, peer, send_hwm, self._curve_client)
         except BaseException:
             self.close()
             raise
         self._poller = zmq.Poller()
-        self._poller.register(self._router, zmq.POLLIN)
-        self._poller.register(self._router_monitor, zmq.POLLIN)
+        self._poller.register(self._receiver.fileno(), zmq.POLLIN)
         for link in self._links.values():
             self._poller.register(link.monitor, zmq.POLLIN)
         log.info("robot %s listening on %s; peers: %s", me.robot, me.url,
@@ -489,140 +489,43 @@ class PeerTransport:
         """What has arrived, as decoded valid messages, oldest first per sender.
 
         Waits up to ``timeout_s`` for the first message when none is waiting; then takes what is there
-        without waiting more. Malformed, spoofed, foreign or over-budget frames are dropped and counted.
+        without waiting more. Malformed, spoofed, foreign or over-budget frames were dropped and counted
+        by the receive process (:mod:`.inbox`).
         """
         deadline = time.monotonic() + max(0.0, timeout_s)
         received: list[dict[str, Any]] = []
         while True:
             self._flush_due()
             self._drain_monitors()
-            self._drain_refusals()
-            starved = not self._drain_router(received)
+            self._read_inbox(received)
             now = time.monotonic()
             remaining = deadline - now
             if received or remaining <= 0:
                 return received
-            if starved:  # out of reads: leave the rest queued in ZeroMQ and wait for the budget
-                time.sleep(min(remaining, max(0.001, self._reads.wait_s(1.0))))
-                continue
             if self._delayed:  # wake up when the next delayed copy is due
                 remaining = min(remaining, max(0.0, self._delayed[0][0] - now))
+            if self._receiver is not None and self._receiver.proc is None:  # restarting: try again soon
+                remaining = min(remaining, INBOX_RETRY_S)
             self._poller.poll(max(1, math.ceil(remaining * 1000)))
 
-    def _drain_router(self, received: list[dict[str, Any]]) -> bool:
-        """Read what is queued until the read budget runs out; False if it ran out first."""
-        router = self._router
-        while True:
-            now = time.monotonic()
-            if not self._reads.take(1.0, now):
-                return False
-            try:
-                routing_id = router.recv(zmq.NOBLOCK, copy=False)
-            except zmq.Again:
-                return True
-            if not routing_id.more:  # a ROUTER always gives the routing id and then the frames
-                continue
-            frame = router.recv(copy=False)
-            self.stats.bytes_received += len(frame)
-            extra = 0
-            while frame.more:  # a message is one frame: read the rest away, one frame at a time
-                frame = router.recv(copy=False)
-                self.stats.bytes_received += len(frame)
-                extra += 1
-            self._accept(routing_id.bytes, frame, extra, now, received)
-
-    def _accept(self, connection: bytes, frame: zmq.Frame, extra: int, now: float,
-                received: list[dict[str, Any]]) -> None:
-        if connection in self._bad_connections:
-            self.stats.bad_connection += 1
-            return
-        # Whose key sent it (CURVE: our ZAP handler's verdict; without CURVE nobody's: each connection
-        # is only itself).
-        key_robot = frame.get("User-Id") if self._curve is not None else None
-        budget_key = key_robot if key_robot is not None else connection
-        budget = self._budget(budget_key, now)
-        messages, decode_time = budget
-        if not (decode_time.solvent(now) and messages.take(1.0, now)):
-            self.stats.over_budget += 1
-            shown = f"{key_robot}'s key" if key_robot else "a plain connection"
-            limits = self._limits
-            self._throttle.warning(f"budget {key_robot or _UNKNOWN_SENDER}",
-                                   f"robot {self.me.robot}: dropped unread a message from {shown}: over its "
-                                   f"budget of {limits.messages_per_s:g} messages and "
-                                   f"{limits.decode_share:.0%} of the time decoding")
-            return
-        if extra:
-            self._reject("malformed", connection, key_robot, f"{extra + 1} frames instead of 1")
-            return
-        started = time.perf_counter()
-        try:
-            msg = decode(frame.bytes)
-        except WireError as err:
-            decode_time.charge(time.perf_counter() - started)
-            self._reject("malformed", connection, key_robot, str(err))
-            return
-        decode_time.charge(time.perf_counter() - started)
-        robot = msg["robot"]
-        if self._curve is not None and robot != key_robot:
-            self._reject("spoofed", connection, key_robot, f"message says it is from {robot!r}")
-            return
-        if robot not in self._team:
-            self._reject("unknown_sender", connection, key_robot, f"{robot!r} is not a teammate")
-            return
-        self.stats.messages_received += 1
-        self.stats.received_by_type[msg["type"]] += 1
-        received.append(msg)
-
-    def _budget(self, key: object, now: float) -> tuple[_Bucket, _Bucket]:
-        """The sender's (messages, decoding time) buckets."""
-        budget = self._budgets.get(key)
-        if budget is None:
-            if len(self._budgets) >= _MAX_TRACKED:  # plain mode, many connections: start afresh
-                self._budgets.clear()
-            limits = self._limits
-            budget = (_Bucket(limits.messages_per_s, limits.message_burst, now),
-                      _Bucket(limits.decode_share, limits.decode_burst_s, now))
-            self._budgets[key] = budget
-        return budget
-
-    def _reject(self, counter: str, connection: bytes, key_robot: str | None, reason: str) -> None:
-        """Drop an invalid message, and everything its connection sends from now on.
-
-        Our robots encode with the same checks as ``decode``, so a connection that sends one invalid
-        message is not one of ours working normally: the rest of what it sends is dropped unread.
-        """
-        setattr(self.stats, counter, getattr(self.stats, counter) + 1)
-        if len(self._bad_connections) >= _MAX_TRACKED:
-            self._bad_connections.pop(next(iter(self._bad_connections)))
-        self._bad_connections[connection] = time.monotonic()
-        # Log per key; plain connections share one line, so strangers cannot multiply the log lines.
-        key = key_robot or _UNKNOWN_SENDER
-        shown = f"a connection with {key_robot}'s key" if key_robot else "a plain connection"
-        what = counter.replace("_", " ")
-        self._throttle.warning(key, f"robot {self.me.robot}: dropped {what} message from {shown}: {reason}; "
-                               "its connection is ignored from now on")
-
-    def _drain_refusals(self) -> None:
-        """Count and log the connections our ROUTER refused at the handshake (wrong key, not CURVE)."""
-        for _ in range(_MAX_EVENTS):
-            try:
-                event = recv_monitor_message(self._router_monitor, zmq.NOBLOCK)
-            except zmq.Again:
-                return
-            self.stats.auth_refused += 1
-            kind, value = event["event"], event["value"]
-            if kind == zmq.EVENT_HANDSHAKE_FAILED_AUTH:
-                continue  # the ZAP handler logged why (which key, from where)
-            if kind == zmq.EVENT_HANDSHAKE_FAILED_PROTOCOL and value == zmq.PROTOCOL_ERROR_ZMTP_MECHANISM_MISMATCH:
-                why = ("it is not CURVE (a plain ZeroMQ client)" if self._curve is not None
-                       else "it uses CURVE, and these links are plain")
-            elif kind == zmq.EVENT_HANDSHAKE_FAILED_NO_DETAIL:  # the connection broke during the handshake
-                why = (f"its handshake did not complete ({'not CURVE, or ' if self._curve else ''}it gave up; "
-                       f"errno {value})")
-            else:
-                why = f"handshake failed ({_EVENT_NAMES.get(kind, kind)}, code {value:#x})"
-            self._throttle.warning("refused", f"robot {self.me.robot}: refused a connection: {why} "
-                                   f"({self.stats.auth_refused} refused so far)")
+    def _read_inbox(self, received: list[dict[str, Any]]) -> None:
+        receiver = self._receiver
+        assert receiver is not None
+        fd = receiver.fileno() if receiver.proc is not None else None
+        first = len(received)
+        receiver.read(received)
+        for msg in received[first:]:
+            self.stats.messages_received += 1
+            self.stats.received_by_type[msg["type"]] += 1
+        for name in COUNTERS:
+            setattr(self.stats, name, receiver.count(name))
+        self.stats.receiver_restarts = receiver.restarts
+        if receiver.proc is not None and receiver.fileno() != fd:  # a new receive process: poll its pipe
+            if fd is not None:
+                self._poller.unregister(fd)
+            self._poller.register(receiver.fileno(), zmq.POLLIN)
+        elif receiver.proc is None and fd is not None:
+            self._poller.unregister(fd)
 
     # -- links --------------------------------------------------------------------------------------
 
@@ -647,6 +550,18 @@ class PeerTransport:
         else:
             self._throttle.warning(f"handshake {robot}", f"robot {self.me.robot}: handshake with {robot} at "
                                    f"{link.peer.url} failed ({_EVENT_NAMES.get(event, event)})")
+
+    def fileno(self) -> int:
+        """A file descriptor that turns readable when messages arrive (for a caller's own poller or select).
+
+        It changes when the receive process is restarted; ``poll`` itself always watches the current one.
+        """
+        assert self._receiver is not None
+        return self._receiver.fileno() if self._receiver.proc is not None else -1
+
+    @property
+    def _router(self) -> int:  # the benchmarks' hosted-robot poller registers this; use fileno()
+        return self.fileno()
 
     def connected_peers(self) -> set[str]:
         """The teammates our messages can reach right now (their link's handshake has completed)."""
@@ -673,12 +588,8 @@ class PeerTransport:
         self._closed = True
         for link in self._links.values():
             link.close()
-        if hasattr(self, "_router_monitor"):
-            self._router.disable_monitor()
-            self._router_monitor.close(linger=0)
-        self._router.close(linger=0)
-        if self._zap is not None:
-            self._zap.close()
+        if self._receiver is not None:
+            self._receiver.close()
         self._context.term()
 
     def __enter__(self) -> PeerTransport:
