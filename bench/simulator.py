@@ -1,5 +1,5 @@
 """Simulator: wall time and real-time factor of the tea-time demo in pybullet, headless, with and
-without vision (issue 7, item 6).
+without vision.
 
 Each run is the real ``run_experiment --sim pybullet`` path (roslaunch on a master of its own, the sim
 node, two robot nodes, the run monitor), with the sim stepping as fast as it can (speed 0) or at a
@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def one_run(vision: bool, speed: float, scenario: str) -> dict:
     started = time.monotonic()
     run = run_pybullet(str(ROOT / "config/tasks/tea_time.yaml"), str(ROOT / f"config/scenarios/{scenario}.yaml"),
-                       speed=speed, rate=50.0, timeout=300.0, vision=vision)
+                       real_time_factor=speed, loop_hz=50.0, timeout=300.0, vision=vision)
     wall = time.monotonic() - started
     return {"vision": vision, "speed": speed, "scenario": scenario, "wall_s": round(wall, 2),
             "makespan_s": run["makespan"], "completed": run["completed"], "violations": len(run["violations"])}

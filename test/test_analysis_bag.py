@@ -6,18 +6,22 @@ the scripted executions again (to within one publishing cycle), whatever happene
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
+from synthetic_bags import scripted_states, unfinished_copy, write_bag
 
 from multi_robot_task_tree.analysis import msgtypes
 from multi_robot_task_tree.analysis.bag import NodePhase, read_bag
 from multi_robot_task_tree.analysis.bagfile import open_bag
-from multi_robot_task_tree.analysis.snapshot import TreeSnapshot, tree_from_snapshot
-from multi_robot_task_tree.analysis.synthetic import scripted_states, unfinished_copy, write_bag
+from multi_robot_task_tree.analysis.snapshot import TreeSnapshot, tree_from_nodes
 from multi_robot_task_tree.analysis.timeline import Execution, paper_table
 from multi_robot_task_tree.errors import InputError
+from multi_robot_task_tree.tree.activation import ActivationParams
 from multi_robot_task_tree.tree.loader import load_task
+from multi_robot_task_tree.tree.nodes import STATE_FIELDS, NodeState, state_fields
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE = 20.0
@@ -30,7 +34,8 @@ def tea_time():
 
 
 def ex(robot, obj, start, end, success=True):
-    return Execution(robot, f"PickAndPlace({obj})", obj, start, end, success)
+    return Execution(robot, f"PickAndPlace({obj})", obj, start, end,
+                     ("running" if end is None else "done") if success else "failed")
 
 
 CLEAN = [
@@ -71,6 +76,7 @@ def clean_bag(tree, path, **kwargs):
     ), states
 
 
+@pytest.mark.slow
 def test_clean_two_robot_run(tea_time, tmp_path):
     path, states = clean_bag(tea_time, tmp_path / "clean.bag")
     run = read_bag(path)
@@ -130,6 +136,7 @@ def test_one_robot_only(tea_time, tmp_path):
     assert any("topics not recorded" in w and "/pr2/gripper_pose" in w for w in run.warnings)
 
 
+@pytest.mark.slow
 def test_failed_attempt_and_violation_come_out_of_the_bag(tea_time, tmp_path):
     runs = [
         ex("pr2", "Cup", 0.5, 2.0, success=False),
@@ -149,6 +156,7 @@ def test_failed_attempt_and_violation_come_out_of_the_bag(tea_time, tmp_path):
     assert len(violations) == 1, violations
 
 
+@pytest.mark.slow
 def test_active_leaves_used_when_running_is_never_filled(tea_time, tmp_path):
     states = scripted_states(tea_time, CLEAN, ["pr2", "baxter"], rate_hz=RATE)
     for frames in states.values():
@@ -158,6 +166,7 @@ def test_active_leaves_used_when_running_is_never_filled(tea_time, tmp_path):
     assert_same_executions(run.executions, CLEAN)
 
 
+@pytest.mark.slow
 def test_zero_stamps_fall_back_to_record_time(tea_time, tmp_path):
     path, _ = clean_bag(tea_time, tmp_path / "zero.bag", zero_stamps=True)
     run = read_bag(path)
@@ -183,6 +192,7 @@ def test_cut_bag_is_read_as_far_as_it_goes(tea_time, tmp_path):
     assert any(e.end is None for e in run.executions)  # work under way at the cut
 
 
+@pytest.mark.slow
 def test_recorder_killed_bag_active(tea_time, tmp_path):
     path, _ = clean_bag(tea_time, tmp_path / "rec.bag", chunk_bytes=64 * 1024)
     full = read_bag(path)
@@ -196,6 +206,7 @@ def test_recorder_killed_bag_active(tea_time, tmp_path):
     assert ended and all(e in run.executions for e in ended)
 
 
+@pytest.mark.slow
 def test_recorder_killed_with_everything_flushed_reads_all(tea_time, tmp_path):
     path, _ = clean_bag(tea_time, tmp_path / "rec.bag")
     full = read_bag(path)
@@ -205,6 +216,7 @@ def test_recorder_killed_with_everything_flushed_reads_all(tea_time, tmp_path):
     assert run.executions == full.executions
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("compression", ["bz2", "lz4"])
 def test_compressed_cut_bag(tea_time, tmp_path, compression):
     from rosbags.rosbag1 import Writer
@@ -212,7 +224,7 @@ def test_compressed_cut_bag(tea_time, tmp_path, compression):
     path = tmp_path / f"{compression}.bag"
     states = scripted_states(tea_time, CLEAN, ["pr2", "baxter"], rate_hz=RATE)
     store = msgtypes.typestore()
-    from multi_robot_task_tree.analysis.synthetic import START_STAMP, tree_state_msg
+    from synthetic_bags import START_STAMP, tree_state_msg
 
     writer = Writer(path)
     writer.set_compression(getattr(Writer.CompressionFormat, compression.upper()))
@@ -288,25 +300,51 @@ def test_robots_with_different_trees_are_refused(tea_time, tmp_path):
         read_bag(write_bag(tmp_path / "mixed.bag", {**a, **b}))
 
 
-def test_tree_from_snapshot_round_trip_and_errors(tea_time):
-    snap = scripted_states(tea_time, [], ["pr2"], until=0.0)["pr2"][0]
-    rebuilt = tree_from_snapshot(snap, name=tea_time.name)
-    assert rebuilt.digest() == tea_time.digest()
-    assert [n.id for n in rebuilt.nodes] == [n.id for n in tea_time.nodes]
+def node_msgs(tree) -> list[SimpleNamespace]:
+    """The ``nodes`` of a TreeState message for ``tree``, as plain objects (rospy and rosbags alike)."""
+    return [SimpleNamespace(id=n.id, label=n.label, kind=n.kind, **state_fields(n.state)) for n in tree.nodes]
 
-    def broken(drop: str) -> TreeSnapshot:
-        return TreeSnapshot("pr2", 0, 0.0, False, "", [n for n in snap.nodes if n.id != drop])
+
+def test_tree_from_nodes_round_trip_and_errors(tea_time):
+    tea_time = copy.deepcopy(tea_time)  # the fixture is shared: give one leaf a state of its own
+    tea_time.by_label["PickAndPlace(Tea)"].state = NodeState(0.25, 0.5, True, False, True, False, "pr2")
+    rebuilt = tree_from_nodes(node_msgs(tea_time), name=tea_time.name)
+    assert rebuilt.digest() == tea_time.digest()
+    assert [(n.id, n.state) for n in rebuilt.nodes] == [(n.id, n.state) for n in tea_time.nodes]
+
+    def broken(drop: str) -> list:
+        return [n for n in node_msgs(tea_time) if n.id != drop]
 
     with pytest.raises(InputError, match="child positions are not 0..n-1"):
-        tree_from_snapshot(broken("0.0.1.0"))  # Tea left alone at position 1
+        tree_from_nodes(broken("0.0.1.0"))  # Tea left alone at position 1
     with pytest.raises(InputError, match="node 0.0.1: children listed but the node itself is missing"):
-        tree_from_snapshot(broken("0.0.1"))
+        tree_from_nodes(broken("0.0.1"))
     with pytest.raises(InputError, match="no root"):
-        tree_from_snapshot(broken("0"))
-    bad = TreeSnapshot("pr2", 0, 0.0, False, "", [n for n in snap.nodes])
-    bad.nodes[2] = type(bad.nodes[2])("0.0.0", "Cup", bad.nodes[2].kind)
+        tree_from_nodes(broken("0"))
+    bad = node_msgs(tea_time)
+    bad[2].label = "Cup"
     with pytest.raises(InputError, match="not of the form Behaviour"):
-        tree_from_snapshot(bad)
+        tree_from_nodes(bad)
+    bad = node_msgs(tea_time)
+    bad[1].kind = "SEQUENCE"
+    with pytest.raises(InputError, match="node 0.0: unknown node kind 'SEQUENCE'"):
+        tree_from_nodes(bad)
+
+
+def test_snapshot_threshold_comes_from_the_message(tea_time):
+    header = SimpleNamespace(stamp=SimpleNamespace(sec=3, nanosec=500_000_000))
+    msg = SimpleNamespace(header=header, robot="pr2", cycle=7, busy=False, running="", threshold=0.3,
+                          nodes=node_msgs(tea_time))
+    snap = TreeSnapshot.from_msg(msg)
+    assert (snap.threshold, snap.stamp, snap.cycle) == (0.3, 3.5, 7)
+    del msg.threshold  # a bag recorded before TreeState carried it: the robots ran the default then
+    assert TreeSnapshot.from_msg(msg).threshold == ActivationParams().threshold
+
+
+def test_message_fields_are_the_node_state_fields():
+    """The NodeState message is id, label, kind, then tree/nodes.py's NodeState field for field."""
+    fields = [line.split()[1] for line in msgtypes.EMBEDDED_MSGS["NodeState"].splitlines() if line.strip()]
+    assert fields == ["id", "label", "kind", *STATE_FIELDS]
 
 
 def test_embedded_message_copy_matches_the_msg_files():
@@ -322,6 +360,7 @@ def test_our_md5sums_match_the_generated_ros_messages():
         assert store.generate_msgdef(f"{msgtypes.PACKAGE}/msg/{name}")[1] == getattr(generated, name)._md5sum, name
 
 
+@pytest.mark.slow
 def test_embedded_copy_used_without_msg_folder(tea_time, tmp_path, monkeypatch):
     path, _ = clean_bag(tea_time, tmp_path / "clean.bag")
     monkeypatch.setattr(msgtypes, "msg_dir", lambda: None)

@@ -6,17 +6,18 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
-import xmlrpc.client
 from pathlib import Path
 
 import pytest
 
 from multi_robot_task_tree.analysis.bag import read_bag
 from multi_robot_task_tree.analysis.timeline import Execution
+from multi_robot_task_tree.errors import InputError
+
+pytestmark = pytest.mark.slow  # a roscore, the real recorder, watch_tree
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ["pr2", "baxter"]
@@ -34,8 +35,10 @@ UNTIL = 3.2
 PUBLISHER = r"""
 import sys, time
 import rospy
-from multi_robot_task_tree.msg import NodeState, TreeState
-from multi_robot_task_tree.analysis.synthetic import scripted_states
+sys.path.insert(0, TEST_DIR)
+from synthetic_bags import scripted_states
+from multi_robot_task_tree.msg import TreeState
+from multi_robot_task_tree.ros.conversions import tree_state_msg
 from multi_robot_task_tree.analysis.timeline import Execution
 from multi_robot_task_tree.tree.loader import load_task
 
@@ -54,21 +57,12 @@ for t, robot, snap in frames:
     delay = t0 + t - time.time()
     if delay > 0:
         time.sleep(delay)
-    msg = TreeState(robot=snap.robot, cycle=snap.cycle, busy=snap.busy, running=snap.running)
-    msg.header.stamp = rospy.Time.now()
-    msg.nodes = [NodeState(id=n.id, label=n.label, kind=n.kind.value, activation_level=n.activation_level,
-                           activation_potential=n.activation_potential, active=n.active, done=n.done,
-                           peer_active=n.peer_active, peer_done=n.peer_done, owner=n.owner) for n in snap.nodes]
+    msg = tree_state_msg(snap.tree, robot=snap.robot, cycle=snap.cycle, busy=snap.busy, running=snap.running,
+                         threshold=snap.threshold, stamp=rospy.Time.now())
     pubs[robot].publish(msg)
 print("published", len(frames), flush=True)
 time.sleep(0.5)
 """
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def recorder_binary() -> str:
@@ -79,33 +73,13 @@ def recorder_binary() -> str:
 
 
 @pytest.fixture
-def ros_env(tmp_path):
-    port = free_port()
-    env = dict(os.environ)
-    env.update(ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_IP="127.0.0.1", ROS_LOG_DIR=str(tmp_path / "log"))
-    env.pop("ROS_HOSTNAME", None)
-    master = subprocess.Popen(
-        ["rosmaster", "--core", "-p", str(port)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
-    )
-    proxy = xmlrpc.client.ServerProxy(env["ROS_MASTER_URI"])
-    deadline = time.time() + 15
-    while True:
-        try:
-            proxy.getSystemState("/test")
-            break
-        except OSError:
-            if time.time() > deadline or master.poll() is not None:
-                master.kill()
-                raise AssertionError("rosmaster did not come up") from None
-            time.sleep(0.1)
-    yield env
-    master.terminate()
-    master.wait(10)
+def ros_env(ros_master):
+    return ros_master.env
 
 
-def start_publisher(env, wait_for: list[str], until: float = UNTIL) -> subprocess.Popen:
+def start_publisher(env, wait_for: list[str], until: float = UNTIL, run: list = RUN) -> subprocess.Popen:
     """Publish the scripted run once each robot in ``wait_for`` has a subscriber."""
-    code = f"RUN = {RUN!r}\nROBOTS = {ROBOTS!r}\n" + PUBLISHER
+    code = f"RUN = {run!r}\nROBOTS = {ROBOTS!r}\nTEST_DIR = {str(ROOT / 'test')!r}\n" + PUBLISHER
     return subprocess.Popen(
         [sys.executable, "-c", code, str(ROOT / "config/tasks/tea_time.yaml"), ",".join(wait_for), str(until)],
         env=env,
@@ -153,16 +127,23 @@ def test_recorded_bag_of_a_live_run(ros_env, tmp_path):
 def test_recorder_killed_leaves_bag_active_that_is_still_analysed(ros_env, tmp_path):
     path = tmp_path / "killed.bag"
     recorder = start_recorder(ros_env, path)
-    publisher = start_publisher(ros_env, wait_for=ROBOTS, until=UNTIL)
-    # Kill the recorder mid-run, about 2 s into the publishing.
-    deadline = time.time() + 30
-    while time.time() < deadline and not (tmp_path / "killed.bag.active").exists():
+    slow = [(robot, obj, 5 * start, 5 * end) for robot, obj, start, end in RUN]  # completes at 14 s
+    publisher = start_publisher(ros_env, wait_for=ROBOTS, until=5 * UNTIL, run=slow)
+    # Kill the recorder mid-run: as soon as the file it is writing holds the first executions (from 1 s;
+    # the run completes at 14 s), whatever the machine's load makes of the timing.
+    active = tmp_path / "killed.bag.active"
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        try:
+            if active.exists() and read_bag(active).executions:
+                break
+        except InputError:
+            pass  # no complete message on disk yet
         time.sleep(0.05)
-    time.sleep(2.5)
     recorder.kill()
     recorder.wait(10)
+    publisher.kill()  # the rest of the run is not wanted
     publisher.communicate(timeout=60)
-    active = tmp_path / "killed.bag.active"
     assert active.exists() and not path.exists()
     run = read_bag(active)
     assert run.truncated and run.warnings

@@ -24,7 +24,6 @@ from bench.cases import random_instance  # noqa: E402
 from bench.latency import decision_latencies  # noqa: E402
 from bench.schedule import Model, allowed, auction, greedy, node_done, optimum, replay  # noqa: E402
 from multi_robot_task_tree.tree.loader import parse_task  # noqa: E402
-from multi_robot_task_tree.tree.nodes import NodeKind  # noqa: E402
 
 STAMP_KEYS = {"benchmark", "machine", "date", "commit", "dirty", "command", "params", "results"}
 
@@ -48,6 +47,7 @@ def load(out: Path, name: str) -> dict:
     return doc
 
 
+@pytest.mark.slow
 def test_loop_cost_json(quick_results):
     doc = load(quick_results, "loop_cost")
     (row,) = doc["results"]
@@ -60,6 +60,7 @@ def test_loop_cost_json(quick_results):
     assert "| tree" in doc["table_md"]
 
 
+@pytest.mark.slow
 def test_decision_latency_json(quick_results):
     doc = load(quick_results, "decision_latency")
     (row,) = doc["results"]
@@ -69,6 +70,7 @@ def test_decision_latency_json(quick_results):
     assert doc["published"]["mean_s"] == [0.40, 0.45]
 
 
+@pytest.mark.slow
 def test_traffic_json(quick_results):
     doc = load(quick_results, "traffic")
     (row,) = doc["results"]
@@ -81,6 +83,7 @@ def test_traffic_json(quick_results):
     assert row["bytes_ratio_run"] > 1 and isinstance(row["same_allocation"], bool)
 
 
+@pytest.mark.slow
 def test_allocation_json(quick_results):
     doc = load(quick_results, "allocation")
     summary = doc["results"]["summary"]
@@ -92,6 +95,7 @@ def test_allocation_json(quick_results):
     assert {(s["threshold"], s["falloff"]) for s in doc["results"]["sweep"]} == {(0.1, 0.02), (0.3, 0.02)}
 
 
+@pytest.mark.slow
 def test_scale_json_and_plot(quick_results):
     doc = load(quick_results, "scale")
     results = doc["results"]
@@ -103,6 +107,7 @@ def test_scale_json_and_plot(quick_results):
     assert (quick_results / "scale.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_simulator_json(quick_results):
     doc = load(quick_results, "simulator")
     (row,) = [r for r in doc["results"]["rows"] if not r["vision"]]
@@ -110,6 +115,7 @@ def test_simulator_json(quick_results):
     assert {r["vision"] for r in doc["results"]["rows"]} == {False, True}
 
 
+@pytest.mark.slow
 def test_summary_table(quick_results):
     text = (quick_results / "summary.md").read_text()
     assert "| figure" in text and "decision latency" in text and "peer traffic" in text
@@ -128,14 +134,13 @@ def brute_force(model: Model, tree) -> float:
             return
         for leaf in tree.leaves:
             # allowed() needs its predecessors done: dispatch in time order is emulated with their ends.
-            if not allowed(leaf, set(ends), taken):
+            if not allowed(tree, leaf, set(ends), taken):
                 continue
             ready = 0.0
             child = leaf
             for parent in leaf.ancestors():
-                if parent.kind is NodeKind.THEN:
-                    for sibling in parent.children[: parent.children.index(child)]:
-                        ready = max([ready] + [ends[x.id] for x in sibling.leaves() if x.id in ends])
+                for sibling in parent.predecessors(child):
+                    ready = max([ready] + [ends[x.id] for x in sibling.leaves() if x.id in ends])
                 child = parent
             for robot in model.robots:
                 start = max(free[robot], ready)

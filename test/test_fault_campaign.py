@@ -12,6 +12,7 @@ def judge(outcomes) -> None:
         assert outcome.duplicates == 0 and outcome.lost == 0 and outcome.crashes == 0
 
 
+@pytest.mark.slow
 def test_short_fault_campaign_completes_without_duplicates_violations_or_loss():
     cases = [case for case in CASES if case not in NEEDS_WORLD_CHECK]
     outcomes = run_campaign(5, workers=2, seed=7, cases=cases)
@@ -25,6 +26,7 @@ def test_short_fault_campaign_completes_without_duplicates_violations_or_loss():
     assert all(o.loop_period_ms for o in outcomes if o.case == "flood")  # the flooded robot reported its loop
 
 
+@pytest.mark.slow
 @pytest.mark.xfail(reason="the world check (a robot looks at the object before it takes a step over) is not "
                           "built yet: a step whose 'done' died with its robot, or one done across a long "
                           "partition, can be done again", strict=False)
@@ -39,7 +41,7 @@ def test_duplicate_counter_sees_sequential_and_overlapping_duplicates():
     once = [{"robot": "a", "behavior": "X", "start": 0, "end": 1}]
     assert duplicates_of(once) == 0
     assert duplicates_of(once + [{"robot": "b", "behavior": "X", "start": 2, "end": 3}]) == 1
-    overlapping_failure = [{"robot": "b", "behavior": "X", "start": 0.5, "end": 0.8, "success": False}]
+    overlapping_failure = [{"robot": "b", "behavior": "X", "start": 0.5, "end": 0.8, "outcome": "failed"}]
     assert duplicates_of(once + overlapping_failure) == 1
-    retry_after_failure = [{"robot": "b", "behavior": "X", "start": 2, "end": 3, "success": False}]
+    retry_after_failure = [{"robot": "b", "behavior": "X", "start": 2, "end": 3, "outcome": "failed"}]
     assert duplicates_of(once + retry_after_failure) == 0

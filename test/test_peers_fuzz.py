@@ -9,10 +9,13 @@ from __future__ import annotations
 import json
 import math
 
+import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from multi_robot_task_tree.peers.wire import SCHEMA, WIRE_VERSION, WireError, decode, encode, validate
+
+pytestmark = pytest.mark.slow  # thousands of hypothesis examples
 
 FUZZ = settings(max_examples=600, deadline=200, suppress_health_check=[HealthCheck.too_slow])
 # Structured inputs cost more to generate; fewer of them still reach every field check.
@@ -64,7 +67,7 @@ def check_outcome(data: bytes) -> None:
 @FUZZ
 @given(st.binary(max_size=2000))
 @example(b"\x00")
-@example(b'{"v":1,"type":"state"' + b"," * 3000)
+@example(b'{"v":1,"type":"claim"' + b"," * 3000)
 @example(b"[" * 60000)
 @example(b"-" + b"9" * 70000)
 def test_arbitrary_bytes(data):
@@ -106,7 +109,6 @@ def valid_messages(draw) -> dict:
     fields = {
         "hello": {"tree": digest, "incarnation": count},
         "heartbeat": {"tree": digest, "incarnation": count, "busy": st.booleans(), "complete": st.booleans()},
-        "state": status,
         "claim": {"node": node, "claim": count, "potential": finite},
         "grant": {"node": node, "claim": count, "to": robot},
         "deny": {"node": node, "claim": count, "to": robot,
@@ -118,7 +120,7 @@ def valid_messages(draw) -> dict:
                    "tree": digest},
         "states": {"nodes": st.lists(status, max_size=5)},
     }[kind]
-    body = draw(status) if kind == "state" else draw(st.fixed_dictionaries(fields))
+    body = draw(st.fixed_dictionaries(fields))
     return {"v": WIRE_VERSION, "type": kind, "robot": draw(robot), "seq": draw(count), "time": draw(finite), **body}
 
 

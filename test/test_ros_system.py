@@ -1,6 +1,6 @@
 """The ROS system end to end: roslaunch on a master of its own, pybullet, actionlib, robot nodes.
 
-Each run checks the foundation's constraints on the timeline and the physical outcome: every object
+Each run checks the task's rules on the timeline and the physical outcome: every object
 whose behaviour ran lies at its place (within 2 cm), every other object where it started.
 """
 
@@ -21,6 +21,8 @@ from multi_robot_task_tree.peers.team import TEAM_FILE, write_team
 from multi_robot_task_tree.peers.transport import Endpoint, free_ports
 from multi_robot_task_tree.scenario import load_scenario
 
+pytestmark = pytest.mark.slow  # roslaunch, pybullet, robot nodes
+
 ROOT = Path(__file__).resolve().parents[1]
 TOLERANCE_M = 0.02
 
@@ -31,7 +33,7 @@ def horizontal(a, b):
 
 def check_physical_outcome(run, scenario_file):
     scenario = load_scenario(str(ROOT / scenario_file))
-    moved = {e["object"] for e in run["executions"] if e.get("success", True)}
+    moved = {e["object"] for e in run["executions"] if e.get("outcome", "done") == "done"}
     final = run["final_object_positions"]
     assert set(final) == set(scenario.objects)
     for name, spec in scenario.objects.items():
@@ -47,7 +49,7 @@ def check_physical_outcome(run, scenario_file):
     ("config/tasks/tea_time.yaml", "config/scenarios/tea_time_2.yaml", True),  # the PR2 looks, as in make demo
 ])
 def test_pybullet_run_keeps_the_tree_and_places_the_objects(task, scenario, vision):
-    run = run_pybullet(str(ROOT / task), str(ROOT / scenario), speed=8.0, rate=50.0, timeout=120.0, vision=vision)
+    run = run_pybullet(str(ROOT / task), str(ROOT / scenario), real_time_factor=8.0, loop_hz=50.0, timeout=120.0, vision=vision)
     assert run["completed"], run
     assert run["violations"] == []
     check_physical_outcome(run, scenario)
@@ -68,7 +70,7 @@ def test_command_line_clients_see_nodes_topics_and_actions(tmp_path):
     env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{master}")
     launch = subprocess.Popen(
         ["roslaunch", "-p", str(master), "multi_robot_task_tree", "two_robot_demo.launch",
-         f"team_file:={tmp_path / TEAM_FILE}", "rate:=0.5", "timeout:=120"],
+         f"team_file:={tmp_path / TEAM_FILE}", "real_time_factor:=0.5", "timeout:=120"],
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
 
     def out(*cmd):
@@ -107,28 +109,16 @@ print("STATE", client.get_state(), "SUCCESS", result.success, "REASON", result.r
 """
 
 
-def test_goal_for_unknown_object_is_aborted_with_the_reason(tmp_path):
-    master = free_ports(1)[0]
-    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{master}")
-    core = subprocess.Popen(["roscore", "-p", str(master)], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
-    sim = None
-    try:
-        wait_for(lambda: subprocess.run(["rosparam", "list"], env=env, capture_output=True).returncode == 0,
-                 30, "the master")
-        subprocess.run(["rosparam", "set", "/use_sim_time", "true"], env=env, check=True)
-        sim = subprocess.Popen(["rosrun", "multi_robot_task_tree", "sim_node",
-                                f"_scenario:={ROOT / 'config/scenarios/simple_1.yaml'}"],
-                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-        client = subprocess.run([sys.executable, "-c", GOAL_FOR_UNKNOWN_OBJECT], env=env, capture_output=True,
-                                text=True, timeout=120)
-        assert "STATE 4 SUCCESS False" in client.stdout, client.stdout + client.stderr  # 4: ABORTED
-        assert "unknown object 'Unicorn'" in client.stdout and "Left_Bread" in client.stdout
-    finally:
-        for proc in (sim, core):
-            if proc is not None:
-                os.killpg(proc.pid, signal.SIGINT)
-                proc.wait(timeout=30)
+def test_goal_for_unknown_object_is_aborted_with_the_reason(ros_master):
+    env = ros_master.env
+    subprocess.run(["rosparam", "set", "/use_sim_time", "true"], env=env, check=True)
+    ros_master.start(["rosrun", "multi_robot_task_tree", "sim_node",
+                      f"_scenario:={ROOT / 'config/scenarios/simple_1.yaml'}"],
+                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    client = subprocess.run([sys.executable, "-c", GOAL_FOR_UNKNOWN_OBJECT], env=env, capture_output=True,
+                            text=True, timeout=120)
+    assert "STATE 4 SUCCESS False" in client.stdout, client.stdout + client.stderr  # 4: ABORTED
+    assert "unknown object 'Unicorn'" in client.stdout and "Left_Bread" in client.stdout
 
 
 def bad_scenario(tmp_path, edit):
@@ -167,9 +157,9 @@ def test_teammate_that_never_answers_warns_and_the_robot_goes_on(tmp_path):
     write_team(tmp_path, [Endpoint("pr2", "127.0.0.1", ports[0]), Endpoint("baxter", "127.0.0.1", ports[1])])
     with tempfile.NamedTemporaryFile(suffix=".json") as out:
         result = subprocess.run(
-            [sys.executable, "-m", "multi_robot_task_tree.robot.standalone", "--task",
+            [sys.executable, "-m", "multi_robot_task_tree.apps.kinematic_robot", "--task",
              str(ROOT / "config/tasks/and.yaml"), "--scenario", str(ROOT / "config/scenarios/simple_1.yaml"),
-             "--robot", "pr2", "--team-file", str(tmp_path / TEAM_FILE), "--speed", "20", "--out", out.name,
+             "--robot", "pr2", "--team-file", str(tmp_path / TEAM_FILE), "--real-time-factor", "20", "--out", out.name,
              "--timeout", "60"], capture_output=True, text=True, timeout=90)
         assert result.returncode == 0, result.stderr
         assert "baxter silent" in result.stderr and "presumed gone" in result.stderr
@@ -179,7 +169,7 @@ def test_teammate_that_never_answers_warns_and_the_robot_goes_on(tmp_path):
 def test_recorded_bag_reads_with_rosbag_and_analyses_to_the_same_run(tmp_path):
     bag = tmp_path / "run.bag"
     run = run_pybullet(str(ROOT / "config/tasks/tea_time.yaml"), str(ROOT / "config/scenarios/tea_time_1.yaml"),
-                       speed=8.0, rate=50.0, timeout=120.0, record=True, bag=str(bag))
+                       real_time_factor=8.0, loop_hz=50.0, timeout=120.0, record=True, bag=str(bag))
     assert run["completed"] and Path(run["bag"]) == bag and bag.exists()
     info = subprocess.run(["rosbag", "info", str(bag)], capture_output=True, text=True, timeout=60).stdout
     for topic in ("/pr2/task_tree/state", "/baxter/task_tree/state", "/pr2/gripper_pose", "/sim/object_poses",

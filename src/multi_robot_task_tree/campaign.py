@@ -15,7 +15,7 @@ the kinematic clock sped up. What is measured per run:
   to the next step started anywhere on the team;
 * crashes: robots that died without being killed (no report);
 * under a flood: the flooded robot's loop period (median and 99th percentile, wall milliseconds), to
-  hold against the nominal ``1000 / RATE_HZ``.
+  hold against the nominal :data:`NOMINAL_PERIOD_MS`.
 
 The attackers are ``peers/flood.py`` processes started beside the robots with a key of the run's team
 (a stolen key file): they target one robot's ROUTER for the whole run.
@@ -35,7 +35,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from .experiment import STARTUP_S, run_kinematic
-from .instances import count_leaves, random_scenario, random_tree, write_case
+from .instances import random_case, write_case
 
 SPEED = 25.0  # simulated seconds per wall second
 RATE_HZ = 50.0
@@ -114,6 +114,8 @@ CASES = {
     "kill_after_step": FaultCase("kill_after_step", process="kill_after_step"),
     "partition_long": FaultCase("partition_long", _partition_long),
 }
+NOMINAL_PERIOD_MS = 1000 / (RATE_HZ * SPEED)
+"""The loop's wall-clock period: ``loop_hz`` counts cycles per simulated second."""
 NEEDS_WORLD_CHECK = ("kill_after_step", "partition_long")
 """Cases whose 'no duplicate' rests on the world check (a robot looks at the object before it takes over
 a step): from the messages alone a step whose 'done' died with its robot, or one done on the far side of
@@ -164,7 +166,7 @@ def duplicates_of(executions: list[dict]) -> int:
         by_leaf.setdefault(e["behavior"], []).append(e)
     count = 0
     for runs in by_leaf.values():
-        successes = [e for e in runs if e.get("success", True)]
+        successes = [e for e in runs if e.get("outcome", "done") == "done"]
         overlap = any(a["robot"] != b["robot"] and a["start"] < (b["end"] or 1e18) and b["start"] < (a["end"] or 1e18)
                       for i, a in enumerate(runs) for b in runs[i + 1:])
         count += int(len(successes) > 1 or overlap)
@@ -176,10 +178,9 @@ def run_one(case_name: str, seed: int) -> RunOutcome:
     case = CASES[case_name]
     rng = random.Random(f"{case_name}:{seed}")
     n_robots = rng.randint(2, 6)
-    tree = random_tree(rng)
-    n_leaves = count_leaves(tree)
-    scenario = random_scenario(rng, n_leaves, n_robots)
-    robots = list(scenario["robots"])
+    instance = random_case(rng, n_robots)
+    n_leaves = instance["leaves"]
+    robots = list(instance["robots"])
     est = STEP_S * n_leaves / n_robots + STEP_S  # a rough makespan, to place faults inside the run
     faults = case.faults(rng, robots, est) if case.faults else None
     kill = restart = kill_after_step = None
@@ -187,10 +188,8 @@ def run_one(case_name: str, seed: int) -> RunOutcome:
     attacks = case.attacks(rng, robots) if case.attacks else []
     if attacks:
         fault_info["attacks"] = attacks
-    if case.process == "kill_after_step":
-        victim = rng.choice(robots)
-        kill_after_step = {victim: rng.randint(1, 2)}
-        fault_info.update(victim=victim, kill_after_step=kill_after_step[victim])
+    if case.process == "kill_after_step":  # whichever robot finishes a step first (some do none)
+        kill_after_step = {"*": 1}
     elif case.process:
         victim = rng.choice(robots)
         kill = {victim: round(rng.uniform(0.5, 0.8 * est), 2)}
@@ -199,18 +198,20 @@ def run_one(case_name: str, seed: int) -> RunOutcome:
             restart = {victim: round(rng.uniform(1.0, 15.0), 2)}
             fault_info.update(restart_after=restart[victim])
     with tempfile.TemporaryDirectory(prefix="mrtt_campaign_") as tmp:
-        task_file, scenario_file = write_case(Path(tmp), tree, scenario)
+        task_file, scenario_file = write_case(instance, Path(tmp))
         extra = {r: {"--on-silence": case.on_silence} for r in robots}
-        run = run_kinematic(task_file, scenario_file, speed=SPEED, rate=RATE_HZ, timeout=90.0,
+        run = run_kinematic(task_file, scenario_file, real_time_factor=SPEED, loop_hz=RATE_HZ, timeout=90.0,
                             faults=faults, kill=kill, restart=restart, extra_args=extra,
-                            kill_after_step=kill_after_step,
+                            kill_after_done=kill_after_step,
                             companions=attackers(attacks) if attacks else None)
     executions = run["executions"]
     fault_time = None
-    if kill or kill_after_step:
-        fault_time = run["killed"].get(next(iter(kill or kill_after_step)))
-        if kill_after_step:
-            fault_info.update(killed_at=fault_time, kill_delay_ms=run["kill_delays_ms"].get(victim))
+    if kill_after_step:
+        victim = next(iter(run["kill_delays_ms"]), None)
+        fault_time = run["killed"].get(victim) if victim else None
+        fault_info.update(victim=victim, killed_at=fault_time, kill_delay_ms=run["kill_delays_ms"].get(victim))
+    elif kill:
+        fault_time = run["killed"].get(next(iter(kill)))
     elif faults and faults.get("partitions"):
         fault_time = (faults["partition_end_s"] - STARTUP_S) * SPEED
     recovery = None
@@ -226,7 +227,7 @@ def run_one(case_name: str, seed: int) -> RunOutcome:
 
 def lost_steps(run: dict) -> int:
     """Leaves finished by some robot that a surviving robot does not know as done."""
-    finished = {e["behavior"] for e in run["executions"] if e.get("success", True) and e["end"] is not None}
+    finished = {e["behavior"] for e in run["executions"] if e.get("outcome", "done") == "done" and e["end"] is not None}
     survivors = [name for name in run["robots"] if name not in run["killed"] or name in run["restarted"]]
     known: set[str] | None = None
     for name in survivors:
@@ -262,8 +263,8 @@ def _flood_period(runs: list[RunOutcome]) -> str | None:
     periods = [o.loop_period_ms for o in runs if o.loop_period_ms]
     if not periods:
         return None
-    return (f"{statistics.median(p['median'] for p in periods):.0f} / {max(p['p99'] for p in periods):.0f} "
-            f"(nominal {1000 / RATE_HZ:.0f})")
+    return (f"{statistics.median(p['median'] for p in periods):.1f} / {max(p['p99'] for p in periods):.1f} "
+            f"(nominal {NOMINAL_PERIOD_MS:.1f})")
 
 
 def table(rows: list[dict]) -> str:

@@ -1,25 +1,30 @@
-"""One robot's published tree state as plain data, and the task tree rebuilt from it.
+"""One robot's published tree state, read back: the task tree rebuilt from a ``TreeState`` message.
 
-A ``TreeState`` message arrives as a rospy object (live view) or a ``rosbags`` object (bag analysis);
-both have the same attribute names, so :meth:`TreeSnapshot.from_msg` takes either and the rest of the
-analysis never sees ROS. Because node ids are pre-order paths and every message lists all nodes with
-kind and label, the tree itself can be rebuilt from one message: no task file is needed to check a bag.
+A ``TreeState`` message arrives as a rospy object (live view, run monitor) or a ``rosbags`` object
+(bag analysis); both have the same attribute names, so :meth:`TreeSnapshot.from_msg` takes either and the
+rest of the analysis never sees ROS. Because node ids are pre-order paths and every message lists all
+nodes with kind and label, the tree itself is rebuilt from the message (through the registry of goal
+kinds): no task file is needed to check a bag. Each rebuilt node carries the
+:class:`~multi_robot_task_tree.tree.nodes.NodeState` the robot published, the very record its own tree
+holds; the message also says the activation threshold the robot ran with, so the analysis judges levels
+as the robot did (:func:`phase_of` uses the algorithm's own comparison).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import StrEnum
-from functools import cached_property
 
 from multi_robot_task_tree.errors import InputError
-from multi_robot_task_tree.tree.nodes import And, Behaviour, Node, NodeKind, Or, TaskTree, Then
+from multi_robot_task_tree.tree.activation import ActivationParams, over_threshold
+from multi_robot_task_tree.tree.goals import node_from
+from multi_robot_task_tree.tree.nodes import Node, NodeState, TaskTree
 
 
 class NodePhase(StrEnum):
     """What a node is doing on one robot at one moment (the colours of diagrams and the live view)."""
 
-    INACTIVE = "inactive"  # level under the threshold, nobody on it
+    INACTIVE = "inactive"  # level not over the threshold, nobody on it
     ACTIVE = "active"  # level over the threshold (or taken here, not yet executing)
     PEER = "peer"  # a teammate holds it
     RUNNING = "running"  # this robot executes it (a goal: a leaf under it)
@@ -34,37 +39,28 @@ PHASE_COLOURS = {
     NodePhase.DONE: "#4d4d4d",
 }
 
-
-@dataclass
-class NodeSnapshot:
-    id: str
-    label: str
-    kind: NodeKind
-    activation_level: float = 0.0
-    activation_potential: float = 0.0
-    active: bool = False
-    done: bool = False
-    peer_active: bool = False
-    peer_done: bool = False
-    owner: str = ""
+# Bags recorded before TreeState carried the threshold: the robots then always ran the default.
+RECORDED_BEFORE_THRESHOLD = ActivationParams.threshold
 
 
 @dataclass
 class TreeSnapshot:
+    """One ``TreeState`` message: who sent it, when, and its tree with every node's state."""
+
     robot: str
     cycle: int
     stamp: float  # header.stamp in seconds (0.0 when the publisher left it unset)
     busy: bool
     running: str  # id of the leaf being executed, "" when idle
-    nodes: list[NodeSnapshot] = field(default_factory=list)
-
-    @cached_property
-    def by_id(self) -> dict[str, NodeSnapshot]:
-        return {n.id: n for n in self.nodes}
+    threshold: float  # the activation threshold the robot ran with
+    tree: TaskTree  # rebuilt from the message; node.state is what the robot published
 
     @classmethod
-    def from_msg(cls, msg: object, where: str = "TreeState") -> TreeSnapshot:
-        """Copy a rospy or rosbags ``TreeState`` into plain data; a bad kind raises InputError."""
+    def from_msg(
+        cls, msg: object, where: str = "TreeState", name: str = "task", file: str | None = None
+    ) -> TreeSnapshot:
+        """Read a rospy or rosbags ``TreeState``; InputError when its nodes do not form a tree of known
+        kinds (``where`` and ``file`` locate the message in the error)."""
         stamp = getattr(msg.header, "stamp", None)
         seconds = 0.0
         if stamp is not None:
@@ -72,63 +68,34 @@ class TreeSnapshot:
                 seconds = float(stamp.to_sec())
             else:  # rosbags builtin_interfaces/Time: sec, nanosec
                 seconds = float(stamp.sec) + float(stamp.nanosec) * 1e-9
-        nodes = []
-        for i, n in enumerate(msg.nodes):
-            try:
-                kind = NodeKind(n.kind)
-            except ValueError:
-                raise InputError(
-                    None, f"{where}.nodes[{i}].kind", f"unknown node kind {n.kind!r} (node {n.id!r})"
-                ) from None
-            nodes.append(
-                NodeSnapshot(
-                    id=n.id,
-                    label=n.label,
-                    kind=kind,
-                    activation_level=float(n.activation_level),
-                    activation_potential=float(n.activation_potential),
-                    active=bool(n.active),
-                    done=bool(n.done),
-                    peer_active=bool(n.peer_active),
-                    peer_done=bool(n.peer_done),
-                    owner=n.owner,
-                )
-            )
-        return cls(msg.robot, int(msg.cycle), seconds, bool(msg.busy), msg.running, nodes)
+        threshold = float(getattr(msg, "threshold", RECORDED_BEFORE_THRESHOLD))
+        tree = tree_from_nodes(msg.nodes, name, f"{msg.robot or '?'} {where}", file)
+        return cls(msg.robot, int(msg.cycle), seconds, bool(msg.busy), msg.running, threshold, tree)
 
     def structure(self) -> tuple:
         """What must be equal between two snapshots of the same tree."""
-        return tuple((n.id, n.kind, n.label) for n in self.nodes)
+        return tuple((n.id, n.kind, n.label) for n in self.tree.nodes)
 
 
-def parse_leaf_label(label: str) -> tuple[str, str]:
-    """``"PickAndPlace(Cup)"`` -> ``("PickAndPlace", "Cup")``."""
-    if not (label.endswith(")") and "(" in label and label.index("(") > 0):
-        raise ValueError(f"leaf label {label!r} is not of the form Behaviour(Object)")
-    cut = label.index("(")
-    return label[:cut], label[cut + 1 : -1]
+def tree_from_nodes(
+    nodes: list, name: str = "task", where: str = "TreeState", file: str | None = None
+) -> TaskTree:
+    """Rebuild the task tree from ``NodeState`` messages: node ids (dotted pre-order paths), kinds, labels
+    and states.
 
-
-def tree_from_snapshot(snapshot: TreeSnapshot, name: str = "task", file: str | None = None) -> TaskTree:
-    """Rebuild the task tree from node ids (dotted pre-order paths), kinds and labels.
-
-    Raises InputError when the ids do not form a tree (a missing parent, a gap among siblings, a leaf
-    with children) so a bag from a broken publisher is not silently misread.
+    Raises InputError when a kind is unknown or the ids do not form a tree (a missing parent, a gap among
+    siblings, a leaf with children), so a bag from a broken publisher is not silently misread.
     """
-    where = f"{snapshot.robot or '?'} TreeState"
-    if not snapshot.nodes:
+    if not nodes:
         raise InputError(file, where, "the message lists no nodes")
     built: dict[str, Node] = {}
     children: dict[str, list[tuple[int, Node]]] = {}
-    for n in snapshot.nodes:
+    for n in nodes:
         try:
-            node: Node
-            if n.kind is NodeKind.BEHAVIOUR:
-                node = Behaviour(*parse_leaf_label(n.label))
-            else:
-                node = {NodeKind.THEN: Then, NodeKind.AND: And, NodeKind.OR: Or}[n.kind]([])
+            node = node_from(str(n.kind), str(n.label))
         except ValueError as err:
             raise InputError(file, f"{where}: node {n.id}", str(err)) from None
+        node.state = NodeState.from_fields(n)
         if n.id in built:
             raise InputError(file, f"{where}: node {n.id}", "id listed twice")
         built[n.id] = node
@@ -143,27 +110,27 @@ def tree_from_snapshot(snapshot: TreeSnapshot, name: str = "task", file: str | N
         parent = built.get(parent_id)
         if parent is None:
             raise InputError(file, f"{where}: node {parent_id}", "children listed but the node itself is missing")
-        if parent.kind is NodeKind.BEHAVIOUR:
+        if parent.is_leaf:
             raise InputError(file, f"{where}: node {parent_id}", "a behaviour leaf cannot have children")
         kids.sort(key=lambda item: item[0])
         if [pos for pos, _ in kids] != list(range(len(kids))):
             raise InputError(file, f"{where}: node {parent_id}", "child positions are not 0..n-1")
         parent.children = [node for _, node in kids]
     for node_id, node in built.items():
-        if node.kind is not NodeKind.BEHAVIOUR and not node.children:
-            raise InputError(file, f"{where}: node {node_id}", f"{node.kind.value} node without children")
+        if not node.is_leaf and not node.children:
+            raise InputError(file, f"{where}: node {node_id}", f"{node.kind} node without children")
     return TaskTree(name, built["0"])
 
 
-def phase_of(node: NodeSnapshot, running_here: bool, threshold: float) -> NodePhase:
+def phase_of(state: NodeState, running_here: bool, threshold: float) -> NodePhase:
     """One node's phase; ``running_here``: this robot executes the node (or, for a goal, a leaf under it)."""
-    if node.done or node.peer_done:
+    if state.done or state.peer_done:
         return NodePhase.DONE
     if running_here:
         return NodePhase.RUNNING
-    if node.peer_active and not node.active:
+    if state.peer_active and not state.active:
         return NodePhase.PEER
-    if node.active or node.activation_level >= threshold:
+    if state.active or over_threshold(state.activation_level, threshold):
         return NodePhase.ACTIVE
     return NodePhase.INACTIVE
 

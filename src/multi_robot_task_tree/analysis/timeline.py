@@ -5,9 +5,10 @@ one per attempt of one robot at one behaviour leaf. Everything a reviewer asks o
 architecture can be answered from that list alone, so the same checks run on ``run_experiment`` JSON,
 on property tests and on bags:
 
-* THEN order on the *team* timeline (whichever robots ran the children);
+* order on the *team* timeline: work under a goal's child only after its predecessors are done (THEN:
+  the earlier children), whichever robots ran them;
 * no behaviour done twice, no two robots working on one leaf at once;
-* an OR ran one child subtree only;
+* under a goal whose children exclude each other (an OR), one child subtree only;
 * no robot ran two behaviours at once;
 * a run that claims to be complete satisfies the tree.
 
@@ -23,20 +24,24 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 from multi_robot_task_tree.errors import InputError
-from multi_robot_task_tree.tree.nodes import Behaviour, Node, NodeKind, TaskTree
+from multi_robot_task_tree.tree.nodes import Behaviour, Node, TaskTree
 
 # Two times closer than this count as equal: a child that starts in the very cycle its left sibling
 # ended is in order, whatever rounding the timestamps went through.
 TIME_TOLERANCE_S = 1e-6
+
+OUTCOMES = ("done", "failed", "interrupted", "running")
 
 
 @dataclass
 class Execution:
     """One attempt of one robot at one behaviour leaf.
 
-    ``behavior`` is the leaf label (``"PickAndPlace(Left_Bread)"``), ``object`` its object. The JSON form
-    is the one of the foundation issue; ``success`` appears in it only for failed attempts, so a clean
-    run's JSON reads exactly ``{"robot", "behavior", "object", "start", "end"}``.
+    ``behavior`` is the leaf label (``"PickAndPlace(Left_Bread)"``), ``object`` its object. ``outcome``
+    is one of :data:`OUTCOMES`: ``done`` (the behaviour succeeded), ``failed``, ``interrupted`` (its
+    robot stopped or died with it under way; ``end`` is when that was known) or ``running`` (under way
+    when the record stops; ``end`` is None). It appears in the JSON form only when it is not ``done``,
+    so a clean run's JSON reads exactly ``{"robot", "behavior", "object", "start", "end"}``.
     """
 
     robot: str
@@ -44,7 +49,16 @@ class Execution:
     object: str
     start: float
     end: float | None
-    success: bool = True
+    outcome: str = "done"
+
+    def __post_init__(self) -> None:
+        if self.outcome not in OUTCOMES:
+            raise ValueError(f"outcome must be one of {OUTCOMES}, got {self.outcome!r}")
+
+    @property
+    def success(self) -> bool:
+        """The attempt did the step (only a ``done`` one counts for the tree)."""
+        return self.outcome == "done"
 
     @property
     def duration(self) -> float | None:
@@ -65,8 +79,8 @@ class Execution:
     def describe(self) -> str:
         """``PickAndPlace(Cup) on pr2 [1.20-4.50 s]`` for violation messages."""
         end = "still running" if self.end is None else f"{self.end:.2f}"
-        failed = ", failed" if not self.success else ""
-        return f"{self.behavior} on {self.robot} [{self.start:.2f}-{end} s{failed}]"
+        outcome = "" if self.outcome in ("done", "running") else f", {self.outcome}"
+        return f"{self.behavior} on {self.robot} [{self.start:.2f}-{end} s{outcome}]"
 
     def to_dict(self) -> dict:
         data: dict = {
@@ -76,8 +90,8 @@ class Execution:
             "start": self.start,
             "end": self.end,
         }
-        if not self.success:
-            data["success"] = False
+        if self.outcome != "done":
+            data["outcome"] = self.outcome
         return data
 
     @classmethod
@@ -102,10 +116,10 @@ class Execution:
         end = None if end is None else _number(end, file, f"{path}.end")
         if end is not None and end < start - TIME_TOLERANCE_S:
             raise InputError(file, f"{path}.end", f"ends ({end}) before it starts ({start})")
-        success = data.get("success", True)
-        if not isinstance(success, bool):
-            raise InputError(file, f"{path}.success", f"expected true or false, got {success!r}")
-        return cls(robot, behavior, obj, start, end, success)
+        outcome = data.get("outcome", "done")
+        if outcome not in OUTCOMES:
+            raise InputError(file, f"{path}.outcome", f"expected one of {', '.join(OUTCOMES)}, got {outcome!r}")
+        return cls(robot, behavior, obj, start, end, outcome)
 
 
 def _number(value: object, file: str | None, path: str) -> float:
@@ -138,46 +152,41 @@ def makespan_of(executions: Iterable[Execution]) -> float:
 
 
 def satisfied(tree: TaskTree, done_leaf_labels: Iterable[str]) -> bool:
-    """True when the root is complete given the leaves done: AND/THEN need every child, OR one."""
+    """True when the root is complete given the leaves done (each goal as its kind says: AND/THEN need
+    every child, OR one)."""
     done = set(done_leaf_labels)
     return _satisfied(tree.root, done)
 
 
 def _satisfied(node: Node, done: set[str]) -> bool:
-    if node.kind is NodeKind.BEHAVIOUR:
+    if node.is_leaf:
         return node.label in done
-    if node.kind is NodeKind.OR:
-        return any(_satisfied(child, done) for child in node.children)
-    return all(_satisfied(child, done) for child in node.children)
+    return node.complete([_satisfied(child, done) for child in node.children])
 
 
 def _missing(node: Node, done: set[str]) -> list[str]:
     """Why ``node`` is not satisfied, as the deepest parts that are missing."""
     if _satisfied(node, done):
         return []
-    if node.kind is NodeKind.BEHAVIOUR:
+    if node.is_leaf:
         return [f"{node.label} never ran successfully"]
-    if node.kind is NodeKind.OR:
+    if node.needed() < len(node.children):  # a choice among alternatives: too few of them are satisfied
+        have = sum(_satisfied(child, done) for child in node.children)
         options = " | ".join(child.label for child in node.children)
-        return [f"{node.label} has no child satisfied (options: {options})"]
+        what = "no child" if have == 0 else f"{have} of the {node.needed()} children it needs"
+        return [f"{node.label} has {what} satisfied (options: {options})"]
     return [reason for child in node.children for reason in _missing(child, done)]
 
 
 def done_time(node: Node, first_success_end: Mapping[str, float]) -> float | None:
     """When the subtree became satisfied on the team timeline, or None if it never did.
 
-    A leaf is done when its first successful execution ended; AND/THEN when their last child is done;
-    an OR when its first child is done (that is its chosen branch).
+    A leaf is done when its first successful execution ended; a goal when its kind says its children's
+    done times complete it (AND/THEN: the last child's, OR: the first child's, its chosen branch).
     """
-    if node.kind is NodeKind.BEHAVIOUR:
+    if node.is_leaf:
         return first_success_end.get(node.label)
-    times = [done_time(child, first_success_end) for child in node.children]
-    if node.kind is NodeKind.OR:
-        known = [t for t in times if t is not None]
-        return min(known) if known else None
-    if any(t is None for t in times) or not times:
-        return None
-    return max(times)  # type: ignore[type-var]
+    return node.done_time([done_time(child, first_success_end) for child in node.children])
 
 
 # --- checks ---------------------------------------------------------------------------------------
@@ -207,9 +216,9 @@ def check_executions(tree: TaskTree, executions: list[Execution], completed: boo
         if ends:
             first_success_end[label] = min(ends)
 
-    violations += _check_then_order(tree, by_leaf, first_success_end)
+    violations += _check_order(tree, by_leaf, first_success_end)
     violations += _check_leaf_once(by_leaf)
-    violations += _check_or_single_child(tree, by_leaf)
+    violations += _check_exclusive(tree, by_leaf)
     violations += _check_robot_serial(known)
     if completed:
         done = set(first_success_end)
@@ -218,28 +227,34 @@ def check_executions(tree: TaskTree, executions: list[Execution], completed: boo
     return violations
 
 
-def _check_then_order(
+def _check_order(
     tree: TaskTree, by_leaf: Mapping[str, list[Execution]], first_success_end: Mapping[str, float]
 ) -> list[str]:
-    """A leaf in child k of a THEN starts only after children 0..k-1 are done (team timeline)."""
+    """A leaf under a goal's child starts only after that child's predecessors are done (team timeline):
+    for a THEN, child k after children 0..k-1."""
     out = []
-    for then in tree.nodes:
-        if then.kind is not NodeKind.THEN:
+    for goal in tree.nodes:
+        if goal.is_leaf:
             continue
-        done_at = [done_time(child, first_success_end) for child in then.children]
-        for k, child in enumerate(then.children):
+        position = {child: j for j, child in enumerate(goal.children)}
+        done_at = [done_time(child, first_success_end) for child in goal.children]
+        for k, child in enumerate(goal.children):
+            before = goal.predecessors(child)
+            if not before:
+                continue
             for leaf in child.leaves():
                 for e in by_leaf.get(leaf.label, []):
-                    for j in range(k):
-                        earlier, t_done = then.children[j], done_at[j]
+                    for earlier in before:
+                        j = position[earlier]
+                        t_done = done_at[j]
                         if t_done is not None and e.start >= t_done - TIME_TOLERANCE_S:
                             continue
                         when = "was never done" if t_done is None else f"was done at {t_done:.2f} s"
                         out.append(
-                            f"THEN order broken in {then.label}: {e.describe()} (child {k}) started "
+                            f"{goal.kind} order broken in {goal.label}: {e.describe()} (child {k}) started "
                             f"before child {j} ({_short(earlier)}) was done; child {j} {when}"
                         )
-                        break  # one message per execution and THEN: the earliest unfinished sibling
+                        break  # one message per execution and goal: the earliest unfinished predecessor
     return out
 
 
@@ -258,8 +273,8 @@ def _check_leaf_once(by_leaf: Mapping[str, list[Execution]]) -> list[str]:
     return out
 
 
-def _check_or_single_child(tree: TaskTree, by_leaf: Mapping[str, list[Execution]]) -> list[str]:
-    """An OR's work comes from one child subtree only.
+def _check_exclusive(tree: TaskTree, by_leaf: Mapping[str, list[Execution]]) -> list[str]:
+    """The work under a goal whose children exclude each other (an OR) comes from one child subtree only.
 
     Successful leaves under two different children break it; so do attempts under two children that
     overlap in time (two robots each took a branch). A failed attempt in one branch followed later by
@@ -267,7 +282,7 @@ def _check_or_single_child(tree: TaskTree, by_leaf: Mapping[str, list[Execution]
     """
     out = []
     for node in tree.nodes:
-        if node.kind is not NodeKind.OR:
+        if node.is_leaf or not node.exclusive:
             continue
         per_child = [
             [e for leaf in child.leaves() for e in by_leaf.get(leaf.label, [])] for child in node.children
@@ -320,7 +335,7 @@ def _check_robot_serial(executions: list[Execution]) -> list[str]:
 
 
 def _short(node: Node) -> str:
-    return node.label if node.kind is NodeKind.BEHAVIOUR else f"{node.label}: " + ", ".join(
+    return node.label if node.is_leaf else f"{node.label}: " + ", ".join(
         leaf.label for leaf in node.leaves()
     )
 
@@ -343,7 +358,7 @@ def execution_table(executions: Iterable[Execution], title: str | None = None) -
             _fmt_time(e.start),
             _fmt_time(e.end) if e.end is not None else "running",
             _fmt_time(e.duration),
-            "" if e.success else "FAILED",
+            "" if e.outcome in ("done", "running") else e.outcome.upper(),
         )
         for e in runs
     ]
@@ -396,7 +411,7 @@ def paper_table(executions: Iterable[Execution]) -> str:
     lines = []
     for number, group in enumerate(groups, start=1):
         cells = ", ".join(
-            f"{e.robot}:{e.object}" + ("" if e.success else " (failed)")
+            f"{e.robot}:{e.object}" + ("" if e.success else f" ({e.outcome})")
             for e in sorted(group, key=lambda x: x.robot)
         )
         lines.append(f"{str(number).rjust(width)} | {cells}")
@@ -436,7 +451,7 @@ def summary(executions: Iterable[Execution], makespan: float, robots: Iterable[s
             "busy": busy,
             "idle": max(0.0, makespan - busy),
             "behaviours": sum(1 for e in mine if e.success),
-            "failed": sum(1 for e in mine if not e.success),
+            "failed": sum(1 for e in mine if e.outcome in ("failed", "interrupted")),
         }
     return {"makespan": makespan, "robots": per_robot}
 

@@ -394,12 +394,12 @@ def main() -> int:
     log.setLevel(logging.INFO)
     log.propagate = False
     try:
-        inbox = Inbox(config, out)
-    except zmq.ZMQError as err:
-        out.send({"error": f"cannot listen on {config['url']}: {err}"})
-        return 2
-    out.send({"ready": True})
-    try:
+        try:
+            inbox = Inbox(config, out)
+        except zmq.ZMQError as err:
+            out.send({"error": f"cannot listen on {config['url']}: {err}"})
+            return 2
+        out.send({"ready": True})
         inbox.run(stdin)
     except OSError:  # the robot is gone (its end of our stdout is closed)
         pass
