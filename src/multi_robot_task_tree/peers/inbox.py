@@ -23,6 +23,7 @@ import json
 import logging
 import math
 import os
+import signal
 import struct
 import sys
 import threading
@@ -382,6 +383,9 @@ def config_for(robot: str, url: str, ipv6: bool, team: list[str], curve: Any, li
 
 
 def main() -> int:
+    # The robot decides when this process ends (it closes our stdin, or dies): signals meant for the
+    # robot's terminal or launcher are not ours to act on.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     stdin, out = sys.stdin.fileno(), _Output(sys.stdout.fileno())
     line = b""
     while not line.endswith(b"\n"):

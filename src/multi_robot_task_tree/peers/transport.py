@@ -213,7 +213,8 @@ class _Receiver:
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
         # -S: no site scan (the parent's sys.path comes in PYTHONPATH), a quicker start.
         self.proc = subprocess.Popen([sys.executable, "-S", "-m", "multi_robot_task_tree.peers.inbox"],
-                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, close_fds=True)
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env, close_fds=True,
+                                     start_new_session=True)  # a Ctrl-C or a launcher's signal is the robot's
         assert self.proc.stdin is not None and self.proc.stdout is not None
         self.proc.stdin.write(self._config)
         self.proc.stdin.flush()
