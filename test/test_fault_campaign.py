@@ -14,7 +14,7 @@ def judge(outcomes) -> None:
 
 @pytest.mark.slow
 def test_short_fault_campaign_completes_without_duplicates_violations_or_loss():
-    cases = [case for case in CASES if case not in NEEDS_WORLD_CHECK]
+    cases = [case for case in CASES if case not in NEEDS_WORLD_CHECK and CASES[case].sim == "kinematic"]
     outcomes = run_campaign(5, workers=2, seed=7, cases=cases)
     rows = summarise(outcomes)
     assert [r["case"] for r in rows] == cases
@@ -34,6 +34,15 @@ def test_short_fault_campaign_of_the_cases_the_world_check_decides():
     outcomes = run_campaign(3, workers=2, seed=7, cases=list(NEEDS_WORLD_CHECK))
     assert all(o.crashes == 0 for o in outcomes)
     assert any(o.fault.get("killed_at") is not None for o in outcomes if o.case == "kill_after_step")
+    judge(outcomes)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(reason="a goal that arrives while a step runs still preempts the step (the action server "
+                          "replaces its goal): the robot node must reject it and keep its step", strict=False)
+def test_a_stray_action_goal_run_in_pybullet():
+    outcomes = run_campaign(1, workers=1, seed=7, cases=["stray_goal"])
+    assert outcomes[0].fault["stray_goals"] >= 1  # the stray client did send goals while pr2 worked
     judge(outcomes)
 
 

@@ -51,6 +51,8 @@ class FaultCase:
     process: str | None = None  # "kill", "restart" or "kill_after_step"
     on_silence: str = "takeover"
     attacks: Callable[[random.Random, list[str]], list[dict]] | None = None  # flood.py arguments per attacker
+    sim: str = "kinematic"  # "pybullet": the two-robot demo through a real master (slow: a few runs only)
+    max_runs: int | None = None  # at most this many runs, whatever the campaign's runs per case
 
 
 def _loss(rng, robots, est):
@@ -113,7 +115,12 @@ CASES = {
     "flood": FaultCase("flood", attacks=_flood),
     "kill_after_step": FaultCase("kill_after_step", process="kill_after_step"),
     "partition_long": FaultCase("partition_long", _partition_long),
+    "stray_goal": FaultCase("stray_goal", sim="pybullet", max_runs=5),
 }
+STRAY_TASK, STRAY_SCENARIO = "config/tasks/then.yaml", "config/scenarios/simple_1.yaml"
+STRAY_OBJECTS = ("Left_Bread", "Lettuce", "Meat", "Right_Bread")
+"""The stray-goal case's run: pr2 and baxter in pybullet; a stray client sends pr2's action server goals
+while pr2 runs a step (ros/stray_goal.py)."""
 NOMINAL_PERIOD_MS = 1000 / (RATE_HZ * SPEED)
 """The loop's wall-clock period: ``loop_hz`` counts cycles per simulated second."""
 NEEDS_WORLD_CHECK = ("kill_after_step", "partition_long")
@@ -173,9 +180,39 @@ def duplicates_of(executions: list[dict]) -> int:
     return count
 
 
+def stray_goals(robot: str, obj: str, count: int) -> Callable:
+    """A ``companions`` callback for ``run_pybullet``: one ``ros/stray_goal.py`` process."""
+
+    def start(env) -> list[subprocess.Popen]:
+        cmd = [sys.executable, "-m", "multi_robot_task_tree.ros.stray_goal", "--robot", robot, "--object", obj,
+               "--count", str(count)]
+        return [subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)]
+
+    return start
+
+
+def run_stray_goal(case_name: str, seed: int) -> RunOutcome:
+    """The two-robot demo in pybullet with stray goals to pr2's action server while it works."""
+    from .experiment import run_pybullet  # ROS and pybullet are needed here only
+
+    rng = random.Random(f"{case_name}:{seed}")
+    root = Path(__file__).resolve().parents[2]
+    count = rng.randint(1, 3)
+    run = run_pybullet(str(root / STRAY_TASK), str(root / STRAY_SCENARIO), timeout=240.0,
+                       companions=stray_goals("pr2", rng.choice(STRAY_OBJECTS), count))
+    said = run.get("companions") or [{}]
+    fault = {"stray_goals": said[0].get("sent", 0), "outcomes": said[0].get("outcomes", [])}
+    # A node that died (the run monitor ending the launch on an incomplete run is not one).
+    crashes = sum(1 for error in run.get("launch_errors", []) if "has died" in error and "run_monitor" not in error)
+    return RunOutcome(case_name, seed, 2, len({e["behavior"] for e in run["executions"]}), run["completed"],
+                      duplicates_of(run["executions"]), run["violations"], 0, None, run["makespan"], fault, crashes)
+
+
 def run_one(case_name: str, seed: int) -> RunOutcome:
     """One randomised run of one fault case (picklable: runs in a worker process)."""
     case = CASES[case_name]
+    if case.sim == "pybullet":
+        return run_stray_goal(case_name, seed)
     rng = random.Random(f"{case_name}:{seed}")
     n_robots = rng.randint(2, 6)
     instance = random_case(rng, n_robots)
@@ -278,7 +315,8 @@ def table(rows: list[dict]) -> str:
 
 def run_campaign(runs_per_case: int, workers: int = 2, seed: int = 0, cases: list[str] | None = None,
                  progress: Callable[[RunOutcome, int, int], None] | None = None) -> list[RunOutcome]:
-    jobs = [(case, seed * 100_000 + i) for case in (cases or list(CASES)) for i in range(runs_per_case)]
+    jobs = [(case, seed * 100_000 + i) for case in (cases or list(CASES))
+            for i in range(min(runs_per_case, CASES[case].max_runs or runs_per_case))]
     outcomes: list[RunOutcome] = []
     with ProcessPoolExecutor(max_workers=workers) as pool:
         for outcome in pool.map(run_one, *zip(*jobs, strict=True)):

@@ -155,14 +155,16 @@ def default_bag(task_name: str, scenario_name: str) -> str:
 def run_pybullet(task: str, scenario_file: str, *, timeout: float = 300.0, real_time_factor: float = 1.0,
                  loop_hz: float = 20.0, host: str = "127.0.0.1", plain: bool = False, gui: bool = False,
                  record: bool = False, bag: str | None = None, quiet: bool = True, vision: bool = False,
-                 allocation: str = "lookahead") -> dict:
+                 allocation: str = "lookahead", companions: Callable | None = None) -> dict:
     """Run the roslaunch demo once on a master of its own (a free port) and return the run's JSON.
 
     The launch makes the run's keys itself (and removes them). The master, the sim and the robot nodes
     all end with the run, also when it is interrupted. roslaunch's output goes to the terminal unless
     ``quiet``; then it goes to a log whose error lines the returned document carries as
     ``launch_errors`` when the task did not complete. ``allocation``: the robots' rule (``paper`` for the
-    published one).
+    published one). ``companions(env)`` starts processes beside the launch (``env`` names its master: the
+    fault campaign's stray action goals); their standard output, one JSON line each, comes back as
+    ``companions`` in the result, and they are killed when the run ends.
     """
     check_run_values(sim="pybullet", real_time_factor=real_time_factor, loop_hz=loop_hz, timeout=timeout)
     tree = load_task(task)
@@ -196,17 +198,26 @@ def run_pybullet(task: str, scenario_file: str, *, timeout: float = 300.0, real_
             # Its own process group, stopped by us: roslaunch shuts its nodes down on SIGINT.
             launch = subprocess.Popen(cmd, env=env, stdout=output if quiet else None,
                                       stderr=subprocess.STDOUT if quiet else None, start_new_session=True)
+            extra = companions(env) if companions else []
             try:
                 launch.wait(timeout=timeout + 60.0)
             except subprocess.TimeoutExpired:
                 pass
             finally:
                 stop_process(launch, signal.SIGINT, grace_s=40.0)
+                said = []
+                for proc in extra:
+                    if proc.poll() is None:
+                        proc.kill()
+                    text = proc.communicate()[0] if proc.stdout else ""
+                    said += [json.loads(line) for line in (text or "").splitlines() if line.startswith("{")]
         errors = [line for line in log.read_text(errors="replace").splitlines()
                   if "error:" in line or "REQUIRED process" in line or "Traceback" in line] if quiet else []
         if not out.exists():
             raise RuntimeError("the pybullet run left no result" + "".join(f"\n  {line}" for line in errors))
         run = json.loads(out.read_text())
+        if companions:
+            run["companions"] = said
         if errors and not run["completed"]:
             run["launch_errors"] = errors
         if record:
