@@ -184,7 +184,9 @@ def test_signal_ends_every_robot_and_removes_the_run_keys(tmp_path, signum):
         wait_for(lambda: len(processes_with(tmpdir)) >= 3 and any(
             j.stat().st_size > 0 for j in tmpdir.glob("mrtt_run_*/*.journal")), "a robot at work")
         assert list(tmpdir.glob("mrtt_run_*/keys/*.key_secret"))
-        robots = [pid for pid in processes_with(tmpdir) if pid != proc.pid]
+        # The robots, not their receive processes (each robot reads its peers in a process of its own).
+        robots = [pid for pid in processes_with(tmpdir) if pid != proc.pid
+                  and b"kinematic_robot" in Path(f"/proc/{pid}/cmdline").read_bytes()]
         proc.send_signal(signum)
         out, err = proc.communicate(timeout=60)
     finally:

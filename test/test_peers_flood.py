@@ -5,8 +5,9 @@ its transport), the flooder (``peers/flood.py``, one connection, for a few secon
 process, pr2 sending baxter a numbered message every 0.25 s, as its heartbeats would go.
 
 What is asserted is structure: every one of pr2's messages arrived, in order, and the flood was seen
-and dropped. What is printed is the benchmark figure: baxter's loop period and RSS before and during
-the flood (a loaded machine changes the figures, not the outcome).
+and dropped. What is printed is the benchmark figure: baxter's loop period, the RSS of its process and
+its receive process together before and during the flood, and the CPU time of each (a loaded machine
+changes the figures, not the outcome).
 """
 
 from __future__ import annotations
@@ -31,16 +32,23 @@ QUIET_S = 2.0
 LOOP_HZ = 50.0
 
 RECEIVER = textwrap.dedent("""
-    import json, sys, time
+    import json, os, sys, time
     from multi_robot_task_tree.peers.team import load_team, curve_for
     from multi_robot_task_tree.peers.transport import PeerTransport
     team_file, plain, seconds, hz = sys.argv[1], sys.argv[2] == "plain", float(sys.argv[3]), float(sys.argv[4])
     team = load_team(team_file)
     link = PeerTransport(team.member("baxter").endpoint, team.peers_of("baxter"),
                          curve=None if plain else curve_for(team, "baxter"))
-    def rss_mb():
-        with open("/proc/self/statm") as f:
-            return int(f.read().split()[1]) * 4096 / 1e6
+    def rss_mb():  # the robot's process and its receive process together
+        total = 0
+        for pid in ("self", str(link._receiver.proc.pid)):
+            with open(f"/proc/{pid}/statm") as f:
+                total += int(f.read().split()[1]) * 4096 / 1e6
+        return total
+    def receiver_cpu_s():
+        with open(f"/proc/{link._receiver.proc.pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
     print("up", flush=True)
     sys.stdin.readline()
     heard, ticks, rss = [], [], []
@@ -57,9 +65,9 @@ RECEIVER = textwrap.dedent("""
         if time.monotonic() - next_tick > period:
             next_tick = time.monotonic()
     stats = {k: v for k, v in vars(link.stats).items() if isinstance(v, int)}
+    cpu = {"robot": time.process_time(), "receiver": receiver_cpu_s()}
     link.close()
-    print(json.dumps({"heard": heard, "ticks": ticks, "rss": rss, "stats": stats,
-                      "cpu_s": time.process_time()}), flush=True)
+    print(json.dumps({"heard": heard, "ticks": ticks, "rss": rss, "stats": stats, "cpu_s": cpu}), flush=True)
 """)
 
 
@@ -127,7 +135,8 @@ def test_a_flood_from_one_connection_leaves_a_teammates_messages_and_the_loop_al
     print(f"\n[flood {kind} {key}] {flood['sent']} frames in {FLOOD_S:g} s, load {os.getloadavg()[0]:.2f}; "
           f"loop at {LOOP_HZ:g} Hz: quiet {summary(quiet)}; flooded {summary(flooded)}; "
           f"RSS quiet {max(rss_quiet):.1f} MB, flooded max {max(rss_flood):.1f} MB; "
-          f"pr2 heard every {summary([1000 * g for g in gaps])}; receiver CPU {out['cpu_s']:.2f} s; {stats}")
+          f"pr2 heard every {summary([1000 * g for g in gaps])}; CPU: robot {out['cpu_s']['robot']:.2f} s, "
+          f"receive process {out['cpu_s']['receiver']:.2f} s; {stats}")
     # Every message of pr2 arrived, in order: the flood crowded nothing out.
     assert [claim for _, claim in out["heard"]] == list(range(n))
     assert flood["sent"] > (100 if kind == "costly" else 1000)
