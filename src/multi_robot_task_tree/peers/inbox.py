@@ -94,9 +94,9 @@ class ReceiveLimits:
     cycle, decoded in tens of microseconds each) and far below what costs the robot its period.
     """
 
-    frames_per_s: float = 50_000.0  # frames read, all connections together
-    frame_burst: float = 10_000.0
-    messages_per_s: float = 1_000.0  # decoded, per sender key
+    frames_per_s: float = 10_000.0  # frames read, all connections together
+    frame_burst: float = 2_000.0
+    messages_per_s: float = 500.0  # decoded, per sender key
     message_burst: float = 2_000.0
     decode_share: float = 0.05  # seconds spent decoding per second, per sender key
     decode_burst_s: float = 0.1
@@ -258,8 +258,9 @@ class Inbox:
                 doc["s"] = dict(self.counts)
             if doc:
                 self.out.send(doc)
-            # Out of reads: leave the rest queued in ZeroMQ and come back when the budget allows.
-            wait_ms = max(1, math.ceil(1000 * self._reads.wait_s(1.0))) if starved else None
+            # Out of reads: leave the rest queued in ZeroMQ and come back when the budget allows, in steps of
+            # at least 10 ms (a flood is then read in chunks, not in a wake-up per frame).
+            wait_ms = max(10, math.ceil(1000 * self._reads.wait_s(1.0))) if starved else None
 
     def _drain_router(self, batch: list[dict[str, Any]]) -> bool:
         """Read what is queued until the read budget runs out (False) or nothing is left (True)."""
