@@ -188,7 +188,7 @@ def record(fields: Mapping[str, Check], what: str) -> Check:
     return check
 
 
-# One node's status, as in DESIGN.md 1 (the same encoding as a status message inside a robot).
+# One node's status (the same encoding as a status message inside a robot).
 NODE_STATUS: dict[str, Check] = {
     "node": node_id,
     "level": number,
