@@ -163,6 +163,7 @@ SHELL_WORDS = {
     "time", "!", "[", "[[", "]]", "{", "}", "local", "export", "set", "unset", "source", ".", "echo", "printf",
     "cd", "exec", "return", "exit", "read", "shift", "trap", "test", "true", "false", "eval", "declare",
     "mapfile", "wait", "command", "type", "hash", "shopt", "builtin", "let", "pushd", "popd", "umask", "kill",
+    "break", "continue", "getopts", "alias", "jobs", "select",
 }
 
 
