@@ -4,7 +4,7 @@ Each run is ``run_kinematic`` (one robot process per robot, real ZeroMQ on loopb
 executions, :mod:`bench.latency` computes each step's ready time (its THEN predecessors done, as logged,
 and the robot's previous step ended) and the latency to its logged start. Times are simulated seconds;
 dividing by the clock's speed gives wall seconds. Reported per team size and rate: median, 95th
-percentile, mean and range, in milliseconds and in loop periods. Aim: at most two loop periods.
+percentile, mean and range, in milliseconds and in loop periods. Aim: p95 within one loop period.
 
 The published implementation, measured the same way (DESIGN.md section 6): 0.40-0.45 s on average
 (0.19-0.58 s), at a 50 ms loop.
@@ -95,9 +95,9 @@ def main(argv: list[str] | None = None) -> int:
             first = summarize(samples.get((team, rate, "first"), []), period)
             results.append({"robots": team, "rate_hz": rate, "period_ms": period * 1e3,
                             "after_a_predecessor_or_previous_step": later, "first_steps": first,
-                            "aim_met": later["p95_periods"] <= 2.0})
+                            "aim_met": later["p95_periods"] <= 1.0})
     headers = ["robots", "rate Hz", "steps", "median ms", "p95 ms", "mean ms", "range ms", "median periods",
-               "p95 periods", "aim (<= 2 periods)", "first steps median ms"]
+               "p95 periods", "aim (p95 <= 1 period)", "first steps median ms"]
     rows = []
     for r in results:
         later = r["after_a_predecessor_or_previous_step"]

@@ -1,17 +1,24 @@
-"""Update-loop cost: achieved loop rate, CPU share and memory per robot, by rate, tree size and team size.
+"""Update-loop cost: CPU share, cycles, whether the loop keeps its rate, and memory per robot, by loop rate,
+tree size and team size.
 
-Each configuration runs a team of bench robot processes (:mod:`bench.robot`: the product's controller
-over real ZeroMQ on loopback) for a measured window in the middle of a run, and reports per robot:
+Each configuration runs a team of bench robot processes (:mod:`bench.robot`: the product's robot over
+real ZeroMQ on loopback) for a measured window in the middle of a run, and reports per robot:
 
-* ``rate``: cycles per wall second in the window (target: the configured rate);
+* ``cycles/s``: cycles run per wall second. The loop cycles at its rate only while it has something to
+  decide (a leaf rising towards the threshold); a busy robot whose behaviour's end is known, or a free
+  one with nothing it may take, sleeps until the next message or deadline, so this is well under the
+  rate;
+* ``ticks/s`` and ``late``: the cycles the loop's period called for, and the share of them that started
+  more than one period late (the loop could not keep its rate);
 * ``cpu``: the robot process's CPU time (every thread, the handling of messages between cycles
   included) over the window's wall time, as a share of one core;
-* ``step``: the CPU time of one ``Controller.step()`` (its own thread, so it does not grow when the
-  machine is loaded), mean and 95th percentile;
+* ``cycle``: the CPU time of one cycle (its own thread, so it does not grow when the machine is
+  loaded), mean and 95th percentile, and the rate that p95 allows (``capacity``);
 * ``rss``: the process's resident memory at the end.
 
-Aims (issue 7): 200 Hz on the tea-time tree at under 5% of a core per robot; 1,000 nodes with 8 robots at
-20 Hz or more on this 2-core machine.
+Aims: 200 Hz on the tea-time tree at under 5% of a core per robot, with no more than 1% of its ticks late;
+1,000 nodes with 8 robots at 20 Hz (capacity at least 20 Hz, no more than 1% late) in at most half the
+2 cores. How soon the loop decides is ``bench.decision_latency``'s figure.
 
     ./rosenv python -m bench.loop_cost [--rates 20,100,200] [--trees tea_time,100,1000] [--teams 2,4,8]
         [--window 3] [--profile]
@@ -40,16 +47,19 @@ def measure(tree: str, robots: int, rate: float, window: float, warmup: float) -
     per_robot = robot_figures(run, "window")
     rates = [f["rate_hz"] for f in per_robot.values()]
     cpus = [f["cpu_share"] for f in per_robot.values()]
+    p95 = max(f["step_cpu_p95_ms"] or 0.0 for f in per_robot.values())
     return {
         "tree": tree, "nodes": run["nodes"], "leaves": run["leaves"], "robots": robots, "target_hz": rate,
         "rate_hz_mean": mean(rates), "rate_hz_min": min(rates),
+        "ticks_per_s_mean": mean(f["ticks_per_s"] for f in per_robot.values()),
+        "late_tick_share_max": max(f["late_tick_share"] for f in per_robot.values()),
+        "capacity_hz": 1e3 / p95 if p95 > 0 else None,
         "cpu_share_mean": mean(cpus), "cpu_share_max": max(cpus),
         "team_cpu_cores": sum(cpus),
         "step_cpu_ms_mean": mean(f["step_cpu_ms"] for f in per_robot.values()),
         "step_cpu_ms_p95": max(f["step_cpu_p95_ms"] for f in per_robot.values()),
         "rss_mb_mean": mean(f["rss_mb"] for f in per_robot.values()),
-        # The longest wait between two cycle starts: a stall (the machine busy elsewhere) makes the loop drop
-        # the cycles it missed rather than catch up in a burst, so it shows as a lower rate.
+        # The longest wait between two cycle starts (a sleeping robot waits up to its next deadline).
         "max_gap_ms": max(f["max_gap_ms"] or 0.0 for f in per_robot.values()),
         "violations": run["violations"],
         "per_robot": per_robot,
@@ -99,18 +109,19 @@ def main(argv: list[str] | None = None) -> int:
     for tree, robots, rate in configs:
         row = measure(tree, robots, rate, args.window, args.warmup)
         results.append(row)
-        progress.step(f"{tree} x{robots} @ {rate:g} Hz: {row['rate_hz_mean']:.1f} Hz, "
-                      f"{row['cpu_share_mean'] * 100:.1f}% of a core per robot")
+        progress.step(f"{tree} x{robots} @ {rate:g} Hz: {row['cpu_share_mean'] * 100:.1f}% of a core per robot, "
+                      f"{row['late_tick_share_max'] * 100:.1f}% of ticks late")
     prof = None
     if args.profile:
         biggest = max(trees, key=lambda t: 13 if t == "tea_time" else int(t))
         prof = profile(biggest, max(teams), min(rates), args.window)
         progress.step(f"profile of {biggest} x{max(teams)}")
-    headers = ["tree", "nodes", "robots", "target Hz", "rate Hz", "min Hz", "CPU/robot", "max CPU", "team cores",
-               "step ms", "step p95 ms", "longest gap ms", "RSS MB"]
-    rows = [[r["tree"], r["nodes"], r["robots"], r["target_hz"], r["rate_hz_mean"], r["rate_hz_min"],
-             f"{r['cpu_share_mean'] * 100:.1f}%", f"{r['cpu_share_max'] * 100:.1f}%", r["team_cpu_cores"],
-             r["step_cpu_ms_mean"], r["step_cpu_ms_p95"], r["max_gap_ms"], r["rss_mb_mean"]] for r in results]
+    headers = ["tree", "nodes", "robots", "rate Hz", "cycles/s", "ticks/s", "late", "CPU/robot", "max CPU",
+               "team cores", "cycle ms", "cycle p95 ms", "capacity Hz", "RSS MB"]
+    rows = [[r["tree"], r["nodes"], r["robots"], r["target_hz"], r["rate_hz_mean"], r["ticks_per_s_mean"],
+             f"{r['late_tick_share_max'] * 100:.1f}%", f"{r['cpu_share_mean'] * 100:.1f}%",
+             f"{r['cpu_share_max'] * 100:.1f}%", r["team_cpu_cores"], r["step_cpu_ms_mean"], r["step_cpu_ms_p95"],
+             r["capacity_hz"], r["rss_mb_mean"]] for r in results]
     aims = aims_of(results)
     if not args.quiet:
         print(table(headers, rows))
@@ -135,16 +146,18 @@ def aims_of(results: list[dict]) -> list[dict]:
     tea = [r for r in results if r["tree"] == "tea_time" and r["target_hz"] == 200]
     if tea:
         worst = max(r["cpu_share_max"] for r in tea)
-        slowest = min(r["rate_hz_min"] for r in tea)
-        aims.append({"aim": "200 Hz on tea_time at < 5% of a core per robot",
-                     "met": worst < 0.05 and slowest >= 190,
-                     "measured": f"slowest robot {slowest:.0f} Hz, highest CPU {worst * 100:.1f}% of a core"})
-    big = [r for r in results if r["nodes"] >= 1000 and r["robots"] >= 8]
+        late = max(r["late_tick_share_max"] for r in tea)
+        aims.append({"aim": "200 Hz on tea_time at < 5% of a core per robot, <= 1% of ticks late",
+                     "met": worst < 0.05 and late <= 0.01,
+                     "measured": f"highest CPU {worst * 100:.1f}% of a core, {late * 100:.1f}% of ticks late"})
+    big = [r for r in results if r["nodes"] >= 1000 and r["robots"] >= 8 and r["target_hz"] >= 20]
     if big:
-        best = max(big, key=lambda r: r["rate_hz_min"])
-        aims.append({"aim": "1,000 nodes, 8 robots >= 20 Hz on this machine",
-                     "met": any(r["rate_hz_min"] >= 19.5 and r["target_hz"] >= 20 for r in big),
-                     "measured": f"slowest robot {best['rate_hz_min']:.1f} Hz at target {best['target_hz']:g} Hz, "
+        best = min(big, key=lambda r: r["team_cpu_cores"])
+        aims.append({"aim": "1,000 nodes, 8 robots at 20 Hz in at most half the 2 cores",
+                     "met": any((r["capacity_hz"] or 0) >= 20 and r["late_tick_share_max"] <= 0.01
+                                and r["team_cpu_cores"] <= 1.0 for r in big),
+                     "measured": f"capacity {best['capacity_hz'] or 0:.0f} Hz (p95 cycle), "
+                                 f"{best['late_tick_share_max'] * 100:.1f}% of ticks late, "
                                  f"team {best['team_cpu_cores']:.2f} cores"})
     return aims
 

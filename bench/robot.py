@@ -7,8 +7,10 @@ objects in one JSON) instead of a task and a scenario file, so trees of 1,000 no
 file holds at most 64 objects). What it measures, per *phase* of the run (cycle-aligned, so a phase
 holds whole cycles):
 
-* cycles, hence the achieved loop rate;
-* the CPU time of each ``step()`` (``time.thread_time``: the cycle's own work, whatever else the machine
+* cycles run (the loop cycles at its rate only while it has something to decide, and otherwise sleeps
+  until a message or a deadline), and of them the *ticks* (cycles the loop's period called for) and the
+  late ticks (started more than a period after they were due: the loop could not keep its rate);
+* the CPU time of each cycle (``time.thread_time``: the cycle's own work, whatever else the machine
   does) and its wall time;
 * the process's CPU time (``time.process_time``: every thread, ZeroMQ's I/O threads included, and the
   message handling ``Controller.run`` does between cycles);
@@ -54,7 +56,8 @@ SETTLE_S = 0.5  # after the task is complete, before the idle window: late 'done
 
 
 class StepMeter:
-    """Times each ``step()`` of one controller (CPU of its thread, and wall); optionally profiles it."""
+    """Times each cycle (``cycle_once``, what ``Controller.run`` calls) of one controller (CPU of its
+    thread, and wall); optionally profiles it."""
 
     def __init__(self, controller: Controller, profiler: cProfile.Profile | None):
         self.controller = controller
@@ -63,7 +66,7 @@ class StepMeter:
         self.step_start: list[float] = []
         self.profiler = profiler
         self._profiling = False
-        step, handle = controller.step, controller.handle
+        step, handle = controller.cycle_once, controller.handle
 
         def timed_step() -> None:
             cpu, wall = time.thread_time(), time.perf_counter()
@@ -77,7 +80,7 @@ class StepMeter:
             with self._profiled():
                 handle(messages)
 
-        controller.step = timed_step  # the instance's loop calls these: the product's run, metered
+        controller.cycle_once = timed_step  # the instance's loop calls these: the product's run, metered
         controller.handle = profiled_handle
 
     @contextlib.contextmanager
@@ -127,6 +130,8 @@ class Meter:
                 starts = m.step_start[before["steps"]:]
                 self.robot_phases[c.robot][self.phase] = {
                     "cycles": c.cycle - before["cycles"],
+                    "ticks": c.stats["ticks"] - before["ticks"],
+                    "late_ticks": c.stats["late_ticks"] - before["late_ticks"],
                     "step_cpu_s": summary(steps_cpu),
                     "step_wall_s": summary(steps_wall),
                     "gap_s": summary([b - a for a, b in zip(starts, starts[1:], strict=False)]),
@@ -136,7 +141,8 @@ class Meter:
         self.phase = phase
         self._mark = {"wall": wall, "cpu": cpu}
         for m, t in zip(self.meters, self.transports, strict=True):
-            self._mark[m.controller.robot] = {"cycles": m.controller.cycle, "steps": len(m.step_cpu),
+            self._mark[m.controller.robot] = {"cycles": m.controller.cycle, "ticks": m.controller.stats["ticks"],
+                                              "late_ticks": m.controller.stats["late_ticks"], "steps": len(m.step_cpu),
                                               "transport": _transport_counts(t.stats)}
 
 

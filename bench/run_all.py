@@ -53,17 +53,20 @@ def summary_rows(out_dir: Path) -> list[list[str]]:
         res = lc["results"]
         tea = [r for r in res if r["tree"] == "tea_time" and r["target_hz"] == 200]
         for r in tea:
+            late = r.get("late_tick_share_max", 0.0)
             rows.append([f"loop: tea_time, {r['robots']} robots, 200 Hz",
-                         f"{r['rate_hz_min']:.0f} Hz (slowest robot; longest gap between cycles "
-                         f"{r.get('max_gap_ms', 0):.0f} ms), {r['cpu_share_max'] * 100:.1f}% of a core (worst)",
+                         f"{r['cpu_share_max'] * 100:.1f}% of a core (worst), {late * 100:.1f}% of ticks late",
                          "200 Hz at < 5% of a core per robot",
-                         "yes" if r["cpu_share_max"] < 0.05 and r["rate_hz_min"] >= 190 else "no"])
+                         "yes" if r["cpu_share_max"] < 0.05 and late <= 0.01 else "no"])
         big = [r for r in res if r["nodes"] >= 1000 and r["robots"] == 8]
         for r in sorted(big, key=lambda r: r["target_hz"]):
+            late = r.get("late_tick_share_max", 0.0)
             rows.append([f"loop: 1,000 nodes, 8 robots, target {r['target_hz']:g} Hz",
-                         f"{r['rate_hz_min']:.1f} Hz (slowest; longest gap {r.get('max_gap_ms', 0):.0f} ms), "
-                         f"{r['team_cpu_cores']:.2f} cores for the team, {r['step_cpu_ms_mean']:.1f} ms CPU per step",
-                         ">= 20 Hz on 2 cores", "yes" if r["rate_hz_min"] >= 19.5 else "no"])
+                         f"capacity {r.get('capacity_hz') or 0:.0f} Hz (p95 cycle), {late * 100:.1f}% of ticks late, "
+                         f"{r['team_cpu_cores']:.2f} cores for the team, {r['step_cpu_ms_mean']:.1f} ms CPU per cycle",
+                         ">= 20 Hz on half of 2 cores",
+                         "yes" if (r.get("capacity_hz") or 0) >= 20 and late <= 0.01 and r["team_cpu_cores"] <= 1.0
+                         else "no"])
         rss = [r["rss_mb_mean"] for r in res]
         if rss:
             rows.append(["memory per robot process (RSS)", f"{min(rss):.0f}-{max(rss):.0f} MB", "-", "-"])
@@ -74,7 +77,7 @@ def summary_rows(out_dir: Path) -> list[list[str]]:
             rows.append([f"decision latency: {r['robots']} robots, {r['rate_hz']:g} Hz loop",
                          f"median {_fmt(s['median_ms'], ' ms', 0)}, p95 {_fmt(s['p95_ms'], ' ms', 0)} "
                          f"({_fmt(s['p95_periods'], ' periods', 2)}; published: 400-450 ms mean)",
-                         "<= 2 loop periods", "yes" if r["aim_met"] else "no"])
+                         "p95 <= 1 loop period", "yes" if r["aim_met"] else "no"])
     tr = load(out_dir, "traffic")
     if tr:
         for r in tr["results"]:

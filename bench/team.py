@@ -104,7 +104,8 @@ def merge(case: dict, reports: list[dict], speed: float) -> dict:
 
 
 def robot_figures(run: dict, phase: str) -> dict[str, dict]:
-    """Per robot, for one phase: loop rate, CPU share of a core, step CPU, traffic per second, memory.
+    """Per robot, for one phase: cycles and ticks per second, late ticks, CPU share of a core, step CPU,
+    traffic per second, memory.
 
     A process hosting k robots has its CPU split evenly among them (their steps are timed one by one).
     """
@@ -119,7 +120,9 @@ def robot_figures(run: dict, phase: str) -> dict[str, dict]:
         share = robot["process_robots"]
         out[name] = {
             "wall_s": wall,
-            "rate_hz": figures["cycles"] / wall,
+            "rate_hz": figures["cycles"] / wall,  # cycles run per wall second (a sleeping robot runs few)
+            "ticks_per_s": figures.get("ticks", 0) / wall,
+            "late_tick_share": figures.get("late_ticks", 0) / figures["ticks"] if figures.get("ticks") else 0.0,
             "cpu_share": process["phases"][phase]["process_cpu_s"] / wall / share,
             "step_cpu_ms": None if figures["step_cpu_s"]["mean"] is None else figures["step_cpu_s"]["mean"] * 1e3,
             "step_cpu_p95_ms": None if figures["step_cpu_s"]["p95"] is None else figures["step_cpu_s"]["p95"] * 1e3,

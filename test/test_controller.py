@@ -398,3 +398,61 @@ def test_activation_moves_per_period_of_team_time_however_the_loop_is_paced(sim_
     on_time, paced = levels_after(0.05), levels_after(sim_per_step)
     assert on_time["0.0"] > 1.0
     assert paced == pytest.approx(on_time, rel=1e-9)
+
+
+# --- the loop sleeps until the next message or deadline ------------------------------------------------
+class TimedExecutor(FakeExecutor):
+    """A behaviour of a known length on the team clock, which says when it ends (``ends_at``)."""
+
+    def __init__(self, clock: FakeClock, length_s: float):
+        super().__init__()
+        self.clock, self.length_s, self.end = clock, length_s, None
+
+    def start(self, leaf, place) -> None:
+        super().start(leaf, place)
+        self.end = self.clock.now() + self.length_s
+
+    def ends_at(self):
+        return self.end if self.running else None
+
+    def poll(self):
+        if self.running and self.clock.now() >= self.end - 1e-12:
+            self.finish()
+        return super().poll()
+
+
+class SleepingLink(FakeLink):
+    """poll(timeout) with nothing queued 'sleeps': both fake clocks move on by the timeout."""
+
+    def __init__(self, net, robot, peers, clocks):
+        super().__init__(net, robot, peers)
+        self.clocks, self.sleeps = clocks, []
+
+    def poll(self, timeout_s: float = 0.0) -> list[dict]:
+        if not self.net.queues[self.robot] and timeout_s > 0:
+            self.sleeps.append(timeout_s)
+            for clock in self.clocks:
+                clock.advance(timeout_s)
+        return super().poll(timeout_s)
+
+
+def test_a_busy_robot_sleeps_until_its_behaviour_ends_and_decides_at_that_moment():
+    net, wall, sim = FakeNet(), FakeClock(100.0), FakeClock(0.0)
+    net.queues["pr2"], net.up["pr2"] = [], True
+    link = SleepingLink(net, "pr2", [], [wall, sim])
+    executor = TimedExecutor(sim, length_s=2.0)
+    events: list[Event] = []
+    controller = Controller("pr2", parse_task(CHAIN), ["pr2"], link, executor,
+                            potential=lambda leaf, gripper: 1.0, place_of=lambda leaf: (0.0, 0.0, 0.65),
+                            params=ControllerParams(loop_hz=200.0), on_event=events.append,
+                            team_clock=sim, wall_clock=wall)
+    controller.run(lambda: sim.now() > 6.0)
+    done = [e for e in events if e.kind is K.DONE]
+    starts = [e for e in events if e.kind is K.START]
+    assert [e.label for e in done] == ["PickAndPlace(Cup)", "PickAndPlace(Tea)"]
+    assert done[0].time == pytest.approx(starts[0].time + 2.0, abs=1e-9)  # woken at the end, not a tick later
+    assert starts[1].time - done[0].time < 4 / 200  # the next step a few periods later (threshold)
+    # 6 s at 200 Hz would be 1,200 cycles; sleeping, it is the heartbeats (4/s), digests (1/s) and the
+    # few cycles in which a leaf's level rose to the threshold.
+    assert controller.cycle < 60, controller.cycle
+    assert controller.stats["late_ticks"] == 0

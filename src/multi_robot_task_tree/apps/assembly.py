@@ -32,6 +32,9 @@ from .params import RobotConfig
 
 log = logging.getLogger("multi_robot_task_tree.robot")
 
+FORM_TEAM_S = 10.0
+"""Wall seconds past the run's start a robot waits for every teammate to answer before it starts."""
+
 
 class ObjectLocator(Protocol):
     """Where an object is now, as far as this robot can tell (None: not known)."""
@@ -123,13 +126,22 @@ class Robot:
             sink(event)
 
     def wait_for_start(self, t0: float, should_stop: Callable[[], bool] = lambda: False) -> None:
-        """Until the UNIX time ``t0``: answer teammates and send heartbeats, but take nothing."""
+        """Form the team (hellos and digests), then wait for the UNIX time ``t0``: answer, take nothing.
+
+        A robot begins once every teammate's digest is in, so from its first cycle it knows what is
+        done and may claim; on a loaded machine a process may come up after ``t0``, and the team then
+        begins when it has. A teammate that is not heard within ``FORM_TEAM_S`` past ``t0`` is not
+        waited for (it is presumed gone after the lease).
+        """
+        if not self.controller.form_team(timeout_s=max(0.0, t0 - time.time()) + FORM_TEAM_S):
+            log.warning("%s: not every teammate answered; starting anyway", self.name)
         while (left := t0 - time.time()) > 0 and not should_stop():
             self.controller.keep_alive(min(0.05, left))
 
-    def run(self, should_stop: Callable[[], bool], after_step: Callable[[], None] | None = None) -> None:
-        """The update loop (from BEGIN) until ``should_stop()``."""
-        self.controller.run(should_stop, after_step)
+    def run(self, should_stop: Callable[[], bool], after_step: Callable[[], None] | None = None, *,
+            every_period: bool = False) -> None:
+        """The update loop (from BEGIN) until ``should_stop()`` (see ``Controller.run``)."""
+        self.controller.run(should_stop, after_step, every_period=every_period)
 
     def close(self, reason: str) -> None:
         """END (INTERRUPTED first if a behaviour is under way), stop the behaviour, close link and journal."""

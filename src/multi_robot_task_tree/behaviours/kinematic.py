@@ -60,6 +60,13 @@ class KinematicPickAndPlace:
         self._plan = self._leaf = self._place = None
         return BehaviourResult(True)
 
+    def ends_at(self) -> float | None:
+        """When the running behaviour ends (its clock's time), so the loop can sleep until then."""
+        if self._plan is None:
+            return None
+        t0, _, _, duration = self._plan[-1]
+        return t0 + duration
+
     def gripper_position(self) -> Point:
         if self._plan is None:
             return self._position

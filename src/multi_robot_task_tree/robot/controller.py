@@ -27,6 +27,7 @@ wall time, shorter than a process pause on a loaded machine.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -45,9 +46,10 @@ log = logging.getLogger("multi_robot_task_tree.robot")
 TRAFFIC_MODES = ("changes", "paper")
 SILENCE_POLICIES = ("takeover", "wait")
 STATES_PER_MESSAGE = 200  # a node's status is ~110 bytes of JSON: 200 stay well under the 64 KiB limit
-# After a stall, activation catches up at most this much team time at once (levels are near their
-# steady state by then, and a long pause should not cost a long burst of spreading).
-MAX_CATCH_UP_S = 1.0
+# Periods of spreading done one by one; beyond this many, in closed form (the same levels, in one pass).
+SPREAD_ONE_BY_ONE = 3
+# Messages after which a free robot decides at once, not at the next tick (they can open a step).
+DECISIVE = frozenset({"claim", "grant", "deny", "release", "done", "digest", "states", "hello"})
 
 
 class Link(Protocol):
@@ -151,6 +153,8 @@ class Controller:
         self.running_claim: OwnClaim | None = None
         self.failures: dict[str, int] = {}
         self._spread_at: float | None = None  # team time up to which activation has been spread
+        self._detours_key: tuple | None = None  # the team flags the OR detours were computed for
+        self._allowed: set[str] = set()  # leaves every goal above allows now (potentials only for these)
         self._denied: set[tuple[str, int]] = set()  # (claimant, claim) already denied: one DENY event each
         self.cycle = 0
         self._claim_counter = 0
@@ -158,7 +162,8 @@ class Controller:
         self._last_heartbeat = -1e9
         self._last_digest = now
         self._announced: dict[str, tuple] = {}
-        self.stats = {"claims": 0, "won": 0, "lost": 0, "timeouts": 0, "rejected_tree": 0, "closer": 0}
+        self.stats = {"claims": 0, "won": 0, "lost": 0, "timeouts": 0, "rejected_tree": 0, "closer": 0,
+                      "ticks": 0, "late_ticks": 0}
         self.link.send(self._hello())
 
     # --- the loop -------------------------------------------------------------------------------
@@ -182,10 +187,14 @@ class Controller:
             mate.complete for mate in self.team.values() if mate.alive)
 
     def step(self) -> None:
-        """One update cycle."""
+        """One update cycle: what has arrived, then :meth:`cycle`."""
+        self.handle(self.link.poll(0.0))
+        self.cycle_once()
+
+    def cycle_once(self) -> None:
+        """One update cycle on what has been handled so far (``run`` handles messages as they arrive)."""
         now = self.wall_clock()
         self.cycle += 1
-        self.handle(self.link.poll(0.0))
         self._check_liveness(now)
         self._poll_behaviour()
         self._refresh_tree(cycles=self._due_cycles())
@@ -254,24 +263,79 @@ class Controller:
         self._spread_at = self.team_clock.now() - 1.0 / self.params.loop_hz  # the first step spreads once
         self._emit(EventKind.BEGIN)
 
-    def run(self, should_stop: Callable[[], bool], after_step: Callable[[], None] | None = None) -> None:
-        """Cycle at ``params.loop_hz`` of team time until ``should_stop()``; between cycles, answer teammates.
+    def run(self, should_stop: Callable[[], bool], after_step: Callable[[], None] | None = None, *,
+            every_period: bool = False) -> None:
+        """The update loop, from :meth:`begin` until ``should_stop()``.
 
-        ``after_step`` runs after every cycle (the ROS node publishes the tree's state there).
+        It cycles at ``params.loop_hz`` of team time while there is something to decide (a leaf's level
+        rising towards the threshold, a behaviour whose end only polling shows) and otherwise sleeps
+        until the next message or the next deadline: a heartbeat, the digest, a lease running out, a
+        claim to resend or give up, the behaviour's end when the executor knows it (``ends_at()``).
+        Messages are answered as they arrive; one that may open a step (a done, a release, a deny...)
+        makes a free robot decide at once. Activation keeps to team time whatever the pace (see
+        :meth:`_due_cycles`). ``every_period``: cycle every period regardless (the ROS node, which
+        publishes the tree's state each cycle). ``after_step`` runs after every cycle.
         """
         self.begin()
         clock = self.team_clock
         period = 1.0 / self.params.loop_hz
-        next_tick = clock.now()
+        start = clock.now()
+        self.handle(self.link.poll(0.0))
         while not should_stop():
-            self.step()
+            self.cycle_once()
             if after_step is not None:
                 after_step()
-            next_tick += period
-            while (remaining := next_tick - clock.now()) > 0:
-                self.handle(self.link.poll(clock.wall_for(remaining)))
-            if clock.now() - next_tick > period:  # fell behind: do not try to catch up in a burst
-                next_tick = clock.now()
+            # Ticks keep to one grid from the start: a cycle a message called for does not shift it,
+            # and a loop that fell behind resumes at the next tick rather than in a burst.
+            next_tick = start + (math.floor((clock.now() - start) / period + 1e-9) + 1) * period
+            tick = next_tick if every_period or self._deciding() else None
+            self._wait(tick)
+            if tick is not None and (late := clock.now() - tick) >= 0:  # woken by the tick itself
+                self.stats["ticks"] += 1
+                self.stats["late_ticks"] += late > period  # the loop did not keep its period
+
+    def _wait(self, tick: float | None) -> None:
+        """Answer teammates until ``tick`` (team time), a deadline, or a message that calls for a decision."""
+        clock = self.team_clock
+        while True:
+            ends = getattr(self.executor, "ends_at", None) if self.running is not None else None
+            due = [t for t in (tick, ends() if ends is not None else None) if t is not None]
+            team_left = min(due) - clock.now() if due else math.inf
+            wall_left = self._next_deadline() - self.wall_clock()
+            if team_left <= 0 or wall_left <= 0:
+                return
+            messages = self.link.poll(min(wall_left, clock.wall_for(team_left)))
+            if not messages:
+                continue
+            due = self._due_cycles()
+            if due:
+                self._refresh_tree(cycles=due)  # the periods that passed, on what was known then
+            self.handle(messages)
+            if not self.busy and self.claims.own is None and any(m["type"] in DECISIVE for m in messages):
+                return
+
+    def _deciding(self) -> bool:
+        """Whether the next period's cycle may decide something that no message or deadline will announce."""
+        if self.params.traffic == "paper":
+            return True  # its 'states' every cycle are the published scheme's defining cost
+        if self.running is not None:
+            return getattr(self.executor, "ends_at", None) is None  # only polling shows when it ends
+        if self.claims.own is not None or self.complete or not self._synced():
+            return False  # answers, dones and digests arrive as messages
+        # Free, and nothing over the threshold (else it would have claimed): a leaf it may take is
+        # still on its way up, or nothing can change until a teammate says something.
+        return any(self.leaves[leaf].state.activation_potential > 0.0 for leaf in self._allowed)
+
+    def _next_deadline(self) -> float:
+        """The wall time of the next thing due: heartbeat, digest, a lease, a claim's resend or timeout."""
+        p = self.params
+        due = [self._last_heartbeat + p.heartbeat_s, self._last_digest + p.digest_s]
+        if p.on_silence == "takeover":
+            due += [mate.last_heard + p.lease_s for mate in self.team.values() if mate.alive]
+        own = self.claims.own
+        if own is not None and not own.won:
+            due += [self._claim_sent_at + p.claim_resend_s, own.since + p.claim_timeout_s]
+        return min(due)
 
     # --- incoming -------------------------------------------------------------------------------
     def handle(self, messages: list[dict]) -> None:
@@ -484,6 +548,8 @@ class Controller:
 
     # --- tree state -----------------------------------------------------------------------------
     def _leaf_potential(self, leaf: Behaviour) -> float:
+        if leaf.id not in self._allowed:
+            return 0.0  # not allowed now: nothing above would pass its potential on
         if not self.can_do(leaf) or self.failures.get(leaf.id, 0) >= self.params.max_attempts:
             return 0.0
         if self.claims.blocked(leaf.id) is not None:
@@ -505,16 +571,41 @@ class Controller:
         now = self.team_clock.now()
         if self._spread_at is None:
             self._spread_at = now - period
-        due = int((now - self._spread_at) / period + 1e-6)
-        cap = max(1, round(MAX_CATCH_UP_S * self.params.loop_hz))
-        if due > cap:
-            self._spread_at, due = now, cap
-        else:
-            self._spread_at += due * period
+        due = max(0, int((now - self._spread_at) / period + 1e-6))
+        self._spread_at += due * period
         return due
 
+    def _spread(self, cycles: int) -> None:
+        """``cycles`` periods of activation: one by one, or for many at once in closed form.
+
+        Between two cycles the allowed children do not change, so each node receives the same inflow
+        every period and its level after k periods is ``keep^k * level + inflow * (1 - keep^k) / (1 -
+        keep)``: the same levels as k spreads, for the cost of one (a robot that slept through a long
+        behaviour catches up without a burst).
+        """
+        params = self.params.activation
+        if cycles <= SPREAD_ONE_BY_ONE:
+            for _ in range(cycles):
+                activation.spread_activation(self.tree, params, self.root_inflow)
+            return
+        nodes = self.tree.nodes
+        before = [node.state.activation_level for node in nodes]
+        for node in nodes:
+            node.state.activation_level = 0.0
+        activation.spread_activation(self.tree, params, self.root_inflow)  # levels are now the inflows
+        keep = 1.0 - params.falloff
+        kept = keep ** cycles
+        gained = cycles if keep == 1.0 else (1.0 - kept) / (1.0 - keep)
+        for node, level in zip(nodes, before, strict=True):
+            node.state.activation_level = level * kept + node.state.activation_level * gained
+
     def _refresh_tree(self, cycles: int = 0) -> None:
-        """Team flags from the claim book, goals, potentials; then ``cycles`` periods of spreading."""
+        """Team flags from the claim book, goals, potentials; then ``cycles`` periods of spreading.
+
+        Potentials are computed only while the robot is free (a busy robot takes nothing, and its
+        potentials would be stale by the time it is free, when they are computed again) and only for
+        the leaves every goal above allows now; the OR detours only when the team's flags changed.
+        """
         book = self.claims
         for leaf in self.tree.leaves:
             state = leaf.state
@@ -524,11 +615,25 @@ class Controller:
             state.peer_active = holder is not None and done_by is None
             state.owner = done_by or holder
         activation.refresh_goals(self.tree)
-        if self.work is not None:
-            self._detours = activation.or_detours(self.tree, self.work)
-        activation.update_potentials(self.tree, self._leaf_potential)
-        for _ in range(cycles):
-            activation.spread_activation(self.tree, self.params.activation, self.root_inflow)
+        if not self.busy:
+            self._allowed = self._allowed_leaves()
+            if self.work is not None:
+                key = tuple((leaf.state.peer_done, leaf.state.peer_active) for leaf in self.tree.leaves)
+                if key != self._detours_key:
+                    self._detours, self._detours_key = activation.or_detours(self.tree, self.work), key
+            activation.update_potentials(self.tree, self._leaf_potential)
+        self._spread(cycles)
+
+    def _allowed_leaves(self) -> set[str]:
+        """Ids of the leaves whose every goal above allows them now (their precondition holds)."""
+        allowed, todo = set(), [self.tree.root]
+        while todo:
+            node = todo.pop()
+            if node.is_leaf:
+                allowed.add(node.id)
+            else:
+                todo.extend(activation.allowed_children(node))
+        return allowed
 
     # --- outgoing -------------------------------------------------------------------------------
     def _hello(self) -> dict:

@@ -263,7 +263,7 @@ def main(argv: list[str] | None = None) -> int:
         state_pub.publish(tree_state_msg(controller, rospy.Time.now()))
 
     try:
-        assembled.run(rospy.is_shutdown, after_step=publish)
+        assembled.run(rospy.is_shutdown, after_step=publish, every_period=True)  # a state message every cycle
     finally:
         assembled.close("complete" if controller.complete else "stopped")
     return 0
