@@ -289,15 +289,19 @@ class Controller:
             # and a loop that fell behind resumes at the next tick rather than in a burst.
             next_tick = start + (math.floor((clock.now() - start) / period + 1e-9) + 1) * period
             tick = next_tick if every_period or self._deciding() else None
-            self._wait(tick)
+            self._wait(tick, should_stop)
             if tick is not None and (late := clock.now() - tick) >= 0:  # woken by the tick itself
                 self.stats["ticks"] += 1
                 self.stats["late_ticks"] += late > period  # the loop did not keep its period
 
-    def _wait(self, tick: float | None) -> None:
-        """Answer teammates until ``tick`` (team time), a deadline, or a message that calls for a decision."""
+    def _wait(self, tick: float | None, should_stop: Callable[[], bool] = lambda: False) -> None:
+        """Answer teammates until ``tick`` (team time), a deadline, or a message that calls for a decision.
+
+        ``should_stop`` is asked while waiting too: a team clock that stops (the sim shut down first)
+        must not keep the robot waiting for a tick that never comes.
+        """
         clock = self.team_clock
-        while True:
+        while not should_stop():
             ends = getattr(self.executor, "ends_at", None) if self.running is not None else None
             due = [t for t in (tick, ends() if ends is not None else None) if t is not None]
             team_left = min(due) - clock.now() if due else math.inf
