@@ -456,3 +456,141 @@ def test_a_busy_robot_sleeps_until_its_behaviour_ends_and_decides_at_that_moment
     # few cycles in which a leaf's level rose to the threshold.
     assert controller.cycle < 60, controller.cycle
     assert controller.stats["late_ticks"] == 0
+
+
+# --- the world decides what the messages cannot ------------------------------------------------------
+class Answer:
+    def __init__(self, ok: bool, reason: str = ""):
+        self.ok, self.reason = ok, reason
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+
+class FakeWorld:
+    """Where each object is: 'table', 'held by <robot>' or 'place'; PickAndPlace's precondition and effect."""
+
+    def __init__(self, objects):
+        self.where = {obj: "table" for obj in objects}
+
+    def may_start(self, leaf):
+        where = self.where[leaf.obj]
+        return Answer(where == "table", f"{leaf.obj} is {where}")
+
+    def is_done(self, leaf):
+        where = self.where[leaf.obj]
+        return Answer(where == "place", f"{leaf.obj} is {where}")
+
+
+class WorldExecutor(FakeExecutor):
+    """A behaviour that moves its object in the fake world: held while it runs, at its place when done."""
+
+    def __init__(self, world: FakeWorld, robot: str):
+        super().__init__()
+        self.world, self.robot = world, robot
+
+    def start(self, leaf, place) -> None:
+        super().start(leaf, place)
+        self.obj = leaf.obj
+        self.world.where[leaf.obj] = f"held by {self.robot}"
+
+    def finish(self, success: bool = True, reason: str = "") -> None:
+        self.world.where[self.obj] = "place" if success else "table"
+        super().finish(success, reason)
+
+
+def world_team(task, potentials, **params) -> tuple[Team, FakeWorld]:
+    team = Team(task, {}, **params)
+    world = FakeWorld(parse_task(task).objects)
+    names = list(potentials)
+    team.potentials = potentials
+    for name in names:
+        robot = team.add(name, task, potentials[name], names, **params)
+        robot.world = world
+        robot.executor = team.executors[name] = WorldExecutor(world, name)
+    return team, world
+
+
+def test_a_step_whose_done_died_with_its_robot_is_not_redone_after_the_lease():
+    team, world = world_team(TWO, {"pr2": {"Cup": 2.0, "Tea": 0.1}, "baxter": {"Cup": 1.0, "Tea": 0.0}})
+    team.start()
+    run_until(team, lambda: team.executors["pr2"].running)
+    team.net.lose = lambda sender, to, msg: sender == "pr2"  # pr2 dies the moment its step ends...
+    team.executors["pr2"].finish()
+    team.robots["pr2"].step()  # ...its DONE is on record, its 'done' never arrives
+    team.net.up["pr2"] = False
+    run_until(team, lambda: team.of("baxter", K.WORLD_DONE), only=["baxter"])
+    assert team.executors["baxter"].started == []  # the lease ran out, and the world said the Cup is placed
+    assert "Cup is place" in team.of("baxter", K.WORLD_DONE)[0].reason
+    assert "0.0" in team.robots["baxter"].claims.done
+
+
+def test_a_partition_longer_than_the_lease_does_not_pick_an_object_up_twice():
+    team, world = world_team(TWO, {"pr2": {"Cup": 2.0, "Tea": 0.0}, "baxter": {"Cup": 1.0, "Tea": 0.0}})
+    team.start()
+    run_until(team, lambda: team.executors["pr2"].running)
+    team.net.lose = lambda sender, to, msg: True  # the link is cut both ways; both robots go on
+    run_until(team, lambda: team.of("baxter", K.PEER_GONE))
+    team.cycle(40)
+    assert team.executors["baxter"].started == []  # the Cup is in pr2's gripper: not to be picked again
+    assert team.robots["baxter"].stats["world_blocked"] >= 1
+    team.executors["pr2"].finish()  # pr2, cut off, finishes it
+    run_until(team, lambda: team.of("baxter", K.WORLD_DONE))
+    assert team.executors["baxter"].started == [] and team.executors["pr2"].started == ["PickAndPlace(Cup)"]
+
+
+def test_a_done_the_world_contradicts_is_refused_and_the_step_stays_open():
+    team, world = world_team(ONE_CUP, {"pr2": {"Cup": 1.0}, "baxter": {"Cup": 0.0}}, done_grace_s=0.5)
+    team.start()
+    pr2 = team.robots["pr2"]
+    team.net.carry("baxter", "pr2", {"type": "done", "node": "0.0", "claim": 5})  # a forged or stale 'done'
+    pr2.handle(pr2.link.poll())
+    assert "0.0" not in pr2.claims.done and team.of("pr2", K.PEER_DONE) == []
+    run_until(team, lambda: team.executors["pr2"].running)  # the step is open: pr2 does it
+    run_until(team, lambda: team.of("pr2", K.PEER_DONE_REFUSED))  # and, past the grace, refuses the 'done'
+    refused = team.of("pr2", K.PEER_DONE_REFUSED)
+    assert len(refused) == 1 and refused[0].peer == "baxter" and "Cup is" in refused[0].reason
+    assert pr2.stats["done_refused"] == 1
+
+
+def test_a_done_the_world_shows_a_moment_later_is_believed_without_a_refusal():
+    team, world = world_team(TWO, {"pr2": {"Cup": 2.0, "Tea": 0.0}, "baxter": {"Cup": 1.0, "Tea": 0.0}})
+    team.start()
+    run_until(team, lambda: team.executors["pr2"].running)
+    world.where["Cup"] = "held by pr2"  # baxter's view of the world lags: the 'done' comes first
+    pr2 = team.robots["pr2"]
+    pr2.executor.result = BehaviourResult(True)  # pr2 finishes without moving the fake world yet
+    team.cycle()
+    baxter = team.robots["baxter"]
+    assert "0.0" not in baxter.claims.done and "0.0" in baxter._unconfirmed
+    world.where["Cup"] = "place"
+    team.cycle(2)
+    assert "0.0" in baxter.claims.done and team.of("baxter", K.PEER_DONE_REFUSED) == []
+    assert [e.peer for e in team.of("baxter", K.PEER_DONE)] == ["pr2"]
+
+
+def test_a_step_whose_object_is_held_is_not_claimed_and_is_tried_again_later():
+    team, world = world_team(ONE_CUP, {"pr2": {"Cup": 1.0}}, world_retry_s=0.5)
+    world.where["Cup"] = "held by someone"
+    team.start()
+    team.cycle(5)
+    pr2 = team.robots["pr2"]
+    assert team.of("pr2", K.CLAIM) == [] and pr2.stats["world_blocked"] == 1
+    world.where["Cup"] = "table"
+    run_until(team, lambda: team.executors["pr2"].running)
+    assert pr2.stats["world_blocked"] == 1  # blocked once, tried again after world_retry_s, started
+
+
+def test_a_behaviour_stopped_from_outside_is_not_counted_against_the_attempts():
+    team = Team(ONE_CUP, {"pr2": {"Cup": 1.0}}, max_attempts=1)
+    team.start()
+    for _ in range(3):  # three stray cancels: none counts, so the one attempt allowed is still there
+        run_until(team, lambda: team.executors["pr2"].running)
+        team.executors["pr2"].result = BehaviourResult(False, "goal preempted (cancelled by another client)",
+                                                       counts_as_attempt=False)
+        team.cycle()
+    assert team.robots["pr2"].failures == {}
+    run_until(team, lambda: team.executors["pr2"].running)
+    team.executors["pr2"].finish()
+    run_until(team, lambda: team.robots["pr2"].complete)
+    assert len(team.of("pr2", K.FAILED)) == 3 and len(team.of("pr2", K.DONE)) == 1

@@ -112,7 +112,8 @@ def launch(members: list[Member], clock: ScaledClock, deadline_s: float, *,
            restart: Mapping[str, float] | None = None) -> None:
     """Start every member, carry out the kill and restart plans, return when all have ended.
 
-    ``kill``: member -> run time (``clock``, simulated seconds) at which its process gets SIGKILL;
+    ``kill``: member -> run time (simulated seconds from the run's start, the team's earliest BEGIN in
+    the members' journals) at which its process gets SIGKILL;
     ``kill_at_start``: member -> n, SIGKILL as soon as its journal shows it started its n-th step (an
     event, not a time: the same moment of the run however loaded the machine); ``restart``: member ->
     seconds after its kill at which a new process takes its place (same endpoint, new incarnation).
@@ -122,12 +123,15 @@ def launch(members: list[Member], clock: ScaledClock, deadline_s: float, *,
     by_name = {member.name: member for member in members}
     deadline = time.monotonic() + deadline_s
     kill_plan, kill_on_start = dict(kill or {}), dict(kill_at_start or {})
+    run_start: float | None = None
     try:
         for member in members:
             member.start()
         while time.monotonic() < deadline:
             now = clock.now()
-            due = [name for name, at in kill_plan.items() if now >= at]
+            if kill_plan and run_start is None:
+                run_start = run_start_in(members)
+            due = [name for name, at in kill_plan.items() if run_start is not None and now - run_start >= at]
             due += [name for name, n in kill_on_start.items() if by_name[name].starts() >= n]
             for name in due:
                 by_name[name].kill(now)
@@ -151,6 +155,13 @@ def launch(members: list[Member], clock: ScaledClock, deadline_s: float, *,
     finally:  # past the time budget, or interrupted: SIGTERM lets a robot write its report
         for member in members:
             member.stop()
+
+
+def run_start_in(members: list[Member]) -> float | None:
+    """The earliest BEGIN in the members' journals (None while no robot has begun)."""
+    begins = [e.time for m in members if m.journal is not None for e in Journal.read(str(m.journal))
+              if e.kind is EventKind.BEGIN]
+    return min(begins, default=None)
 
 
 def journal_events(member: Member) -> list[Event]:

@@ -21,6 +21,9 @@ Point = tuple[float, float, float]
 class BehaviourResult:
     success: bool
     reason: str = ""
+    # False when the behaviour did not fail by itself: something outside stopped it (a cancel or a
+    # preemption the robot did not ask for). Such an end is not counted against the leaf's attempts.
+    counts_as_attempt: bool = True
 
 
 class BehaviourExecutor(Protocol):

@@ -58,6 +58,18 @@ class Link(Protocol):
     def poll(self, timeout_s: float = 0.0) -> list[dict]: ...
 
 
+class WorldCheck(Protocol):
+    """What the world says about a leaf: its behaviour's precondition and effect, checked against the
+    world the robot sees (the shared kinematic world, the sim's ground truth, or what vision sees).
+
+    Each answer is true or false (``bool(answer)``) and says why in ``answer.reason``.
+    """
+
+    def may_start(self, leaf: Behaviour) -> object: ...
+
+    def is_done(self, leaf: Behaviour) -> object: ...
+
+
 @dataclass
 class ControllerParams:
     """Tuning of one robot's loop and protocol.
@@ -75,6 +87,11 @@ class ControllerParams:
     claim_resend_s: float = 0.1  # unanswered teammates get the claim again this often (lost messages)
     digest_s: float = 1.0  # how often a robot sends the summary that repairs lost messages
     max_attempts: int = 3  # failed tries of one leaf after which this robot leaves it to others
+    # A step the world says may not start now (its object is held, say) is not claimed again before this.
+    world_retry_s: float = 0.5
+    # A teammate's 'done' the world does not show yet is checked again for this long before it is refused
+    # (the world's view may lag the teammate's by a pose message).
+    done_grace_s: float = 1.0
     traffic: str = "changes"  # "changes": send on change; "paper": every node to every peer every cycle
     # What a silent teammate's claims become after the lease (docs/claims.md, "Assumptions"):
     # "takeover": released, the team carries on (a cut-off robot that still works may be duplicated);
@@ -122,6 +139,7 @@ class Controller:
         *,
         can_do: Callable[[Behaviour], bool] = lambda leaf: True,
         work: Callable[[Behaviour], float] | None = None,
+        world: WorldCheck | None = None,
         on_event: Callable[[Event], None] | None = None,
         team_clock: TeamClock,
         wall_clock: Callable[[], float] = time.monotonic,
@@ -139,6 +157,9 @@ class Controller:
         # A robot-independent estimate of a leaf's work (e.g. metres from object to place), in the
         # units of 1 / potential; with it, OR alternatives are weighed by their whole branch.
         self.work = work
+        # The world, asked before a step starts and before a teammate's 'done' is believed (None: the
+        # messages alone decide, as in the published implementation).
+        self.world = world
         self.on_event = on_event  # every Event, as it happens (the journal, the ROS topic)
         self._detours: dict[str, float] = {}
         self.team_clock = team_clock
@@ -156,6 +177,8 @@ class Controller:
         self._detours_key: tuple | None = None  # the team flags the OR detours were computed for
         self._allowed: set[str] = set()  # leaves every goal above allows now (potentials only for these)
         self._denied: set[tuple[str, int]] = set()  # (claimant, claim) already denied: one DENY event each
+        self._world_blocked: dict[str, float] = {}  # leaf id -> wall time before which it is not claimed
+        self._unconfirmed: dict[str, tuple[str, float, bool]] = {}  # leaf -> (robot, wall since, refused)
         self.cycle = 0
         self._claim_counter = 0
         self._claim_sent_at = -1e9
@@ -163,7 +186,8 @@ class Controller:
         self._last_digest = now
         self._announced: dict[str, tuple] = {}
         self.stats = {"claims": 0, "won": 0, "lost": 0, "timeouts": 0, "rejected_tree": 0, "closer": 0,
-                      "ticks": 0, "late_ticks": 0}
+                      "ticks": 0, "late_ticks": 0, "world_blocked": 0, "world_done": 0,
+                      "done_refused": 0}
         self.link.send(self._hello())
 
     # --- the loop -------------------------------------------------------------------------------
@@ -196,6 +220,8 @@ class Controller:
         now = self.wall_clock()
         self.cycle += 1
         self._check_liveness(now)
+        if self._unconfirmed:
+            self._recheck_dones(now)
         self._poll_behaviour()
         self._refresh_tree(cycles=self._due_cycles())
         own = self.claims.own
@@ -339,6 +365,10 @@ class Controller:
         own = self.claims.own
         if own is not None and not own.won:
             due += [self._claim_sent_at + p.claim_resend_s, own.since + p.claim_timeout_s]
+        now = self.wall_clock()
+        due += [t for t in self._world_blocked.values() if t > now]
+        if self._unconfirmed:
+            due.append(now + 1.0 / p.loop_hz)  # a 'done' the world may show any moment: look each period
         return min(due)
 
     # --- incoming -------------------------------------------------------------------------------
@@ -434,12 +464,48 @@ class Controller:
         self._peer_done(sender, msg["node"])
 
     def _peer_done(self, robot: str, node: str) -> None:
-        """A teammate says ``robot`` finished ``node`` (its 'done', a digest, a paper-mode 'states')."""
+        """A teammate says ``robot`` finished ``node`` (its 'done', a digest, a paper-mode 'states').
+
+        With a world, the 'done' is believed only when the world shows the step's effect: a 'done' it
+        contradicts (a lost process's last word, a peer with a stolen key) leaves the step open. The
+        world may lag the teammate by a pose message, so the 'done' is checked again each cycle for
+        ``done_grace_s`` before it is refused (counted, logged, a PEER_DONE_REFUSED event); a later
+        'done' or digest is checked anew.
+        """
         leaf = self.leaves.get(node)
-        new = leaf is not None and node not in self.claims.done
+        if leaf is None or node in self.claims.done:
+            self._apply(self.claims.on_done(robot, node))
+            return
+        if self.world is not None:
+            answer = self.world.is_done(leaf)
+            if not answer:
+                pending = self._unconfirmed.get(node)
+                if pending is None or pending[0] != robot:
+                    self._unconfirmed[node] = (robot, self.wall_clock(), False)
+                return
+            self._unconfirmed.pop(node, None)
         self._apply(self.claims.on_done(robot, node))
-        if new:
-            self._emit(EventKind.PEER_DONE, leaf, peer=robot)
+        self._emit(EventKind.PEER_DONE, leaf, peer=robot)
+
+    def _recheck_dones(self, now: float) -> None:
+        """Teammates' 'done's the world did not show yet: believed once it does, refused after the grace."""
+        for node, (robot, since, refused) in list(self._unconfirmed.items()):
+            leaf = self.leaves[node]
+            if node in self.claims.done:
+                del self._unconfirmed[node]
+                continue
+            answer = self.world.is_done(leaf)
+            if answer:
+                del self._unconfirmed[node]
+                self._apply(self.claims.on_done(robot, node))
+                self._emit(EventKind.PEER_DONE, leaf, peer=robot)
+            elif not refused and now - since >= self.params.done_grace_s:
+                self._unconfirmed[node] = (robot, since, True)
+                self.stats["done_refused"] += 1
+                reason = getattr(answer, "reason", "") or "the world does not show it done"
+                log.warning("%s: %s says it finished %s, but %s; the step stays open", self.robot, robot,
+                            leaf.label, reason)
+                self._emit(EventKind.PEER_DONE_REFUSED, leaf, peer=robot, reason=reason)
 
     def _on_states(self, sender: str, msg: dict) -> None:
         """The paper's traffic mode: every node's state. What it adds to the claims is what is done."""
@@ -477,7 +543,7 @@ class Controller:
 
     def _try_claim(self, now: float) -> None:
         leaf = activation.best_candidate(activation.candidates(self.tree, self.params.activation))
-        if leaf is None:
+        if leaf is None or not self._world_allows(leaf):
             return
         self._claim_counter += 1
         claim_id = self.incarnation * 1000 + self._claim_counter
@@ -510,10 +576,47 @@ class Controller:
         self.link.send({"type": "release", "node": own.node, "claim": own.claim})
         log.debug("%s: claim on %s given up: %s", self.robot, leaf.label, reason)
 
+    def _world_allows(self, leaf: Behaviour) -> bool:
+        """The world lets ``leaf`` start now; if its effect is already there, the leaf is done (WORLD_DONE).
+
+        Asked before a claim and again when it is won (the world may change during the round trip, and
+        a step taken over from a robot presumed gone is exactly the one whose effect may be there: the
+        robot died after finishing it, before its 'done' left). A leaf the world holds back is not
+        claimed again for ``world_retry_s``.
+        """
+        if self.world is None:
+            return True
+        answer = self.world.may_start(leaf)
+        if answer:
+            return True
+        reason = getattr(answer, "reason", "") or "the world says it may not start"
+        if self.world.is_done(leaf):
+            self.stats["world_done"] += 1
+            log.warning("%s: %s is already done in the world (%s); not doing it again", self.robot, leaf.label,
+                        reason)
+            self._emit(EventKind.WORLD_DONE, leaf, reason=reason)
+            leaf.state.done = True
+            self.claims.finish(leaf.id, self.robot)
+            self._claim_counter += 1
+            self.link.send({"type": "done", "node": leaf.id, "claim": self.incarnation * 1000 + self._claim_counter})
+            self._refresh_tree()
+            return False
+        self.stats["world_blocked"] += 1
+        log.info("%s: %s may not start now: %s", self.robot, leaf.label, reason)
+        self._world_blocked[leaf.id] = self.wall_clock() + self.params.world_retry_s
+        leaf.state.activation_level = 0.0  # look elsewhere meanwhile
+        return False
+
     def _start(self, own: OwnClaim) -> None:
         leaf = self.leaves[own.node]
         if self.busy:  # cannot happen while claims are made only when free; fail loudly if it does
             raise RuntimeError(f"{self.robot}: won {leaf.label} while running {self.running.label}")
+        if not self._world_allows(leaf):
+            self.claims.drop_own()
+            if leaf.id not in self.claims.done:  # not done after all: let the teammates' holds go
+                self.link.send({"type": "release", "node": own.node, "claim": own.claim})
+            self._emit(EventKind.LOST, leaf, claim=own.claim, reason="the world says it may not start")
+            return
         self.stats["won"] += 1
         self.running, self.running_claim = leaf, own
         leaf.state.active = True
@@ -543,6 +646,10 @@ class Controller:
             self.claims.finish(leaf.id, self.robot)
             self.link.send({"type": "done", "node": leaf.id, "claim": own.claim})
             log.info("%s: finished %s", self.robot, leaf.label)
+        elif not result.counts_as_attempt:  # stopped from outside: the leaf's attempts are untouched
+            self.link.send({"type": "release", "node": leaf.id, "claim": own.claim})
+            log.warning("%s: %s was stopped from outside (%s); not counted as an attempt", self.robot,
+                        leaf.label, result.reason)
         else:
             self.failures[leaf.id] = self.failures.get(leaf.id, 0) + 1
             self.link.send({"type": "release", "node": leaf.id, "claim": own.claim})
@@ -557,6 +664,8 @@ class Controller:
         if not self.can_do(leaf) or self.failures.get(leaf.id, 0) >= self.params.max_attempts:
             return 0.0
         if self.claims.blocked(leaf.id) is not None:
+            return 0.0
+        if self._world_blocked and self._world_blocked.get(leaf.id, -math.inf) > self.wall_clock():
             return 0.0
         potential = self.potential(leaf, self.executor.gripper_position())
         detour = self._detours.get(leaf.id, 0.0)

@@ -32,6 +32,7 @@ class ActionExecutor:
         self._gripper: Point | None = None
         self._sub = rospy.Subscriber(gripper_topic, PoseStamped, self._on_gripper, queue_size=1)
         self._running = False
+        self._cancelled = False  # this robot asked for the running goal to be cancelled
         self.last_phase = ""
         if not self.client.wait_for_server(rospy.Duration(server_timeout_s)):
             raise RuntimeError(f"action server {action_name} did not come up in {server_timeout_s:g} s")
@@ -54,7 +55,7 @@ class ActionExecutor:
         goal = PickAndPlaceGoal(object_name=leaf.obj, place_pose=Pose())
         goal.place_pose.position.x, goal.place_pose.position.y, goal.place_pose.position.z = place
         goal.place_pose.orientation.w = 1.0
-        self._running = True
+        self._running, self._cancelled = True, False
         self.client.send_goal(goal, feedback_cb=self._on_feedback)
 
     def poll(self) -> BehaviourResult | None:
@@ -69,6 +70,10 @@ class ActionExecutor:
         if state == GoalStatus.SUCCEEDED and result is not None and result.success:
             return BehaviourResult(True)
         reason = result.reason if result is not None and result.reason else f"goal {TERMINAL[state]}"
+        if state in (GoalStatus.PREEMPTED, GoalStatus.RECALLED) and not self._cancelled:
+            # Cancelled, but not by this robot (a stray client, a cancel-all on the topic): the step
+            # did not fail, and must not count against the robot's attempts at it.
+            return BehaviourResult(False, f"{reason} (cancelled by another client)", counts_as_attempt=False)
         return BehaviourResult(False, reason)
 
     def gripper_position(self) -> Point:
@@ -79,4 +84,5 @@ class ActionExecutor:
 
     def cancel(self) -> None:
         if self._running:
-            self.client.cancel_all_goals()
+            self._cancelled = True
+            self.client.cancel_goal()  # our own goal only: another client's goals are not ours to cancel
