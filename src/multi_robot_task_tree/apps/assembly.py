@@ -133,8 +133,13 @@ class Robot:
         begins when it has. A teammate that is not heard within ``FORM_TEAM_S`` past ``t0`` is not
         waited for (it is presumed gone after the lease).
         """
-        if not self.controller.form_team(timeout_s=max(0.0, t0 - time.time()) + FORM_TEAM_S):
-            log.warning("%s: not every teammate answered; starting anyway", self.name)
+        deadline = max(time.time(), t0) + FORM_TEAM_S
+        while not self.controller.form_team(timeout_s=0.1):
+            if should_stop():
+                return
+            if time.time() > deadline:
+                log.warning("%s: not every teammate answered; starting anyway", self.name)
+                break
         while (left := t0 - time.time()) > 0 and not should_stop():
             self.controller.keep_alive(min(0.05, left))
 

@@ -79,7 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     def should_stop() -> bool:
         return stop["signal"] or time.monotonic() > deadline or robot.controller.finished
 
-    robot.run(should_stop)
+    if not stop["signal"]:  # stopped before the start: it never joined the run
+        robot.run(should_stop)
     complete = robot.controller.complete
     robot.close("complete" if complete else "stopped" if stop["signal"] else "timeout")
     if config.out:

@@ -52,6 +52,8 @@ class Member:
     killed_at: float | None = None  # run time (simulated seconds) of the SIGKILL
     restart_at: float | None = None
     restarts: int = 0
+    abandoned: bool = False  # restarted, but its team had left before it began: stopped, not a final
+    _begins_at_restart: int = 0
     _err: object = field(default=None, repr=False)
 
     def start(self) -> None:
@@ -66,11 +68,18 @@ class Member:
     def running(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
 
-    def kill(self, now: float) -> None:
+    def kill(self, clock: ScaledClock) -> None:
+        """SIGKILL; ``killed_at`` is read once the process is dead, so it follows all it wrote."""
         if self.running:
             self.proc.send_signal(signal.SIGKILL)
             self.proc.wait()
-            self.killed_at = now
+            self.killed_at = clock.now()
+
+    def begins(self) -> int:
+        """How many times the member's journal shows it began (once per incarnation that joined the run)."""
+        if self.journal is None:
+            return 0
+        return sum(1 for event in Journal.read(str(self.journal)) if event.kind is EventKind.BEGIN)
 
     def starts(self) -> int:
         """How many steps the member's journal shows it has started."""
@@ -134,20 +143,28 @@ def launch(members: list[Member], clock: ScaledClock, deadline_s: float, *,
             due = [name for name, at in kill_plan.items() if run_start is not None and now - run_start >= at]
             due += [name for name, n in kill_on_start.items() if by_name[name].starts() >= n]
             for name in due:
-                by_name[name].kill(now)
+                by_name[name].kill(clock)
                 kill_plan.pop(name, None)
                 kill_on_start.pop(name, None)
                 # A robot that had already finished and left is not brought back: alone, with
                 # nobody left to tell it what was done, it would do the whole task again.
                 if restart and name in restart and by_name[name].killed_at is not None:
-                    by_name[name].restart_at = now + restart[name]
+                    by_name[name].restart_at = by_name[name].killed_at + restart[name]
             for member in members:
                 if member.restart_at is not None and now >= member.restart_at:
                     member.restart_at = None
                     if not any(other.running for other in members if other is not member):
                         continue  # the rest of the team has finished and left: nobody to rejoin
                     member.restarts += 1
+                    member._begins_at_restart = member.begins()
                     member.start()
+                elif (member.restarts and member.running and not member.abandoned
+                      and member.begins() == member._begins_at_restart
+                      and not any(other.running for other in members if other is not member)):
+                    # Restarted, still forming its team, and the team has finished and left meanwhile:
+                    # alone, with nobody to tell it what was done, it would do the whole task again.
+                    member.abandoned = True
+                    member.stop()
             pending = kill_plan or kill_on_start or any(m.restart_at is not None for m in members)
             if not pending and not any(m.running for m in members):
                 break
@@ -216,7 +233,8 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real
     run_start = run_start_of(events)  # time 0 of the tables: the team's earliest BEGIN
     records = executions_from_events(events, run_start)
     # The run is complete when the robots alive at the end all saw the task done.
-    finals = {m.name: reports[m.name] for m in members if m.killed_at is None or m.restarts}
+    finals = {m.name: reports[m.name] for m in members
+              if (m.killed_at is None or m.restarts) and not m.abandoned}
     completed = bool(finals) and all(rep is not None and rep["completed"] for rep in finals.values())
     violations = check_executions(tree, records, completed=completed)
     lost = [name for name in finals if reports[name] is None]
@@ -232,7 +250,10 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real
         "violations": violations,
         "killed": {m.name: round(m.killed_at - run_start, 3) for m in members if m.killed_at is not None},
         "restarted": sorted(m.name for m in members if m.restarts),
+        "abandoned": sorted(m.name for m in members if m.abandoned),
         "robot_stats": {name: rep and {k: rep[k] for k in ("stats", "transport", "cycles")}
                         for name, rep in reports.items()},
-        "robot_done": {name: rep["done"] for name, rep in reports.items() if rep is not None},
+        # What each robot of the run's end knew was done (an abandoned restart never rejoined: left out).
+        "robot_done": {m.name: reports[m.name]["done"] for m in members
+                       if reports[m.name] is not None and not m.abandoned},
     }
