@@ -6,7 +6,7 @@ and the robot's previous step ended) and the latency to its logged start. Times 
 dividing by the clock's speed gives wall seconds. Reported per team size and rate: median, 95th
 percentile, mean and range, in milliseconds and in loop periods. Aim: p95 within one loop period.
 
-The published implementation, measured the same way (DESIGN.md section 6): 0.40-0.45 s on average
+The published implementation, measured the same way: 0.40-0.45 s on average
 (0.19-0.58 s), at a 50 ms loop.
 
     ./rosenv python -m bench.decision_latency [--rates 20,100] [--repeats 1] [--speed 4] [--scenarios 1,2,3]
@@ -21,9 +21,10 @@ import tempfile
 from pathlib import Path
 
 from multi_robot_task_tree.experiment import run_kinematic
+from multi_robot_task_tree.instances import write_case
 from multi_robot_task_tree.tree.loader import load_task
 
-from .cases import REPO, sized_case, write_files
+from .cases import REPO, sized_case
 from .common import Progress, mean, percentile, table, write_result
 from .latency import decision_latencies
 
@@ -42,7 +43,7 @@ def cases(tmp: Path, eight_leaves: int, two_leaves: int, scenarios: list[int]) -
             continue
         case = sized_case(n_leaves=leaves, n_robots=robots, seed=7)
         case["name"] = f"{case['name']}_{robots}"
-        task, scenario = write_files(case, tmp)
+        task, scenario = write_case(case, tmp)
         out.append((robots, f"{case['name']} ({case['leaves']} leaves)", task, scenario))
     return out
 

@@ -24,7 +24,7 @@ from .analysis.timeline import execution_table, executions_from_dicts
 from .apps.team import STARTUP_S, kinematic_run, stop_process
 from .errors import InputError, exit_on_input_error
 from .peers.transport import free_ports
-from .scenario import check_task_against_scenario, load_scenario
+from .scenario import check_starts_apart, check_task_against_scenario, load_scenario
 from .tree.loader import load_task
 
 __all__ = ["STARTUP_S", "build_parser", "main", "run_kinematic", "run_pybullet", "stop_process"]
@@ -160,6 +160,7 @@ def run_pybullet(task: str, scenario_file: str, *, timeout: float = 300.0, real_
     if sorted(names) != ["baxter", "pr2"]:
         raise InputError(scenario.file, "robots", f"the pybullet demo runs pr2 and baxter; this scenario has "
                                                   f"{', '.join(names)}")
+    check_starts_apart(scenario)
     from .sim.reach import check_scenario_reach  # pybullet is needed here only
 
     check_scenario_reach(scenario)
