@@ -2,8 +2,8 @@
 
 Two modes of the same controller, same task, same rate (``ControllerParams.traffic``):
 
-* ``changes`` (ours): a leaf's state goes out when it changes; claims, answers and ``done`` as they
-  happen; a heartbeat every 0.25 s and a digest every second;
+* ``changes`` (ours): claims, answers and ``done`` as they happen; a heartbeat every 0.25 s and a digest
+  every second (no node state: nothing reads it);
 * ``paper``: the published scheme on top of that: every node's state to every peer every cycle.
 
 Each run goes to completion (phase ``run``), then the team loops on with nothing to do (``idle``). The
