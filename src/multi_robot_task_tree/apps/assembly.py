@@ -149,16 +149,22 @@ class Robot:
         self.controller.run(should_stop, after_step, every_period=every_period)
 
     def close(self, reason: str) -> None:
-        """END (INTERRUPTED first if a behaviour is under way), stop the behaviour, close link and journal."""
-        self.controller.end(reason)
-        cancel = getattr(self.executor, "cancel", None)
-        if cancel is not None:
-            cancel()
-        close = getattr(self.link, "close", None)
-        if close is not None:
-            close()
-        if self.journal is not None:
-            self.journal.close()
+        """END (INTERRUPTED first if a behaviour is under way), stop the behaviour, close link and journal.
+
+        The link and the journal are closed whatever happens before (a sink that fails at shutdown): an
+        open link keeps ZeroMQ's threads, and so the process, alive.
+        """
+        try:
+            self.controller.end(reason)
+            cancel = getattr(self.executor, "cancel", None)
+            if cancel is not None:
+                cancel()
+        finally:
+            close = getattr(self.link, "close", None)
+            if close is not None:
+                close()
+            if self.journal is not None:
+                self.journal.close()
 
 
 def build_robot(config: RobotConfig, *, tree: TaskTree, layout: Layout, executor: BehaviourExecutor,

@@ -229,7 +229,13 @@ def main(argv: list[str] | None = None) -> int:
     state_pub = rospy.Publisher("~state", TreeState, queue_size=10)
     # Events are few and each matters (the run monitor builds the executions from them): a deep queue.
     events_pub = rospy.Publisher("~events", TaskEvent, queue_size=1000)
-    assembled.on_event(lambda event: events_pub.publish(task_event_msg(event)))
+    def publish_event(event: Event) -> None:
+        try:
+            events_pub.publish(task_event_msg(event))
+        except rospy.ROSException:  # the node is shutting down: its topics are closed (the END, say)
+            pass
+
+    assembled.on_event(publish_event)
     rospy.loginfo(f"{robot}: task {tree.name} ({len(tree.nodes)} nodes), "
                   f"{'PLAIN' if config.plain else 'CURVE'} links")
 
