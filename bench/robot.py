@@ -214,7 +214,8 @@ def build_robots(args: argparse.Namespace, case: dict) -> tuple[list[Robot], Sca
     robots = []
     for name in filter(None, args.robots.split(",")):
         config = dataclasses.replace(base, robot=name)
-        layout = Layout(objects, places, tuple(case["robots"][name]["gripper_start"]))
+        layout = Layout(objects, places, tuple(case["robots"][name]["gripper_start"]),
+                        starts={r: tuple(spec["gripper_start"]) for r, spec in case["robots"].items()})
         executor = KinematicPickAndPlace(layout.gripper_start, objects, clock.now, speed=config.robot_speed)
         tree = parse_task(case["task"], file=args.case)  # every robot its own copy, as on separate machines
         robots.append(build_robot(config, tree=tree, layout=layout, executor=executor, world=executor,

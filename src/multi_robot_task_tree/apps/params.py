@@ -25,6 +25,7 @@ from typing import Any
 
 from ..errors import InputError
 from ..peers.faults import FaultConfig
+from ..robot.allocation import MODES as ALLOCATION_MODES
 from ..robot.controller import SILENCE_POLICIES, TRAFFIC_MODES, ControllerParams
 from ..tree.activation import ActivationParams
 
@@ -89,6 +90,9 @@ class RobotConfig:
                             "(takeover), or keep waiting for it (wait: never a duplicate)", choices=SILENCE_POLICIES)
     traffic: str = param("changes", "peer traffic: claims and dones as they happen (changes), or every "
                          "node's state to every peer every cycle as published (paper)", choices=TRAFFIC_MODES)
+    allocation: str = param("lookahead", "which free step a robot claims: every robot plans the team's "
+                            "remaining work from the shared state and claims its own part (lookahead), or the "
+                            "published nearest-first rule (paper)", choices=ALLOCATION_MODES)
     max_attempts: int = param(ControllerParams.max_attempts, "failed tries of one step after which this "
                               "robot leaves it to its teammates", check=_at_least_one)
     threshold: float = param(ActivationParams.threshold, "activation a leaf needs before it may be taken",
@@ -232,7 +236,7 @@ class RobotConfig:
         return ControllerParams(
             activation=ActivationParams(threshold=self.threshold, falloff=self.falloff),
             loop_hz=self.loop_hz, lease_s=self.lease, max_attempts=self.max_attempts, traffic=self.traffic,
-            on_silence=self.on_silence)
+            on_silence=self.on_silence, allocation=self.allocation)
 
     def fault_config(self) -> FaultConfig | None:
         return FaultConfig.from_dict(json.loads(self.faults), path=self.flag("faults")) if self.faults else None

@@ -37,6 +37,8 @@ from ..behaviours.base import BehaviourExecutor, Point
 from ..tree import activation
 from ..tree.activation import ActivationParams
 from ..tree.nodes import Behaviour, TaskTree
+from . import allocation
+from .allocation import Allocator, Choice
 from .claims import ClaimBook, ClaimEvents, OwnClaim, Priority
 from .clocks import TeamClock
 from .events import Event, EventKind
@@ -97,6 +99,11 @@ class ControllerParams:
     # "takeover": released, the team carries on (a cut-off robot that still works may be duplicated);
     # "wait": kept, and its grant still awaited (never a duplicate; a dead robot stalls its part).
     on_silence: str = "takeover"
+    # Which free step a robot claims (robot/allocation.py): "paper", the published nearest-first rule;
+    # "lookahead", every robot plans the team's remaining work and claims its own part. The look-ahead
+    # needs a model of the team (where each robot starts, how long steps take), so the Controller is
+    # given the allocator built from it; without one only "paper" can be chosen here.
+    allocation: str = "paper"
 
     def __post_init__(self) -> None:
         if self.loop_hz <= 0:
@@ -109,6 +116,8 @@ class ControllerParams:
             raise ValueError(f"traffic must be one of {TRAFFIC_MODES}, got {self.traffic!r}")
         if self.on_silence not in SILENCE_POLICIES:
             raise ValueError(f"on_silence must be one of {SILENCE_POLICIES}, got {self.on_silence!r}")
+        if self.allocation not in allocation.MODES:
+            raise ValueError(f"allocation must be one of {allocation.MODES}, got {self.allocation!r}")
 
 
 @dataclass
@@ -144,6 +153,7 @@ class Controller:
         team_clock: TeamClock,
         wall_clock: Callable[[], float] = time.monotonic,
         incarnation: int | None = None,
+        allocator: Allocator | None = None,
     ):
         self.robot = robot
         self.tree = tree
@@ -188,6 +198,12 @@ class Controller:
         self.stats = {"claims": 0, "won": 0, "lost": 0, "timeouts": 0, "rejected_tree": 0, "closer": 0,
                       "ticks": 0, "late_ticks": 0, "world_blocked": 0, "world_done": 0,
                       "done_refused": 0}
+        # The seam to the allocation rule: told the team's state every cycle, asked when free.
+        self.allocator = allocator if allocator is not None else allocation.NearestFirst()
+        if self.allocator.mode != self.params.allocation:
+            raise ValueError(f"allocation {self.params.allocation!r} asked for, but the allocator given is "
+                             f"{self.allocator.mode!r} (a look-ahead is built from the team's model: "
+                             f"allocation.LookAhead)")
         self.link.send(self._hello())
 
     # --- the loop -------------------------------------------------------------------------------
@@ -224,6 +240,7 @@ class Controller:
             self._recheck_dones(now)
         self._poll_behaviour()
         self._refresh_tree(cycles=self._due_cycles())
+        self.allocator.observe(self.team_clock.now(), self.claims.done, self._held())
         own = self.claims.own
         if own is not None and not own.won:
             if now - own.since > self.params.claim_timeout_s:
@@ -341,6 +358,8 @@ class Controller:
             if due:
                 self._refresh_tree(cycles=due)  # the periods that passed, on what was known then
             self.handle(messages)
+            # The allocation rule times teammates' steps from when their holds were first seen.
+            self.allocator.observe(clock.now(), self.claims.done, self._held())
             if not self.busy and self.claims.own is None and any(m["type"] in DECISIVE for m in messages):
                 return
 
@@ -532,22 +551,44 @@ class Controller:
         return {name for name, mate in self.team.items() if mate.alive}
 
     def _closer_for(self, node: str, claimant: str, potential: float) -> bool:
-        """Free, synced, claiming nothing, and ``node`` is our best candidate, where we outrank the claimant."""
+        """Free, synced, claiming nothing, and ``node`` is what our allocation rule would claim, outranking the claimant."""
         if self.busy or self.claims.own is not None or self.complete or not self._synced():
             return False
         if self.claims.blocked(node) is not None:
             return False
-        best = activation.best_candidate(activation.candidates(self.tree, self.params.activation))
-        return best is not None and best.id == node and (
-            Priority.of(best.state.activation_potential, self.robot) > Priority.of(potential, claimant))
+        choice = self._choose()
+        return choice is not None and choice.leaf.id == node and (
+            Priority.of(choice.potential, self.robot) > Priority.of(potential, claimant))
+
+    def _held(self) -> dict[str, str]:
+        return {hold.node: hold.robot for hold in self.claims.holds.values()}
+
+    def _able(self, leaf: Behaviour) -> bool:
+        """This robot could do the open leaf at all, allowed by the tree now or not (potentials are
+        computed only for the allowed ones, so they cannot say)."""
+        state = leaf.state
+        return (not (state.peer_done or state.peer_active) and self.can_do(leaf)
+                and self.failures.get(leaf.id, 0) < self.params.max_attempts
+                and self.claims.blocked(leaf.id) is None
+                and self._world_blocked.get(leaf.id, -math.inf) <= self.wall_clock())
+
+    def _choose(self) -> Choice | None:
+        """The allocation rule's pick among the candidates, and the priority to claim it with."""
+        candidates = [leaf for leaf in activation.candidates(self.tree, self.params.activation)
+                      if leaf.state.activation_potential > 0.0]
+        able = frozenset(leaf.id for leaf in self.tree.leaves if self._able(leaf))
+        return self.allocator.choose(allocation.View(
+            self.team_clock.now(), self.wall_clock(), tuple(self.executor.gripper_position()),
+            tuple(sorted(self._live_peers())),
+            self.claims.done, self._held(), tuple(candidates), able))
 
     def _try_claim(self, now: float) -> None:
-        leaf = activation.best_candidate(activation.candidates(self.tree, self.params.activation))
-        if leaf is None or not self._world_allows(leaf):
+        choice = self._choose()
+        if choice is None or not self._world_allows(choice.leaf):
             return
+        leaf, potential = choice.leaf, choice.potential
         self._claim_counter += 1
         claim_id = self.incarnation * 1000 + self._claim_counter
-        potential = leaf.state.activation_potential
         own = self.claims.start_claim(leaf, claim_id, potential, self._live_peers(), now)
         self.stats["claims"] += 1
         self._claim_sent_at = now
