@@ -96,3 +96,23 @@ def test_a_bad_line_inside_the_journal_is_named(tmp_path):
     path.write_text('{"time": 0, "robot": "pr2", "kind": "fly"}\n')
     with pytest.raises(InputError, match=r"pr2.journal: line 1.kind"):
         Journal.read(str(path))
+
+
+def test_an_event_from_a_message_of_either_reader():
+    class Stamp:  # a bag reader's time
+        sec, nanosec = 12, 500_000_000
+
+    class Header:
+        stamp = Stamp()
+
+    class Msg:
+        header = Header()
+        robot, kind, node, label, peer, claim, reason = "pr2", "grant", "0.1", "PickAndPlace(Tea)", "baxter", 9, ""
+
+    event = Event.from_message(Msg())
+    assert event == Event(12.5, "pr2", K.GRANT, node="0.1", label=TEA, peer="baxter", claim=9)
+    Msg.kind = "hover"
+    with pytest.raises(InputError, match="TaskEvent.kind"):
+        Event.from_message(Msg())
+    with pytest.raises(InputError, match="not a TaskEvent message"):
+        Event.from_message(object())

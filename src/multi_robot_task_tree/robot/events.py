@@ -69,6 +69,20 @@ class Event:
         return data
 
     @classmethod
+    def from_message(cls, msg: object, path: str = "TaskEvent", file: str | None = None) -> Event:
+        """From a ``TaskEvent`` message: rospy's, or a bag reader's (any object with its fields).
+
+        The time is the header's stamp (the team clock); bad contents raise :class:`InputError` as
+        :meth:`from_dict` does.
+        """
+        try:
+            stamp = msg.header.stamp  # type: ignore[attr-defined]
+            data = {name: getattr(msg, name) for name in ("robot", "kind", "claim", *_TEXT_FIELDS)}
+        except AttributeError as err:
+            raise InputError(file, path, f"not a TaskEvent message ({err})") from None
+        return cls.from_dict({"time": _seconds(stamp), **data}, path, file)
+
+    @classmethod
     def from_dict(cls, data: object, path: str = "event", file: str | None = None) -> Event:
         """Parse the JSON form; bad data raises :class:`InputError` naming the field."""
         if not isinstance(data, Mapping):
@@ -100,3 +114,12 @@ class Event:
         if isinstance(claim, bool) or not isinstance(claim, int) or claim < 0:
             raise InputError(file, f"{path}.claim", f"expected a non-negative integer, got {claim!r}")
         return cls(float(time), robot, kind, claim=claim, **text)
+
+
+def _seconds(stamp: object) -> float:
+    """A ROS time in seconds: rospy's ``Time`` (``secs``, ``nsecs``) or a bag reader's (``sec``, ``nanosec``)."""
+    if hasattr(stamp, "to_sec"):
+        return float(stamp.to_sec())
+    if hasattr(stamp, "nanosec"):
+        return stamp.sec + stamp.nanosec * 1e-9
+    return stamp.secs + stamp.nsecs * 1e-9

@@ -43,13 +43,6 @@ PROG = "run_monitor"
 STOP_WAIT_S = 30.0
 
 
-def event_from_msg(msg: TaskEvent) -> Event:
-    """A ``TaskEvent`` message as the controller's :class:`Event` (InputError on a bad one)."""
-    return Event.from_dict({"time": msg.header.stamp.to_sec(), "robot": msg.robot, "kind": msg.kind,
-                            "node": msg.node, "label": msg.label, "peer": msg.peer, "claim": msg.claim,
-                            "reason": msg.reason}, path="task_tree/events")
-
-
 class RunMonitor:
     """What the robots said, gathered: their events (for the executions) and their tree states (done?).
 
@@ -84,7 +77,7 @@ class RunMonitor:
 
     def _on_event(self, msg: TaskEvent, robot: str) -> None:
         try:
-            event = event_from_msg(msg)
+            event = Event.from_message(msg, path=f"/{robot}/task_tree/events")
         except InputError as err:
             with self._lock:
                 self.bad_events += 1
