@@ -50,8 +50,10 @@ SILENCE_POLICIES = ("takeover", "wait")
 STATES_PER_MESSAGE = 200  # a node's status is ~110 bytes of JSON: 200 stay well under the 64 KiB limit
 # Periods of spreading done one by one; beyond this many, in closed form (the same levels, in one pass).
 SPREAD_ONE_BY_ONE = 3
-# Messages after which a free robot decides at once, not at the next tick (they can open a step).
-DECISIVE = frozenset({"claim", "grant", "deny", "release", "done", "digest", "states", "hello"})
+# Messages after which a free robot decides at once, not at the next tick: they can open a step (a
+# denied claim, a released or finished leaf, a digest's dones). Not 'states' or 'claim': a cycle sends
+# them, so waking on them would set two robots cycling each other as fast as they can.
+DECISIVE = frozenset({"deny", "release", "done", "digest"})
 
 
 class Link(Protocol):
@@ -360,7 +362,8 @@ class Controller:
             self.handle(messages)
             # The allocation rule times teammates' steps from when their holds were first seen.
             self.allocator.observe(clock.now(), self.claims.done, self._held())
-            if not self.busy and self.claims.own is None and any(m["type"] in DECISIVE for m in messages):
+            if (not self.busy and self.claims.own is None and not self.complete
+                    and any(m["type"] in DECISIVE for m in messages)):
                 return
 
     def _deciding(self) -> bool:
