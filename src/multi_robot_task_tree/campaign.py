@@ -163,7 +163,7 @@ class RunOutcome:
     makespan: float
     fault: dict = field(default_factory=dict)
     crashes: int = 0  # robots that died without being killed (no report)
-    loop_period_ms: dict | None = None  # the flooded robot's loop period: median, p99, max
+    loop_period_ms: dict | None = None  # the flooded robot's loop period (median, p99, max), and the others' median
 
 
 def duplicates_of(executions: list[dict]) -> int:
@@ -258,6 +258,10 @@ def run_one(case_name: str, seed: int) -> RunOutcome:
     crashes = sum(1 for name, stats in run["robot_stats"].items() if stats is None and name not in run["killed"])
     flooded = next((a["target"] for a in attacks if a["kind"] == "junk"), None)
     period = (run["robot_stats"].get(flooded) or {}).get("loop_period_ms") if flooded else None
+    if period:  # beside the same figure of the robots not flooded, on the same loaded machine
+        others = [stats["loop_period_ms"]["median"] for name, stats in run["robot_stats"].items()
+                  if name != flooded and stats and stats.get("loop_period_ms")]
+        period = {**period, "others_median": round(statistics.median(others), 2) if others else None}
     return RunOutcome(case_name, seed, n_robots, n_leaves, run["completed"], duplicates_of(executions),
                       run["violations"], lost_steps(run), recovery, run["makespan"], fault_info, crashes, period)
 
@@ -300,8 +304,9 @@ def _flood_period(runs: list[RunOutcome]) -> str | None:
     periods = [o.loop_period_ms for o in runs if o.loop_period_ms]
     if not periods:
         return None
+    others = [p["others_median"] for p in periods if p.get("others_median") is not None]
     return (f"{statistics.median(p['median'] for p in periods):.1f} / {max(p['p99'] for p in periods):.1f} "
-            f"(nominal {NOMINAL_PERIOD_MS:.1f})")
+            f"(others {statistics.median(others) if others else float('nan'):.1f}, nominal {NOMINAL_PERIOD_MS:.1f})")
 
 
 def table(rows: list[dict]) -> str:

@@ -93,7 +93,8 @@ def main(argv: list[str] | None = None) -> int:
         return stop["signal"] or time.monotonic() > deadline or robot.controller.finished
 
     ticks: list[float] = []  # wall time of every cycle
-    robot.run(should_stop, after_step=lambda: ticks.append(time.monotonic()))
+    if not stop["signal"]:  # stopped before the start: it never joined the run
+        robot.run(should_stop, after_step=lambda: ticks.append(time.monotonic()))
     complete = robot.controller.complete
     robot.close("complete" if complete else "stopped" if stop["signal"] else "timeout")
     if config.out:

@@ -53,6 +53,8 @@ class Member:
     killed_at: float | None = None  # run time (simulated seconds) of the SIGKILL
     restart_at: float | None = None
     restarts: int = 0
+    abandoned: bool = False  # restarted, but its team had left before it began: stopped, not a final
+    _begins_at_restart: int = 0
     _err: object = field(default=None, repr=False)
 
     def start(self) -> None:
@@ -67,11 +69,18 @@ class Member:
     def running(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
 
-    def kill(self, now: float) -> None:
+    def kill(self, clock: ScaledClock) -> None:
+        """SIGKILL; ``killed_at`` is read once the process is dead, so it follows all it wrote."""
         if self.running:
             self.proc.send_signal(signal.SIGKILL)
             self.proc.wait()
-            self.killed_at = now
+            self.killed_at = clock.now()
+
+    def begins(self) -> int:
+        """How many times the member's journal shows it began (once per incarnation that joined the run)."""
+        if self.journal is None:
+            return 0
+        return sum(1 for event in Journal.read(str(self.journal)) if event.kind is EventKind.BEGIN)
 
     def starts(self) -> int:
         """How many steps the member's journal shows it has started."""
@@ -145,7 +154,7 @@ class KillAfterDone(threading.Thread):
                     sizes[member.name] = stat.st_size
                     if member.dones() >= self.n:
                         self.delay_ms = round(1000 * (time.time() - stat.st_mtime), 2)
-                        member.kill(self.clock.now())
+                        member.kill(self.clock)
                         self.victim = member
                         return
             time.sleep(0.0005)
@@ -157,7 +166,8 @@ def launch(members: list[Member], clock: ScaledClock, deadline_s: float, *,
            restart: Mapping[str, float] | None = None) -> dict[str, float]:
     """Start every member, carry out the kill and restart plans, return when all have ended.
 
-    ``kill``: member -> run time (``clock``, simulated seconds) at which its process gets SIGKILL;
+    ``kill``: member -> run time (simulated seconds from the run's start, the team's earliest BEGIN in
+    the members' journals) at which its process gets SIGKILL;
     ``kill_at_start``: member -> n, SIGKILL as soon as its journal shows it started its n-th step (an
     event, not a time: the same moment of the run however loaded the machine); ``kill_after_done``:
     member -> n, SIGKILL within about a millisecond of the journal line of its n-th finished step
@@ -169,6 +179,7 @@ def launch(members: list[Member], clock: ScaledClock, deadline_s: float, *,
     by_name = {member.name: member for member in members}
     deadline = time.monotonic() + deadline_s
     kill_plan, kill_on_start = dict(kill or {}), dict(kill_at_start or {})
+    run_start: float | None = None
     watchers = [KillAfterDone(members if name == "*" else [by_name[name]], n, clock)
                 for name, n in (kill_after_done or {}).items()]
     try:
@@ -178,20 +189,22 @@ def launch(members: list[Member], clock: ScaledClock, deadline_s: float, *,
             watcher.start()
         while time.monotonic() < deadline:
             now = clock.now()
-            due = [name for name, at in kill_plan.items() if now >= at]
+            if kill_plan and run_start is None:
+                run_start = run_start_in(members)
+            due = [name for name, at in kill_plan.items() if run_start is not None and now - run_start >= at]
             due += [name for name, n in kill_on_start.items() if by_name[name].starts() >= n]
             for name in due:
-                by_name[name].kill(now)
+                by_name[name].kill(clock)
                 kill_plan.pop(name, None)
                 kill_on_start.pop(name, None)
                 # A robot that had already finished and left is not brought back: alone, with
                 # nobody left to tell it what was done, it would do the whole task again.
                 if restart and name in restart and by_name[name].killed_at is not None:
-                    by_name[name].restart_at = now + restart[name]
+                    by_name[name].restart_at = by_name[name].killed_at + restart[name]
             for watcher in watchers:  # killed after a step: restarted like any other kill
                 victim = watcher.victim
-                if victim is not None and (victim.killed_at is not None and restart and victim.name in restart and not victim.restarts
-                        and victim.restart_at is None):
+                if (victim is not None and victim.killed_at is not None and restart and victim.name in restart
+                        and not victim.restarts and victim.restart_at is None):
                     victim.restart_at = victim.killed_at + restart[victim.name]
             for member in members:
                 if member.restart_at is not None and now >= member.restart_at:
@@ -199,7 +212,15 @@ def launch(members: list[Member], clock: ScaledClock, deadline_s: float, *,
                     if not any(other.running for other in members if other is not member):
                         continue  # the rest of the team has finished and left: nobody to rejoin
                     member.restarts += 1
+                    member._begins_at_restart = member.begins()
                     member.start()
+                elif (member.restarts and member.running and not member.abandoned
+                      and member.begins() == member._begins_at_restart
+                      and not any(other.running for other in members if other is not member)):
+                    # Restarted, still forming its team, and the team has finished and left meanwhile:
+                    # alone, with nobody to tell it what was done, it would do the whole task again.
+                    member.abandoned = True
+                    member.stop()
             pending = kill_plan or kill_on_start or any(m.restart_at is not None for m in members)
             if not pending and not any(m.running for m in members):
                 break
@@ -212,6 +233,13 @@ def launch(members: list[Member], clock: ScaledClock, deadline_s: float, *,
         for member in members:
             member.stop()
     return {w.victim.name: w.delay_ms for w in watchers if w.victim is not None}
+
+
+def run_start_in(members: list[Member]) -> float | None:
+    """The earliest BEGIN in the members' journals (None while no robot has begun)."""
+    begins = [e.time for m in members if m.journal is not None for e in Journal.read(str(m.journal))
+              if e.kind is EventKind.BEGIN]
+    return min(begins, default=None)
 
 
 def journal_events(member: Member) -> list[Event]:
@@ -278,7 +306,8 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real
     run_start = run_start_of(events)  # time 0 of the tables: the team's earliest BEGIN
     records = executions_from_events(events, run_start)
     # The run is complete when the robots alive at the end all saw the task done.
-    finals = {m.name: reports[m.name] for m in members if m.killed_at is None or m.restarts}
+    finals = {m.name: reports[m.name] for m in members
+              if (m.killed_at is None or m.restarts) and not m.abandoned}
     completed = bool(finals) and all(rep is not None and rep["completed"] for rep in finals.values())
     violations = check_executions(tree, records, completed=completed)
     lost = [name for name in finals if reports[name] is None]
@@ -294,8 +323,11 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real
         "violations": violations,
         "killed": {m.name: round(m.killed_at - run_start, 3) for m in members if m.killed_at is not None},
         "restarted": sorted(m.name for m in members if m.restarts),
+        "abandoned": sorted(m.name for m in members if m.abandoned),
         "kill_delays_ms": kill_delays,
         "robot_stats": {name: rep and {k: rep.get(k) for k in ("stats", "transport", "cycles", "loop_period_ms")}
                         for name, rep in reports.items()},
-        "robot_done": {name: rep["done"] for name, rep in reports.items() if rep is not None},
+        # What each robot of the run's end knew was done (an abandoned restart never rejoined: left out).
+        "robot_done": {m.name: reports[m.name]["done"] for m in members
+                       if reports[m.name] is not None and not m.abandoned},
     }

@@ -86,7 +86,8 @@ class ReceiveLimits:
     Reading a frame and dropping it unread is cheap (a few microseconds); decoding one is not, and what
     it costs depends on what is in it, not on its size alone (60 KB of JSON that checks out until the
     last of 4,000 list entries takes 10-30 ms to refuse, 60 KB of zeros 0.06 ms). So: a global rate of
-    frames read (each frame read counts, decoded or dropped), and per sender key (per connection without
+    frames and bytes read (each frame read counts, decoded or dropped: with CURVE every byte read was
+    decrypted, and unread bytes stay encrypted in the kernel's buffers), and per sender key (per connection without
     CURVE) a rate of messages decoded and a share of the time spent decoding, measured. Beyond either a
     frame is dropped unread and counted in ``over_budget``; when the reads run out, the rest waits in
     ZeroMQ's queues (bounded by :data:`RECV_HWM` per connection; the senders' queues fill next). Each
@@ -96,6 +97,8 @@ class ReceiveLimits:
 
     frames_per_s: float = 10_000.0  # frames read, all connections together
     frame_burst: float = 2_000.0
+    bytes_per_s: float = 8 * 2**20  # bytes read, all connections together: what ZeroMQ decrypts for us
+    byte_burst: float = 4 * 2**20
     messages_per_s: float = 500.0  # decoded, per sender key
     message_burst: float = 2_000.0
     decode_share: float = 0.05  # seconds spent decoding per second, per sender key
@@ -105,7 +108,7 @@ class ReceiveLimits:
     def unlimited(cls) -> ReceiveLimits:
         """No limits: for measuring the sockets alone (loopback_bench)."""
         inf = math.inf
-        return cls(inf, inf, inf, inf, inf, inf)
+        return cls(inf, inf, inf, inf, inf, inf, inf, inf)
 
 
 class LogThrottle:
@@ -207,6 +210,7 @@ class Inbox:
         self.counts: Counter[str] = Counter()
         self._throttle = LogThrottle(log)
         self._reads = _Bucket(self.limits.frames_per_s, self.limits.frame_burst, time.monotonic())
+        self._read_bytes = _Bucket(self.limits.bytes_per_s, self.limits.byte_burst, time.monotonic())
         self._budgets: dict[object, tuple[_Bucket, _Bucket]] = {}  # sender key -> (messages, decode time)
         self._bad_connections: dict[bytes, float] = {}  # routing id -> when it sent an invalid message
         self.context = zmq.Context()
@@ -260,14 +264,15 @@ class Inbox:
                 self.out.send(doc)
             # Out of reads: leave the rest queued in ZeroMQ and come back when the budget allows, in steps of
             # at least 10 ms (a flood is then read in chunks, not in a wake-up per frame).
-            wait_ms = max(10, math.ceil(1000 * self._reads.wait_s(1.0))) if starved else None
+            wait_ms = max(10, math.ceil(1000 * max(self._reads.wait_s(1.0), self._read_bytes.wait_s(1.0)))) \
+                if starved else None
 
     def _drain_router(self, batch: list[dict[str, Any]]) -> bool:
         """Read what is queued until the read budget runs out (False) or nothing is left (True)."""
         router = self.router
         while len(batch) < _MAX_BATCH:
             now = time.monotonic()
-            if not self._reads.take(1.0, now):
+            if not (self._read_bytes.solvent(now) and self._reads.take(1.0, now)):
                 return False
             try:
                 routing_id = router.recv(zmq.NOBLOCK, copy=False)
@@ -276,12 +281,14 @@ class Inbox:
             if not routing_id.more:  # a ROUTER always gives the routing id and then the frames
                 continue
             frame = router.recv(copy=False)
-            self.counts["bytes_received"] += len(frame)
+            size = len(frame)
             extra = 0
             while frame.more:  # a message is one frame: read the rest away, one frame at a time
                 frame = router.recv(copy=False)
-                self.counts["bytes_received"] += len(frame)
+                size += len(frame)
                 extra += 1
+            self.counts["bytes_received"] += size
+            self._read_bytes.charge(float(size))
             self._accept(routing_id.bytes, frame, extra, now, batch)
         return True
 

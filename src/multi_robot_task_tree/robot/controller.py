@@ -27,6 +27,7 @@ wall time, shorter than a process pause on a loaded machine.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -47,15 +48,30 @@ log = logging.getLogger("multi_robot_task_tree.robot")
 TRAFFIC_MODES = ("changes", "paper")
 SILENCE_POLICIES = ("takeover", "wait")
 STATES_PER_MESSAGE = 200  # a node's status is ~110 bytes of JSON: 200 stay well under the 64 KiB limit
-# After a stall, activation catches up at most this much team time at once (levels are near their
-# steady state by then, and a long pause should not cost a long burst of spreading).
-MAX_CATCH_UP_S = 1.0
+# Periods of spreading done one by one; beyond this many, in closed form (the same levels, in one pass).
+SPREAD_ONE_BY_ONE = 3
+# Messages after which a free robot decides at once, not at the next tick: they can open a step (a
+# denied claim, a released or finished leaf, a digest's dones). Not 'states' or 'claim': a cycle sends
+# them, so waking on them would set two robots cycling each other as fast as they can.
+DECISIVE = frozenset({"deny", "release", "done", "digest"})
 
 
 class Link(Protocol):
     def send(self, msg: dict, to: str | None = None) -> None: ...
 
     def poll(self, timeout_s: float = 0.0) -> list[dict]: ...
+
+
+class WorldCheck(Protocol):
+    """What the world says about a leaf: its behaviour's precondition and effect, checked against the
+    world the robot sees (the shared kinematic world, the sim's ground truth, or what vision sees).
+
+    Each answer is true or false (``bool(answer)``) and says why in ``answer.reason``.
+    """
+
+    def may_start(self, leaf: Behaviour) -> object: ...
+
+    def is_done(self, leaf: Behaviour) -> object: ...
 
 
 @dataclass
@@ -75,6 +91,11 @@ class ControllerParams:
     claim_resend_s: float = 0.1  # unanswered teammates get the claim again this often (lost messages)
     digest_s: float = 1.0  # how often a robot sends the summary that repairs lost messages
     max_attempts: int = 3  # failed tries of one leaf after which this robot leaves it to others
+    # A step the world says may not start now (its object is held, say) is not claimed again before this.
+    world_retry_s: float = 0.5
+    # A teammate's 'done' the world does not show yet is checked again for this long before it is refused
+    # (the world's view may lag the teammate's by a pose message).
+    done_grace_s: float = 1.0
     traffic: str = "changes"  # "changes": send on change; "paper": every node to every peer every cycle
     # What a silent teammate's claims become after the lease (docs/claims.md, "Assumptions"):
     # "takeover": released, the team carries on (a cut-off robot that still works may be duplicated);
@@ -129,6 +150,7 @@ class Controller:
         *,
         can_do: Callable[[Behaviour], bool] = lambda leaf: True,
         work: Callable[[Behaviour], float] | None = None,
+        world: WorldCheck | None = None,
         on_event: Callable[[Event], None] | None = None,
         team_clock: TeamClock,
         wall_clock: Callable[[], float] = time.monotonic,
@@ -147,6 +169,9 @@ class Controller:
         # A robot-independent estimate of a leaf's work (e.g. metres from object to place), in the
         # units of 1 / potential; with it, OR alternatives are weighed by their whole branch.
         self.work = work
+        # The world, asked before a step starts and before a teammate's 'done' is believed (None: the
+        # messages alone decide, as in the published implementation).
+        self.world = world
         self.on_event = on_event  # every Event, as it happens (the journal, the ROS topic)
         self._detours: dict[str, float] = {}
         self.team_clock = team_clock
@@ -161,14 +186,20 @@ class Controller:
         self.running_claim: OwnClaim | None = None
         self.failures: dict[str, int] = {}
         self._spread_at: float | None = None  # team time up to which activation has been spread
+        self._detours_key: tuple | None = None  # the team flags the OR detours were computed for
+        self._allowed: set[str] = set()  # leaves every goal above allows now (potentials only for these)
         self._denied: set[tuple[str, int]] = set()  # (claimant, claim) already denied: one DENY event each
+        self._world_blocked: dict[str, float] = {}  # leaf id -> wall time before which it is not claimed
+        self._unconfirmed: dict[str, tuple[str, float, bool]] = {}  # leaf -> (robot, wall since, refused)
         self.cycle = 0
         self._claim_counter = 0
         self._claim_sent_at = -1e9
         self._last_heartbeat = -1e9
         self._last_digest = now
         self._announced: dict[str, tuple] = {}
-        self.stats = {"claims": 0, "won": 0, "lost": 0, "timeouts": 0, "rejected_tree": 0, "closer": 0}
+        self.stats = {"claims": 0, "won": 0, "lost": 0, "timeouts": 0, "rejected_tree": 0, "closer": 0,
+                      "ticks": 0, "late_ticks": 0, "world_blocked": 0, "world_done": 0,
+                      "done_refused": 0}
         # The seam to the allocation rule: told the team's state every cycle, asked when free.
         self.allocator = allocator if allocator is not None else allocation.NearestFirst()
         if self.allocator.mode != self.params.allocation:
@@ -198,11 +229,17 @@ class Controller:
             mate.complete for mate in self.team.values() if mate.alive)
 
     def step(self) -> None:
-        """One update cycle."""
+        """One update cycle: what has arrived, then :meth:`cycle`."""
+        self.handle(self.link.poll(0.0))
+        self.cycle_once()
+
+    def cycle_once(self) -> None:
+        """One update cycle on what has been handled so far (``run`` handles messages as they arrive)."""
         now = self.wall_clock()
         self.cycle += 1
-        self.handle(self.link.poll(0.0))
         self._check_liveness(now)
+        if self._unconfirmed:
+            self._recheck_dones(now)
         self._poll_behaviour()
         self._refresh_tree(cycles=self._due_cycles())
         self.allocator.observe(self.team_clock.now(), self.claims.done, self._held())
@@ -271,26 +308,90 @@ class Controller:
         self._spread_at = self.team_clock.now() - 1.0 / self.params.loop_hz  # the first step spreads once
         self._emit(EventKind.BEGIN)
 
-    def run(self, should_stop: Callable[[], bool], after_step: Callable[[], None] | None = None) -> None:
-        """Cycle at ``params.loop_hz`` of team time until ``should_stop()``; between cycles, answer teammates.
+    def run(self, should_stop: Callable[[], bool], after_step: Callable[[], None] | None = None, *,
+            every_period: bool = False) -> None:
+        """The update loop, from :meth:`begin` until ``should_stop()``.
 
-        ``after_step`` runs after every cycle (the ROS node publishes the tree's state there).
+        It cycles at ``params.loop_hz`` of team time while there is something to decide (a leaf's level
+        rising towards the threshold, a behaviour whose end only polling shows) and otherwise sleeps
+        until the next message or the next deadline: a heartbeat, the digest, a lease running out, a
+        claim to resend or give up, the behaviour's end when the executor knows it (``ends_at()``).
+        Messages are answered as they arrive; one that may open a step (a done, a release, a deny...)
+        makes a free robot decide at once. Activation keeps to team time whatever the pace (see
+        :meth:`_due_cycles`). ``every_period``: cycle every period regardless (the ROS node, which
+        publishes the tree's state each cycle). ``after_step`` runs after every cycle.
         """
         self.begin()
         clock = self.team_clock
         period = 1.0 / self.params.loop_hz
-        next_tick = clock.now()
+        start = clock.now()
+        self.handle(self.link.poll(0.0))
         while not should_stop():
-            self.step()
+            self.cycle_once()
             if after_step is not None:
                 after_step()
-            next_tick += period
-            # should_stop is asked while waiting too: a team clock that stops (the sim shut down
-            # first) must not keep the robot waiting for a tick that never comes.
-            while (remaining := next_tick - clock.now()) > 0 and not should_stop():
-                self.handle(self.link.poll(clock.wall_for(remaining)))
-            if clock.now() - next_tick > period:  # fell behind: do not try to catch up in a burst
-                next_tick = clock.now()
+            # Ticks keep to one grid from the start: a cycle a message called for does not shift it,
+            # and a loop that fell behind resumes at the next tick rather than in a burst.
+            next_tick = start + (math.floor((clock.now() - start) / period + 1e-9) + 1) * period
+            tick = next_tick if every_period or self._deciding() else None
+            self._wait(tick, should_stop)
+            if tick is not None and (late := clock.now() - tick) >= 0:  # woken by the tick itself
+                self.stats["ticks"] += 1
+                self.stats["late_ticks"] += late > period  # the loop did not keep its period
+
+    def _wait(self, tick: float | None, should_stop: Callable[[], bool] = lambda: False) -> None:
+        """Answer teammates until ``tick`` (team time), a deadline, or a message that calls for a decision.
+
+        ``should_stop`` is asked while waiting too: a team clock that stops (the sim shut down first)
+        must not keep the robot waiting for a tick that never comes.
+        """
+        clock = self.team_clock
+        while not should_stop():
+            ends = getattr(self.executor, "ends_at", None) if self.running is not None else None
+            due = [t for t in (tick, ends() if ends is not None else None) if t is not None]
+            team_left = min(due) - clock.now() if due else math.inf
+            wall_left = self._next_deadline() - self.wall_clock()
+            if team_left <= 0 or wall_left <= 0:
+                return
+            messages = self.link.poll(min(wall_left, clock.wall_for(team_left)))
+            if not messages:
+                continue
+            due = self._due_cycles()
+            if due:
+                self._refresh_tree(cycles=due)  # the periods that passed, on what was known then
+            self.handle(messages)
+            # The allocation rule times teammates' steps from when their holds were first seen.
+            self.allocator.observe(clock.now(), self.claims.done, self._held())
+            if (not self.busy and self.claims.own is None and not self.complete
+                    and any(m["type"] in DECISIVE for m in messages)):
+                return
+
+    def _deciding(self) -> bool:
+        """Whether the next period's cycle may decide something that no message or deadline will announce."""
+        if self.params.traffic == "paper":
+            return True  # its 'states' every cycle are the published scheme's defining cost
+        if self.running is not None:
+            return getattr(self.executor, "ends_at", None) is None  # only polling shows when it ends
+        if self.claims.own is not None or self.complete or not self._synced():
+            return False  # answers, dones and digests arrive as messages
+        # Free, and nothing over the threshold (else it would have claimed): a leaf it may take is
+        # still on its way up, or nothing can change until a teammate says something.
+        return any(self.leaves[leaf].state.activation_potential > 0.0 for leaf in self._allowed)
+
+    def _next_deadline(self) -> float:
+        """The wall time of the next thing due: heartbeat, digest, a lease, a claim's resend or timeout."""
+        p = self.params
+        due = [self._last_heartbeat + p.heartbeat_s, self._last_digest + p.digest_s]
+        if p.on_silence == "takeover":
+            due += [mate.last_heard + p.lease_s for mate in self.team.values() if mate.alive]
+        own = self.claims.own
+        if own is not None and not own.won:
+            due += [self._claim_sent_at + p.claim_resend_s, own.since + p.claim_timeout_s]
+        now = self.wall_clock()
+        due += [t for t in self._world_blocked.values() if t > now]
+        if self._unconfirmed:
+            due.append(now + 1.0 / p.loop_hz)  # a 'done' the world may show any moment: look each period
+        return min(due)
 
     # --- incoming -------------------------------------------------------------------------------
     def handle(self, messages: list[dict]) -> None:
@@ -385,12 +486,48 @@ class Controller:
         self._peer_done(sender, msg["node"])
 
     def _peer_done(self, robot: str, node: str) -> None:
-        """A teammate says ``robot`` finished ``node`` (its 'done', a digest, a paper-mode 'states')."""
+        """A teammate says ``robot`` finished ``node`` (its 'done', a digest, a paper-mode 'states').
+
+        With a world, the 'done' is believed only when the world shows the step's effect: a 'done' it
+        contradicts (a lost process's last word, a peer with a stolen key) leaves the step open. The
+        world may lag the teammate by a pose message, so the 'done' is checked again each cycle for
+        ``done_grace_s`` before it is refused (counted, logged, a PEER_DONE_REFUSED event); a later
+        'done' or digest is checked anew.
+        """
         leaf = self.leaves.get(node)
-        new = leaf is not None and node not in self.claims.done
+        if leaf is None or node in self.claims.done:
+            self._apply(self.claims.on_done(robot, node))
+            return
+        if self.world is not None:
+            answer = self.world.is_done(leaf)
+            if not answer:
+                pending = self._unconfirmed.get(node)
+                if pending is None or pending[0] != robot:
+                    self._unconfirmed[node] = (robot, self.wall_clock(), False)
+                return
+            self._unconfirmed.pop(node, None)
         self._apply(self.claims.on_done(robot, node))
-        if new:
-            self._emit(EventKind.PEER_DONE, leaf, peer=robot)
+        self._emit(EventKind.PEER_DONE, leaf, peer=robot)
+
+    def _recheck_dones(self, now: float) -> None:
+        """Teammates' 'done's the world did not show yet: believed once it does, refused after the grace."""
+        for node, (robot, since, refused) in list(self._unconfirmed.items()):
+            leaf = self.leaves[node]
+            if node in self.claims.done:
+                del self._unconfirmed[node]
+                continue
+            answer = self.world.is_done(leaf)
+            if answer:
+                del self._unconfirmed[node]
+                self._apply(self.claims.on_done(robot, node))
+                self._emit(EventKind.PEER_DONE, leaf, peer=robot)
+            elif not refused and now - since >= self.params.done_grace_s:
+                self._unconfirmed[node] = (robot, since, True)
+                self.stats["done_refused"] += 1
+                reason = getattr(answer, "reason", "") or "the world does not show it done"
+                log.warning("%s: %s says it finished %s, but %s; the step stays open", self.robot, robot,
+                            leaf.label, reason)
+                self._emit(EventKind.PEER_DONE_REFUSED, leaf, peer=robot, reason=reason)
 
     def _on_states(self, sender: str, msg: dict) -> None:
         """The paper's traffic mode: every node's state. What it adds to the claims is what is done."""
@@ -429,11 +566,20 @@ class Controller:
     def _held(self) -> dict[str, str]:
         return {hold.node: hold.robot for hold in self.claims.holds.values()}
 
+    def _able(self, leaf: Behaviour) -> bool:
+        """This robot could do the open leaf at all, allowed by the tree now or not (potentials are
+        computed only for the allowed ones, so they cannot say)."""
+        state = leaf.state
+        return (not (state.peer_done or state.peer_active) and self.can_do(leaf)
+                and self.failures.get(leaf.id, 0) < self.params.max_attempts
+                and self.claims.blocked(leaf.id) is None
+                and self._world_blocked.get(leaf.id, -math.inf) <= self.wall_clock())
+
     def _choose(self) -> Choice | None:
         """The allocation rule's pick among the candidates, and the priority to claim it with."""
         candidates = [leaf for leaf in activation.candidates(self.tree, self.params.activation)
                       if leaf.state.activation_potential > 0.0]
-        able = frozenset(leaf.id for leaf in self.tree.leaves if leaf.state.activation_potential > 0.0)
+        able = frozenset(leaf.id for leaf in self.tree.leaves if self._able(leaf))
         return self.allocator.choose(allocation.View(
             self.team_clock.now(), self.wall_clock(), tuple(self.executor.gripper_position()),
             tuple(sorted(self._live_peers())),
@@ -441,7 +587,7 @@ class Controller:
 
     def _try_claim(self, now: float) -> None:
         choice = self._choose()
-        if choice is None:
+        if choice is None or not self._world_allows(choice.leaf):
             return
         leaf, potential = choice.leaf, choice.potential
         self._claim_counter += 1
@@ -474,10 +620,47 @@ class Controller:
         self.link.send({"type": "release", "node": own.node, "claim": own.claim})
         log.debug("%s: claim on %s given up: %s", self.robot, leaf.label, reason)
 
+    def _world_allows(self, leaf: Behaviour) -> bool:
+        """The world lets ``leaf`` start now; if its effect is already there, the leaf is done (WORLD_DONE).
+
+        Asked before a claim and again when it is won (the world may change during the round trip, and
+        a step taken over from a robot presumed gone is exactly the one whose effect may be there: the
+        robot died after finishing it, before its 'done' left). A leaf the world holds back is not
+        claimed again for ``world_retry_s``.
+        """
+        if self.world is None:
+            return True
+        answer = self.world.may_start(leaf)
+        if answer:
+            return True
+        reason = getattr(answer, "reason", "") or "the world says it may not start"
+        if self.world.is_done(leaf):
+            self.stats["world_done"] += 1
+            log.warning("%s: %s is already done in the world (%s); not doing it again", self.robot, leaf.label,
+                        reason)
+            self._emit(EventKind.WORLD_DONE, leaf, reason=reason)
+            leaf.state.done = True
+            self.claims.finish(leaf.id, self.robot)
+            self._claim_counter += 1
+            self.link.send({"type": "done", "node": leaf.id, "claim": self.incarnation * 1000 + self._claim_counter})
+            self._refresh_tree()
+            return False
+        self.stats["world_blocked"] += 1
+        log.info("%s: %s may not start now: %s", self.robot, leaf.label, reason)
+        self._world_blocked[leaf.id] = self.wall_clock() + self.params.world_retry_s
+        leaf.state.activation_level = 0.0  # look elsewhere meanwhile
+        return False
+
     def _start(self, own: OwnClaim) -> None:
         leaf = self.leaves[own.node]
         if self.busy:  # cannot happen while claims are made only when free; fail loudly if it does
             raise RuntimeError(f"{self.robot}: won {leaf.label} while running {self.running.label}")
+        if not self._world_allows(leaf):
+            self.claims.drop_own()
+            if leaf.id not in self.claims.done:  # not done after all: let the teammates' holds go
+                self.link.send({"type": "release", "node": own.node, "claim": own.claim})
+            self._emit(EventKind.LOST, leaf, claim=own.claim, reason="the world says it may not start")
+            return
         self.stats["won"] += 1
         self.running, self.running_claim = leaf, own
         leaf.state.active = True
@@ -507,6 +690,10 @@ class Controller:
             self.claims.finish(leaf.id, self.robot)
             self.link.send({"type": "done", "node": leaf.id, "claim": own.claim})
             log.info("%s: finished %s", self.robot, leaf.label)
+        elif not result.counts_as_attempt:  # stopped from outside: the leaf's attempts are untouched
+            self.link.send({"type": "release", "node": leaf.id, "claim": own.claim})
+            log.warning("%s: %s was stopped from outside (%s); not counted as an attempt", self.robot,
+                        leaf.label, result.reason)
         else:
             self.failures[leaf.id] = self.failures.get(leaf.id, 0) + 1
             self.link.send({"type": "release", "node": leaf.id, "claim": own.claim})
@@ -516,9 +703,13 @@ class Controller:
 
     # --- tree state -----------------------------------------------------------------------------
     def _leaf_potential(self, leaf: Behaviour) -> float:
+        if leaf.id not in self._allowed:
+            return 0.0  # not allowed now: nothing above would pass its potential on
         if not self.can_do(leaf) or self.failures.get(leaf.id, 0) >= self.params.max_attempts:
             return 0.0
         if self.claims.blocked(leaf.id) is not None:
+            return 0.0
+        if self._world_blocked and self._world_blocked.get(leaf.id, -math.inf) > self.wall_clock():
             return 0.0
         potential = self.potential(leaf, self.executor.gripper_position())
         detour = self._detours.get(leaf.id, 0.0)
@@ -537,16 +728,41 @@ class Controller:
         now = self.team_clock.now()
         if self._spread_at is None:
             self._spread_at = now - period
-        due = int((now - self._spread_at) / period + 1e-6)
-        cap = max(1, round(MAX_CATCH_UP_S * self.params.loop_hz))
-        if due > cap:
-            self._spread_at, due = now, cap
-        else:
-            self._spread_at += due * period
+        due = max(0, int((now - self._spread_at) / period + 1e-6))
+        self._spread_at += due * period
         return due
 
+    def _spread(self, cycles: int) -> None:
+        """``cycles`` periods of activation: one by one, or for many at once in closed form.
+
+        Between two cycles the allowed children do not change, so each node receives the same inflow
+        every period and its level after k periods is ``keep^k * level + inflow * (1 - keep^k) / (1 -
+        keep)``: the same levels as k spreads, for the cost of one (a robot that slept through a long
+        behaviour catches up without a burst).
+        """
+        params = self.params.activation
+        if cycles <= SPREAD_ONE_BY_ONE:
+            for _ in range(cycles):
+                activation.spread_activation(self.tree, params, self.root_inflow)
+            return
+        nodes = self.tree.nodes
+        before = [node.state.activation_level for node in nodes]
+        for node in nodes:
+            node.state.activation_level = 0.0
+        activation.spread_activation(self.tree, params, self.root_inflow)  # levels are now the inflows
+        keep = 1.0 - params.falloff
+        kept = keep ** cycles
+        gained = cycles if keep == 1.0 else (1.0 - kept) / (1.0 - keep)
+        for node, level in zip(nodes, before, strict=True):
+            node.state.activation_level = level * kept + node.state.activation_level * gained
+
     def _refresh_tree(self, cycles: int = 0) -> None:
-        """Team flags from the claim book, goals, potentials; then ``cycles`` periods of spreading."""
+        """Team flags from the claim book, goals, potentials; then ``cycles`` periods of spreading.
+
+        Potentials are computed only while the robot is free (a busy robot takes nothing, and its
+        potentials would be stale by the time it is free, when they are computed again) and only for
+        the leaves every goal above allows now; the OR detours only when the team's flags changed.
+        """
         book = self.claims
         for leaf in self.tree.leaves:
             state = leaf.state
@@ -556,11 +772,25 @@ class Controller:
             state.peer_active = holder is not None and done_by is None
             state.owner = done_by or holder or ""
         activation.refresh_goals(self.tree)
-        if self.work is not None:
-            self._detours = activation.or_detours(self.tree, self.work)
-        activation.update_potentials(self.tree, self._leaf_potential)
-        for _ in range(cycles):
-            activation.spread_activation(self.tree, self.params.activation, self.root_inflow)
+        if not self.busy:
+            self._allowed = self._allowed_leaves()
+            if self.work is not None:
+                key = tuple((leaf.state.peer_done, leaf.state.peer_active) for leaf in self.tree.leaves)
+                if key != self._detours_key:
+                    self._detours, self._detours_key = activation.or_detours(self.tree, self.work), key
+            activation.update_potentials(self.tree, self._leaf_potential)
+        self._spread(cycles)
+
+    def _allowed_leaves(self) -> set[str]:
+        """Ids of the leaves whose every goal above allows them now (their precondition holds)."""
+        allowed, todo = set(), [self.tree.root]
+        while todo:
+            node = todo.pop()
+            if node.is_leaf:
+                allowed.add(node.id)
+            else:
+                todo.extend(activation.allowed_children(node))
+        return allowed
 
     # --- outgoing -------------------------------------------------------------------------------
     def _hello(self) -> dict:
