@@ -27,9 +27,9 @@ def test_short_fault_campaign_completes_without_duplicates_violations_or_loss():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="the world check (a robot looks at the object before it takes a step over) is not "
-                          "built yet: a step whose 'done' died with its robot, or one done across a long "
-                          "partition, can be done again", strict=False)
+@pytest.mark.xfail(reason="kinematic robots do not share one world yet (each moves the objects in its own "
+                          "copy), so the world check cannot see a step done by a robot that died or sits "
+                          "across a long partition", strict=False)
 def test_short_fault_campaign_of_the_cases_the_world_check_decides():
     outcomes = run_campaign(3, workers=2, seed=7, cases=list(NEEDS_WORLD_CHECK))
     assert all(o.crashes == 0 for o in outcomes)

@@ -125,8 +125,9 @@ NOMINAL_PERIOD_MS = 1000 / (RATE_HZ * SPEED)
 """The loop's wall-clock period: ``loop_hz`` counts cycles per simulated second."""
 NEEDS_WORLD_CHECK = ("kill_after_step", "partition_long")
 """Cases whose 'no duplicate' rests on the world check (a robot looks at the object before it takes over
-a step): from the messages alone a step whose 'done' died with its robot, or one done on the far side of
-a long partition, looks open."""
+a step) seeing the other robots' work: from the messages alone a step whose 'done' died with its robot,
+or one done on the far side of a long partition, looks open. In kinematic runs that needs one world
+that all the team's robots move objects in."""
 ATTACK_S = 30.0  # attackers outlast every run (they are killed when it ends)
 
 

@@ -97,8 +97,8 @@ class ReceiveLimits:
 
     frames_per_s: float = 10_000.0  # frames read, all connections together
     frame_burst: float = 2_000.0
-    bytes_per_s: float = 8 * 2**20  # bytes read, all connections together: what ZeroMQ decrypts for us
-    byte_burst: float = 4 * 2**20
+    bytes_per_s: float = 32 * 2**20  # bytes read, all connections together: what ZeroMQ decrypts for us
+    byte_burst: float = 8 * 2**20
     messages_per_s: float = 500.0  # decoded, per sender key
     message_burst: float = 2_000.0
     decode_share: float = 0.05  # seconds spent decoding per second, per sender key
@@ -246,9 +246,11 @@ class Inbox:
         poller.register(self.router, zmq.POLLIN)
         poller.register(self.monitor, zmq.POLLIN)
         poller.register(stdin, zmq.POLLIN)
+        resting = zmq.Poller()  # out of budget: wait for the budget, not for the (readable) ROUTER
+        resting.register(stdin, zmq.POLLIN)
         wait_ms: int | None = None
         while True:
-            events = dict(poller.poll(wait_ms))
+            events = dict((resting if wait_ms is not None else poller).poll(wait_ms))
             if stdin in events and not os.read(stdin, 4096):
                 return
             before = sum(self.counts.values())
