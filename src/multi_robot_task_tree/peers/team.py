@@ -25,7 +25,7 @@ import yaml
 import zmq
 
 from ..errors import InputError
-from ..tree.loader import read_yaml
+from ..validation import read_yaml
 from .curve import CurveConfig, check_key
 from .transport import Endpoint
 
