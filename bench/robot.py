@@ -12,10 +12,11 @@ holds whole cycles):
   late ticks (started more than a period after they were due: the loop could not keep its rate);
 * the CPU time of each cycle (``time.thread_time``: the cycle's own work, whatever else the machine
   does) and its wall time;
-* the process's CPU time (``time.process_time``: every thread, ZeroMQ's I/O threads included, and the
+* the process's CPU time (``time.process_time``: every thread, ZeroMQ's I/O threads included, plus its
+  child processes', the transport's receive process among them, from ``/proc``; and the
   message handling ``Controller.run`` does between cycles);
 * messages and bytes sent and received (the transport's counters);
-* at the end, the process's resident memory (``VmRSS``, peak ``VmHWM``).
+* at the end, the resident memory (``VmRSS``, peak ``VmHWM``) of the process and its children.
 
 Phases: ``--mode window`` runs ``warmup`` then ``window`` wall seconds from the common start ``--t0``;
 ``--mode complete`` runs until the task is complete (``run``), lets the team settle, then loops ``idle``
@@ -117,7 +118,7 @@ class Meter:
 
     def switch(self, phase: str | None) -> None:
         """Close the current phase (if any) and open ``phase`` (None: just close)."""
-        wall, cpu = time.perf_counter(), time.process_time()
+        wall, cpu = time.perf_counter(), time.process_time() + children_cpu_s()
         if self.phase is not None:
             self.phases[self.phase] = {"wall_s": wall - self._mark["wall"], "process_cpu_s": cpu - self._mark["cpu"]}
             for m, t in zip(self.meters, self.transports, strict=True):
@@ -174,16 +175,48 @@ def leaf_census(controller: Controller) -> dict:
             "min_level": levels[0] if levels else None, "max_level": levels[-1] if levels else None}
 
 
-def memory_kb() -> dict:
+def _children() -> list[Path]:
+    """/proc entries of this process's live children (the transports' receive processes)."""
+    me, out = os.getpid(), []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1]) == me:
+                    out.append(entry)
+            except OSError:
+                continue  # gone meanwhile
+    return out
+
+
+def children_cpu_s() -> float:
+    """CPU seconds (user and system) of this process's live children."""
+    total = 0
+    for entry in _children():
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        total += int(fields[11]) + int(fields[12])  # utime, stime: fields 14 and 15 of stat
+    return total / os.sysconf("SC_CLK_TCK")
+
+
+def _status_kb(path: Path) -> dict[str, int]:
     out = {}
     try:
-        for line in Path("/proc/self/status").read_text().splitlines():
+        for line in (path / "status").read_text().splitlines():
             key, _, value = line.partition(":")
             if key in ("VmRSS", "VmHWM"):
                 out[key] = int(value.split()[0])
     except OSError:
         pass
-    return {"rss_kb": out.get("VmRSS"), "peak_rss_kb": out.get("VmHWM")}
+    return out
+
+
+def memory_kb() -> dict:
+    """Resident memory of this process and its children (the receive processes), now and at peak."""
+    parts = [_status_kb(Path("/proc/self")), *(_status_kb(c) for c in _children())]
+    return {"rss_kb": sum(p.get("VmRSS", 0) for p in parts) or None,
+            "peak_rss_kb": sum(p.get("VmHWM", 0) for p in parts) or None}
 
 
 def build_parser() -> argparse.ArgumentParser:
