@@ -40,7 +40,9 @@ from pathlib import Path
 import zmq
 
 from multi_robot_task_tree.behaviours.base import carry_work, inverse_horizontal_distance
-from multi_robot_task_tree.behaviours.kinematic import KinematicPickAndPlace
+from multi_robot_task_tree.behaviours.kinematic import KinematicExecutor
+from multi_robot_task_tree.behaviours.kinematic_world import KinematicWorld
+from multi_robot_task_tree.behaviours.motion import MotionModel
 from multi_robot_task_tree.peers.transport import PeerTransport
 from multi_robot_task_tree.peers.wire import MAX_MESSAGE_BYTES
 from multi_robot_task_tree.robot.controller import Controller, ControllerParams
@@ -235,12 +237,15 @@ def main(argv: list[str] | None = None) -> int:
                               rate_hz=args.rate, traffic=args.traffic)
     controllers: list[MeasuredController] = []
     transports: list[PeerTransport] = []
+    # The robots of this process share one world (robots in other processes do not see it).
+    world = KinematicWorld.for_points({n: tuple(r["gripper_start"]) for n, r in case["robots"].items()}, objects,
+                                      sim_time, MotionModel.load(robot_speed=args.robot_speed), places,
+                                      {n: tuple(r["base"]) for n, r in case["robots"].items() if "base" in r})
     for name in names:
         tree = parse_task(tree_doc, file=args.case)  # every robot its own copy, as on separate machines
         me = next(e for e in team if e.robot == name)
         transport = PeerTransport(me, [e for e in team if e.robot != name])
-        executor = KinematicPickAndPlace(tuple(case["robots"][name]["gripper_start"]), objects, sim_time,
-                                         speed=args.robot_speed)
+        executor = KinematicExecutor(name, world)
         controller = MeasuredController(
             name, tree, [e.robot for e in team], ChunkedStates(transport), executor,
             potential=lambda leaf, gripper, ex=executor: inverse_horizontal_distance(gripper, ex.object_position(leaf.obj)),

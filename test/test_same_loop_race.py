@@ -10,7 +10,9 @@ import time
 import pytest
 
 from multi_robot_task_tree.behaviours.base import inverse_horizontal_distance
-from multi_robot_task_tree.behaviours.kinematic import KinematicPickAndPlace
+from multi_robot_task_tree.behaviours.kinematic import KinematicExecutor
+from multi_robot_task_tree.behaviours.kinematic_world import KinematicWorld
+from multi_robot_task_tree.behaviours.motion import MotionModel, RobotTiming
 from multi_robot_task_tree.peers.transport import Endpoint, PeerTransport, free_ports
 from multi_robot_task_tree.robot.controller import Controller, ControllerParams
 from multi_robot_task_tree.tree.loader import parse_task
@@ -41,11 +43,12 @@ def make_team(task_doc, grippers, objects):
     ports = free_ports(len(names))
     endpoints = [Endpoint(n, "127.0.0.1", p) for n, p in zip(names, ports, strict=True)]
     clock = time.monotonic
+    world = KinematicWorld.for_points(grippers, objects, clock, MotionModel(generic=RobotTiming.straight_lines(2.0, 0.05)))
     controllers = []
     for me in endpoints:
         transport = PeerTransport(me, [e for e in endpoints if e is not me])
         link = HeldLink(transport)
-        executor = KinematicPickAndPlace(grippers[me.robot], objects, clock, speed=2.0, grasp_s=0.05)
+        executor = KinematicExecutor(me.robot, world)
         tree = parse_task(task_doc)
         controllers.append(Controller(
             me.robot, tree, names, link, executor,

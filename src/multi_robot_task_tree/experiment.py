@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .analysis.timeline import check_executions, execution_table, executions_from_dicts, makespan_of
+from .behaviours.kinematic_world import KinematicWorld, sim_reach
 from .errors import InputError, exit_on_input_error
 from .peers.team import TEAM_FILE, write_team
 from .peers.transport import Endpoint, free_ports
@@ -108,6 +109,7 @@ def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, spee
     for name in (*(kill or {}), *(restart or {})):
         scenario.robot(name)  # an unknown robot name is an InputError
     team = [Endpoint(name, host, port) for name, port in zip(names, free_ports(len(names)), strict=True)]
+    reach = sim_reach(scenario)  # the sim's IK for the robots it has: about a second, before the clock starts
     t0 = time.time() + STARTUP_S
 
     def run_time() -> float:
@@ -119,12 +121,15 @@ def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, spee
         else:
             write_team(Path(tmp, "keys"), team)
             links = ["--team-file", str(Path(tmp, "keys", TEAM_FILE))]
+        # The team's one world, in which their behaviours move the objects (behaviours/kinematic_world.py).
+        world = Path(tmp, "world.json")
+        KinematicWorld.create(world, scenario, t0=t0, real_time_factor=speed, robot_speed=robot_speed, reach=reach)
         robots: dict[str, RobotProcess] = {}
         for name in names:
             journal, report = Path(tmp, f"{name}.journal"), Path(tmp, f"{name}.json")
             cmd = [sys.executable, "-m", "multi_robot_task_tree.robot.standalone",
                    "--task", task, "--scenario", scenario_file, "--robot", name, *links,
-                   "--out", str(report), "--journal", str(journal), "--t0", repr(t0), "--speed", str(speed),
+                   "--out", str(report), "--journal", str(journal), "--world", str(world), "--t0", repr(t0), "--speed", str(speed),
                    "--robot-speed", str(robot_speed), "--rate", str(rate), "--timeout", str(timeout),
                    "--traffic", traffic, "--log-level", log_level]
             if faults:

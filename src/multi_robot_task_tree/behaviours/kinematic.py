@@ -1,73 +1,71 @@
-"""Kinematic PickAndPlace: the gripper moves in straight lines at a set speed.
+"""The kinematic behaviour executor: a robot's leaves as motions in the shared kinematic world.
 
-Used by ``run_experiment`` without a simulator: fast, deterministic and good enough to test allocation,
-ordering and the peer protocol. The clock is injected so a run can go faster than real time.
+Used by ``run_experiment`` without a simulator. Each leaf starts its registered behaviour's motion in
+the :class:`~multi_robot_task_tree.behaviours.kinematic_world.KinematicWorld` the whole team shares
+(for PickAndPlace: the pybullet motion's phases with pybullet's durations, ending at the robot's
+home; see :mod:`~multi_robot_task_tree.behaviours.motion`), so teammates see the object move and
+where it ends. The world's clock (the run's simulated time) times everything, so a run can go faster
+than real time.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable
-
 from ..tree.nodes import Behaviour
-from .base import BehaviourResult, Point
+from .base import BehaviourResult
+from .kinematic_world import KinematicWorld
+from .motion import MotionPlan
+from .registry import behaviour_for
+from .world import Point
 
 
-def _distance(a: Point, b: Point) -> float:
-    return math.dist(a, b)
+class KinematicExecutor:
+    """The :class:`~multi_robot_task_tree.behaviours.base.BehaviourExecutor` of ``robot`` in ``world``."""
 
-
-def _lerp(a: Point, b: Point, t: float) -> Point:
-    return (a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t)
-
-
-class KinematicPickAndPlace:
-    """Move to the object, then to the place pose, at ``speed`` m/s of simulated time."""
-
-    def __init__(self, gripper_start: Point, object_positions: dict[str, Point], clock: Callable[[], float],
-                 speed: float = 0.1, grasp_s: float = 0.5):
-        if speed <= 0:
-            raise ValueError(f"speed must be > 0 m/s, got {speed}")
-        self.clock = clock
-        self.speed = speed
-        self.grasp_s = grasp_s  # time spent closing / opening the gripper at each end
-        self.objects = dict(object_positions)
-        self._position: Point = tuple(gripper_start)  # type: ignore[assignment]
-        self._plan: list[tuple[float, Point, Point, float]] | None = None  # (t0, from, to, duration)
-        self._leaf: Behaviour | None = None
-        self._place: Point | None = None
+    def __init__(self, robot: str, world: KinematicWorld):
+        if robot not in world.robot_names:
+            raise ValueError(f"robot {robot!r} is not in the kinematic world ({', '.join(world.robot_names)})")
+        self.robot = robot
+        self.world = world
+        self._running = False
+        self._refused: BehaviourResult | None = None
 
     def start(self, leaf: Behaviour, place: Point) -> None:
-        if self._plan is not None:
-            raise RuntimeError("a behaviour is already running")
-        obj = self.objects[leaf.obj]
-        t = self.clock()
-        here = self.gripper_position()
-        to_obj = _distance(here, obj) / self.speed + self.grasp_s
-        to_place = _distance(obj, place) / self.speed + self.grasp_s
-        self._plan = [(t, here, obj, to_obj), (t + to_obj, obj, place, to_place)]
-        self._leaf, self._place = leaf, place
+        if self._running:
+            raise RuntimeError(f"{self.robot}: a behaviour is already running")
+        started = behaviour_for(leaf).kinematic_start(self.world, self.robot, leaf.obj, place)
+        self._running = True
+        self._refused = BehaviourResult(False, started) if isinstance(started, str) else None
 
     def poll(self) -> BehaviourResult | None:
-        if self._plan is None:
+        if not self._running:
             return None
-        t0, _, _, duration = self._plan[-1]
-        if self.clock() < t0 + duration:
+        if self._refused is not None:
+            result, self._refused, self._running = self._refused, None, False
+            return result
+        plan = self.world.motion(self.robot)
+        if plan is None or self.world.now() < plan.end:
             return None
-        assert self._leaf is not None and self._place is not None
-        self._position = self._place
-        self.objects[self._leaf.obj] = self._place
-        self._plan = self._leaf = self._place = None
-        return BehaviourResult(True)
+        self._running = False
+        return BehaviourResult(plan.succeeds, plan.outcome)
+
+    def cancel(self, reason: str = "cancelled") -> None:
+        """Stop the running motion where the arm is (a held object drops); poll() then reports the failure."""
+        if self._running and self._refused is None:
+            self.world.cancel_motion(self.robot, reason)
+
+    @property
+    def motion(self) -> MotionPlan | None:
+        return self.world.motion(self.robot) if self._running else None
+
+    @property
+    def phase(self) -> str | None:
+        """The phase under way (approach, grasp, lift, carry, place, retreat), None when idle."""
+        plan = self.motion
+        return plan.phase_at(self.world.now()) if plan is not None else None
 
     def gripper_position(self) -> Point:
-        if self._plan is None:
-            return self._position
-        now = self.clock()
-        for t0, start, end, duration in self._plan:
-            if now < t0 + duration:
-                return _lerp(start, end, max(0.0, min(1.0, (now - t0) / duration)))
-        return self._plan[-1][2]
+        return self.world.gripper_position(self.robot)
 
-    def object_position(self, name: str) -> Point:
-        return self.objects[name]
+    def object_position(self, name: str) -> Point | None:
+        """Where the world has the object now (the potential's other end)."""
+        return self.world.object_position(name)

@@ -18,7 +18,9 @@ import sys
 import time
 
 from ..behaviours.base import carry_work, inverse_horizontal_distance
-from ..behaviours.kinematic import KinematicPickAndPlace
+from ..behaviours.kinematic import KinematicExecutor
+from ..behaviours.kinematic_world import KinematicWorld
+from ..behaviours.motion import MotionModel
 from ..errors import InputError, exit_on_input_error
 from ..peers.curve import CurveConfig
 from ..peers.faults import FaultConfig
@@ -115,8 +117,11 @@ def build_parser() -> argparse.ArgumentParser:
                         help="wall-clock start of the run (UNIX time); times are seconds after it")
     parser.add_argument("--speed", type=float, default=1.0,
                         help="simulated seconds per wall second for the kinematic clock (default 1)")
+    parser.add_argument("--world", help="the run's shared kinematic world (run_experiment makes it); without it "
+                                        "the robot has a world of its own, which its teammates do not see")
     parser.add_argument("--robot-speed", type=float, default=0.1,
-                        help="gripper speed in m/s of simulated time (default 0.1, as in the paper)")
+                        help="without --world: gripper speed in m/s of simulated time of robots the motion "
+                             "model has no calibration for (default 0.1, as in the paper)")
     parser.add_argument("--rate", type=float, default=20.0, help="update-loop rate in Hz (default 20)")
     parser.add_argument("--timeout", type=float, default=120.0,
                         help="give up after this many wall seconds (default 120)")
@@ -146,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
         tree = load_task(args.task)
         scenario = load_scenario(args.scenario)
         check_task_against_scenario(tree, scenario)
-        spec = scenario.robot(args.robot)
+        scenario.robot(args.robot)  # an unknown robot is an InputError
         team, curve = team_links(args.robot, args.team_file, args.team, args.key, args.plain)
         me = next((e for e in team if e.robot == args.robot), None)
         if me is None:
@@ -170,8 +175,19 @@ def main(argv: list[str] | None = None) -> int:
     def sim_time() -> float:
         return (time.time() - t0) * args.speed
 
-    objects = {name: obj.position for name, obj in scenario.objects.items()}
-    executor = KinematicPickAndPlace(spec.gripper_start, objects, sim_time, speed=args.robot_speed)
+    try:
+        world = (KinematicWorld.open(args.world, sim_time) if args.world else
+                 KinematicWorld.in_memory(scenario, sim_time, MotionModel.load(robot_speed=args.robot_speed)))
+        executor = KinematicExecutor(args.robot, world)
+    except InputError as err:
+        exit_on_input_error(err, f"robot {args.robot}")
+    except ValueError as err:
+        exit_on_input_error(InputError(args.world, "robots", str(err)), f"robot {args.robot}")
+
+    def potential(leaf, gripper) -> float:
+        position = world.object_position(leaf.obj)
+        return 0.0 if position is None else inverse_horizontal_distance(gripper, position)
+
     try:
         link = PeerTransport(me, [e for e in team if e.robot != args.robot], curve=curve, fault=faults)
     except TransportError as err:
@@ -179,10 +195,10 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     controller = Controller(
         args.robot, tree, [e.robot for e in team], link, executor,
-        potential=lambda leaf, gripper: inverse_horizontal_distance(gripper, executor.object_position(leaf.obj)),
+        potential=potential,
         place_of=lambda leaf: scenario.objects[leaf.obj].place,
         params=params,
-        can_do=lambda leaf: scenario.can_do(args.robot, leaf.label, leaf.obj),
+        can_do=lambda leaf: scenario.can_do(args.robot, leaf.label, leaf.obj) and world.reaches(args.robot, leaf.obj),
         work=lambda leaf: carry_work(scenario.objects[leaf.obj].position, scenario.objects[leaf.obj].place),
         timestamp=sim_time)
     journal = None

@@ -3,32 +3,37 @@
 Plain Python (no rospy). The names most callers need are re-exported here::
 
     from multi_robot_task_tree.sim import World, PickAndPlaceMotion, Phase
+
+They are imported on first use, so the pure modules of this package (``sim.robots``: which robots the
+sim has, which way they face) can be read without loading pybullet, as the kinematic mode does.
 """
 
-from multi_robot_task_tree.sim.camera import CameraFrame, CameraIntrinsics, HeadCamera
-from multi_robot_task_tree.sim.pick_and_place import MotionResult, MotionSettings, Phase, PickAndPlaceMotion
-from multi_robot_task_tree.sim.reach import (
-    ReachChecker,
-    ReachVerdict,
-    check_scenario_reach,
-    reach_table,
-    reachable,
-)
-from multi_robot_task_tree.sim.world import UnknownName, World
+from __future__ import annotations
 
-__all__ = [
-    "CameraFrame",
-    "CameraIntrinsics",
-    "HeadCamera",
-    "MotionResult",
-    "MotionSettings",
-    "Phase",
-    "PickAndPlaceMotion",
-    "ReachChecker",
-    "ReachVerdict",
-    "UnknownName",
-    "World",
-    "check_scenario_reach",
-    "reach_table",
-    "reachable",
-]
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "CameraFrame": "camera",
+    "CameraIntrinsics": "camera",
+    "HeadCamera": "camera",
+    "MotionResult": "pick_and_place",
+    "MotionSettings": "pick_and_place",
+    "Phase": "pick_and_place",
+    "PickAndPlaceMotion": "pick_and_place",
+    "ReachChecker": "reach",
+    "ReachVerdict": "reach",
+    "check_scenario_reach": "reach",
+    "reach_table": "reach",
+    "reachable": "reach",
+    "UnknownName": "world",
+    "World": "world",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)

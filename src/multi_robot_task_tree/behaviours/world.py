@@ -1,0 +1,58 @@
+"""What a robot may ask the world: where an object is, who holds it, whether it is at its place.
+
+Messages between robots can be lost, or die with a robot; the world cannot. So before a robot starts a
+step, before it takes over a step of a teammate presumed gone, and before it believes a teammate's
+'done', it asks the world whether the step's precondition holds (and whether its effect is already
+there). Every mode has one world with the same meaning:
+
+- pybullet: the sim itself (:class:`multi_robot_task_tree.sim.world.World`, ground truth), over ROS in
+  the robot node, or what the vision service sees where a robot uses vision;
+- kinematic: one shared world for all robot processes of a run
+  (:mod:`multi_robot_task_tree.behaviours.kinematic_world`), in which their behaviours move objects.
+
+Pure Python: the protocol, the tolerance and the two checks every implementation shares.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+Point = tuple[float, float, float]
+
+# An object whose centre is this close to its place, horizontally, is at its place. The sim's
+# pick-and-place calls a placement a success within the same distance (MotionSettings.place_tolerance).
+PLACE_TOLERANCE_M = 0.02
+
+
+class World(Protocol):
+    """The objects as the world has them now."""
+
+    def object_position(self, name: str) -> Point | None:
+        """Where the object's centre is (world frame); None when the world does not know it."""
+
+    def held_by(self, name: str) -> str | None:
+        """The robot whose gripper holds the object, None when it is in no gripper."""
+
+    def at_place(self, name: str) -> bool:
+        """The object rests at its place (horizontally within :data:`PLACE_TOLERANCE_M`, in no gripper)."""
+
+
+def within_place_tolerance(position: Point, place: Point, tolerance: float = PLACE_TOLERANCE_M) -> bool:
+    """The one definition of "at its place": horizontal distance within ``tolerance``."""
+    return math.hypot(position[0] - place[0], position[1] - place[1]) <= tolerance
+
+
+@dataclass(frozen=True)
+class Check:
+    """The answer of a check against the world: whether it holds, and if not, why (for events and logs)."""
+
+    ok: bool
+    reason: str = ""
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+
+HOLDS = Check(True)
