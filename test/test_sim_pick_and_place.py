@@ -194,3 +194,30 @@ def test_two_robots_work_at_once_in_one_world():
         stolen = PickAndPlaceMotion(world, "baxter", "Cup", (0.3, 0.2, 0.65))
         assert stolen.result.reason == "Cup is held by pr2"
         assert again.run().success
+
+
+@pytest.mark.parametrize("robot", ["pr2", "baxter"])
+def test_the_kinematic_model_predicts_each_phase_of_the_pybullet_motion(robot):
+    """The calibration (config/motion/pick_and_place.json) still describes this motion: rerun
+    bench/calibrate_motion when the motion changes and this fails."""
+    from multi_robot_task_tree.behaviours.motion import MotionModel
+    from multi_robot_task_tree.scenario import load_scenario
+
+    scenario = load_scenario("config/scenarios/tea_time_1.yaml")
+    obj = "Cup" if robot == "pr2" else "Meat"
+    spec, target = scenario.robot(robot), scenario.objects[obj]
+    plan = MotionModel.load().plan(robot, spec.base, spec.gripper_start, obj, target.position, target.place,
+                                   spec.gripper_start, now=0.0)
+    with World(scenario) as world:
+        motion = PickAndPlaceMotion(world, robot, obj, target.place)
+        starts, t0 = {}, world.sim_time
+        while not motion.done:
+            if motion.phase is not None and motion.phase not in starts:
+                starts[motion.phase] = world.sim_time - t0
+            world.step(1)
+        assert motion.result.success, motion.result.reason
+        end = motion.result.duration
+    measured = [starts[phase] for phase in PHASES] + [end]
+    for k, span in enumerate(plan.spans):
+        assert span.end - span.start == pytest.approx(measured[k + 1] - measured[k], abs=0.25), span.phase
+    assert plan.end == pytest.approx(end, abs=0.4)

@@ -223,3 +223,35 @@ def test_place_error_takes_a_table_level_place_as_resting_on_the_table(world):
     (x, y, _), _ = world.object_pose("Lettuce")
     assert world.place_error("Lettuce", (x, y, 0.65)) < 1e-3  # scenario files write z = 0.65
     assert world.place_error("Lettuce", (x + 0.03, y, 0.65)) == pytest.approx(0.03, abs=1e-3)
+
+
+def test_the_world_protocol_answers_from_the_physics():
+    scenario = load_scenario(str(REPO / "config" / "scenarios" / "simple_1.yaml"))
+    with World(scenario) as w:
+        assert w.object_position("Cup") is None
+        assert w.held_by("Meat") is None and not w.at_place("Meat")
+        w.grasp("baxter", "Meat")
+        assert w.held_by("Meat") == "baxter"
+        w.release("baxter")
+        place = scenario.objects["Meat"].place
+        body = w.object_body("Meat")
+        p.resetBasePositionAndOrientation(body, (place[0] + 0.015, place[1], w.rest_height("Meat")), (0, 0, 0, 1),
+                                          physicsClientId=w.client)
+        assert w.at_place("Meat")
+        w.grasp("baxter", "Meat")
+        assert not w.at_place("Meat")  # in a gripper is not at its place
+        w.release("baxter")
+        p.resetBasePositionAndOrientation(body, (place[0] + 0.025, place[1], w.rest_height("Meat")), (0, 0, 0, 1),
+                                          physicsClientId=w.client)
+        assert not w.at_place("Meat")
+
+
+@pytest.mark.parametrize("base", [(-0.75, 0.0, 0.0), (0.75, 0.0, 0.0), (0.1, -0.9, 0.0), (-0.2, 0.9, 0.0)])
+def test_the_kinematic_model_turns_right_as_the_sim_robots_do(base):
+    from multi_robot_task_tree.behaviours.motion import right_of
+
+    norm = math.hypot(base[0], base[1])
+    start = (base[0] * (1 - 0.3 / norm), base[1] * (1 - 0.3 / norm), 0.9)  # 30 cm in front of the base
+    scenario = Scenario(name="t", robots=[RobotSpec("pr2", start, base)], objects={})
+    with World(scenario) as w:
+        assert right_of(base) == pytest.approx(w.right_direction("pr2"))

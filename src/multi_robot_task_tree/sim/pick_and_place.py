@@ -31,6 +31,7 @@ from enum import StrEnum
 
 import pybullet as p
 
+from multi_robot_task_tree.behaviours.world import PLACE_TOLERANCE_M
 from multi_robot_task_tree.sim.arm import PlanningError
 from multi_robot_task_tree.sim.geometry import (
     Pose,
@@ -86,7 +87,7 @@ class MotionSettings:
     park: bool = True  # end back at the robot's home (its scenario gripper_start): out of the others' way
     release_gap: float = 0.004  # m between the object's bottom and its resting height at release
     drop_distance: float = 0.03  # m between held object and gripper that counts as dropped
-    place_tolerance: float = 0.02  # m, horizontal, for success
+    place_tolerance: float = PLACE_TOLERANCE_M  # m, horizontal, for success (the World's "at its place")
     max_tilt: float = math.radians(20)  # an object placed more tilted than when grasped has tipped over
     fine_tolerance: float = 0.006  # m the tool must come within at the grasp and place poses
     coarse_tolerance: float = 0.02  # m at the other waypoints

@@ -23,6 +23,7 @@ from typing import Any, Protocol
 import numpy as np
 import pybullet as p
 
+from multi_robot_task_tree.behaviours.world import within_place_tolerance
 from multi_robot_task_tree.errors import InputError
 from multi_robot_task_tree.sim.arm import Arm, link_index
 from multi_robot_task_tree.sim.camera import CameraFrame, HeadCamera
@@ -89,6 +90,7 @@ class World:
         self._homes: dict[str, Vec3] = {}
         self._robot_bodies: dict[str, int] = {}
         self._objects: dict[str, int] = {}
+        self._places: dict[str, Vec3] = {}
         self._holds: dict[str, tuple[str, int]] = {}  # robot -> (object, constraint id)
         self._controllers: list[Controller] = []
         self._contacts_off: set[tuple[str, str]] = set()
@@ -162,6 +164,9 @@ class World:
             )
         body = spawn_object(self.client, name, (x, y, self.rest_height(name) + SPAWN_GAP))
         self._objects[name] = body
+        place = _optional_field(spec, "place")
+        if place is not None:
+            self._places[name] = vec3(place)
 
     # -- names and static facts --------------------------------------------------------------------------
     @property
@@ -279,6 +284,28 @@ class World:
         names[self.table] = "table"
         names[self.floor] = "floor"
         return names
+
+    # -- the World protocol (behaviours/world.py): what robots ask before they start or believe a step ----
+    def object_position(self, name: str) -> Vec3 | None:
+        """Where the object's centre is now; None for an object this world does not have."""
+        if name not in self._objects:
+            return None
+        return self.object_pose(name)[0]
+
+    def held_by(self, name: str) -> str | None:
+        """The robot whose gripper holds the object (a grasp constraint), None when none does."""
+        return self.holder_of(name)
+
+    def place_of(self, name: str) -> Vec3 | None:
+        """The object's place from the scenario, None when the scenario gives none."""
+        return self._places.get(name)
+
+    def at_place(self, name: str) -> bool:
+        """The object rests within the place tolerance of its place (horizontally) and in no gripper."""
+        position, place = self.object_position(name), self.place_of(name)
+        if position is None or place is None or self.holder_of(name) is not None:
+            return False
+        return within_place_tolerance(position, place)
 
     # -- grasping ----------------------------------------------------------------------------------------
     def held_object(self, robot: str) -> str | None:

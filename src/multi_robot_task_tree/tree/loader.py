@@ -31,7 +31,10 @@ import yaml
 from multi_robot_task_tree.errors import InputError
 from multi_robot_task_tree.tree.nodes import And, Behaviour, Node, Or, TaskTree, Then
 
-BEHAVIOURS = {"PickAndPlace"}  # known behaviour names
+# The behaviour names task files may use: the registry's names. Each is a class in behaviours/registry.py
+# (its precondition, kinematic model, action and sim motion), which refuses to load if the two disagree;
+# the names live here because tree/ sits below behaviours/ and does not import it.
+BEHAVIOURS = {"PickAndPlace"}
 
 GOAL_KINDS: dict[str, Callable[[list[Node]], Node]] = {"THEN": Then, "AND": And, "OR": Or}
 TOP_LEVEL_REQUIRED = ("name", "root")
