@@ -77,7 +77,7 @@ def test_a_plan_runs_the_phases_in_order_and_ends_at_home(scenario):
                       baxter.gripper_start, now=10.0)
     assert [s.phase for s in plan.spans] == list(PHASES)
     assert plan.start == 10.0
-    assert all(a.end == b.start for a, b in zip(plan.spans, plan.spans[1:]))
+    assert all(a.end == b.start for a, b in zip(plan.spans, plan.spans[1:], strict=False))
     assert plan.gripper_at(plan.end) == baxter.gripper_start  # retreat to where the pybullet arm parks
     assert plan.grasped_at == plan.spans[1].end and plan.released_at == plan.spans[4].end
     # the object lies still, then goes with the gripper, then rests at its place
