@@ -1,5 +1,5 @@
 """Simulator: wall time and real-time factor of the tea-time demo in pybullet, headless, with and
-without vision (issue 7, item 6).
+without vision. (The sim's parts one at a time, without ROS: bench/sim_parts.py.)
 
 Each run is the real ``run_experiment --sim pybullet`` path (roslaunch on a master of its own, the sim
 node, two robot nodes, the run monitor), with the sim stepping as fast as it can (speed 0) or at a

@@ -1,14 +1,16 @@
-"""Measure the sim: physics rate, one pick-and-place, IK, one head-camera frame.
+"""The sim's parts, one at a time: physics rate, one pick-and-place per object, IK, a head-camera frame.
 
-    ./rosenv python -m multi_robot_task_tree.sim.benchmark [--scenario config/scenarios/tea_time_1.yaml]
+    ./rosenv python -m bench.sim_parts [--scenario config/scenarios/tea_time_1.yaml] [--frames 5]
 
-Prints one line per figure (medians over repeats) so README/DESIGN numbers can be reproduced.
+Prints one line per figure (medians over repeats), with the machine's load average; no ROS. The whole
+demo's wall time is bench/simulator.py.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
 import time
 from pathlib import Path
@@ -21,15 +23,16 @@ from multi_robot_task_tree.sim.pick_and_place import PickAndPlaceMotion
 from multi_robot_task_tree.sim.reach import reach_table
 from multi_robot_task_tree.sim.world import World
 
-DEFAULT_SCENARIO = Path(__file__).resolve().parents[3] / "config" / "scenarios" / "tea_time_1.yaml"
+DEFAULT_SCENARIO = Path(__file__).resolve().parents[1] / "config" / "scenarios" / "tea_time_1.yaml"
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="bench.sim_parts", description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenario", default=str(DEFAULT_SCENARIO))
     parser.add_argument("--frames", type=int, default=5, help="head-camera frames to render")
     args = parser.parse_args(argv)
     scenario = load_scenario(args.scenario)
+    print(f"load average {os.getloadavg()[0]:.1f} (2 cores shared: wall times below grow with it)")
     reach = reach_table(scenario)
 
     t = time.perf_counter()
