@@ -17,6 +17,7 @@ add_message_files(FILES
   TreeState.msg
   Detection.msg
   ObjectPoses.msg
+  ObjectHolders.msg
 )
 add_service_files(FILES
   GetObjectPose.srv

@@ -16,10 +16,16 @@ Pure Python: the protocol, the tolerance and the two checks every implementation
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Protocol
 
 Point = tuple[float, float, float]
+
+# An object seen this far above its place's height is off the table: in a gripper (a carried object's
+# bottom is 11 cm above the table; the tallest object's centre at rest is 5 cm above it).
+LIFTED_M = 0.06
+SOMEONE = "a robot"  # what a world that only sees objects says holds a lifted one
 
 # An object whose centre is this close to its place, horizontally, is at its place. The sim's
 # pick-and-place calls a placement a success within the same distance (MotionSettings.place_tolerance).
@@ -56,3 +62,33 @@ class Check:
 
 
 HOLDS = Check(True)
+
+
+class SeenWorld:
+    """The world as a robot that finds objects by looking knows it (the vision service).
+
+    ``position_of``: where the object was last seen (None: never). Seeing cannot tell whose gripper
+    holds an object, only that it is off the table: an object seen more than :data:`LIFTED_M` above its
+    place's height is held by :data:`SOMEONE`.
+    """
+
+    def __init__(self, position_of: Callable[[str], Point | None], places: Mapping[str, Point],
+                 lifted_m: float = LIFTED_M):
+        self.position_of = position_of
+        self.places = dict(places)
+        self.lifted_m = lifted_m
+
+    def object_position(self, name: str) -> Point | None:
+        return self.position_of(name)
+
+    def held_by(self, name: str) -> str | None:
+        position, place = self.position_of(name), self.places.get(name)
+        if position is None or place is None:
+            return None
+        return SOMEONE if position[2] > place[2] + self.lifted_m else None
+
+    def at_place(self, name: str) -> bool:
+        position, place = self.position_of(name), self.places.get(name)
+        if position is None or place is None or self.held_by(name) is not None:
+            return False
+        return within_place_tolerance(position, place)

@@ -13,6 +13,8 @@ Topics:
     /clock                       rosgraph_msgs/Clock (every 10 ms of simulated time)
     /<robot>/gripper_pose        geometry_msgs/PoseStamped, the working gripper's tool frame
     /sim/object_poses            multi_robot_task_tree/ObjectPoses, ground truth (tests and analysis)
+    /sim/object_holders          multi_robot_task_tree/ObjectHolders, which gripper holds what (the robots'
+                                 world checks, ros/sim_world.py)
 Actions:
     /<robot>/pick_and_place      multi_robot_task_tree/PickAndPlace (feedback: the motion's phase)
 
@@ -32,7 +34,7 @@ from geometry_msgs.msg import PoseStamped
 from rosgraph_msgs.msg import Clock
 
 from ..errors import InputError
-from ..msg import ObjectPoses, PickAndPlaceAction, PickAndPlaceFeedback, PickAndPlaceResult
+from ..msg import ObjectHolders, ObjectPoses, PickAndPlaceAction, PickAndPlaceFeedback, PickAndPlaceResult
 from ..scenario import check_task_against_scenario, load_scenario
 from ..sim import PickAndPlaceMotion, World, check_scenario_reach
 from ..tree.loader import load_task
@@ -91,6 +93,7 @@ class SimNode:
         self.pose_period = 1.0 / pose_hz
         self.clock_pub = rospy.Publisher("/clock", Clock, queue_size=10)
         self.object_pub = rospy.Publisher("/sim/object_poses", ObjectPoses, queue_size=10)
+        self.holder_pub = rospy.Publisher("/sim/object_holders", ObjectHolders, queue_size=10)
         self.gripper_pubs = {robot: rospy.Publisher(f"/{robot}/gripper_pose", PoseStamped, queue_size=10)
                              for robot in world.robot_names}
         self.servers = [PickAndPlaceServer(world, robot) for robot in world.robot_names]
@@ -109,6 +112,7 @@ class SimNode:
             with self.world.lock:
                 grippers = {robot: self.world.gripper_pose(robot) for robot in self.world.robot_names}
                 objects = self.world.object_poses()
+                holders = {name: self.world.held_by(name) for name in objects}
             for robot, (position, orientation) in grippers.items():
                 msg = PoseStamped(pose=to_pose(position, orientation))
                 msg.header.stamp, msg.header.frame_id = stamp, FRAME
@@ -117,6 +121,10 @@ class SimNode:
             poses.header.stamp, poses.header.frame_id = stamp, FRAME
             poses.poses = [to_pose(*objects[name]) for name in poses.names]
             self.object_pub.publish(poses)
+            held = sorted(name for name, robot in holders.items() if robot is not None)
+            holding = ObjectHolders(objects=held, robots=[holders[name] for name in held])
+            holding.header.stamp, holding.header.frame_id = stamp, FRAME
+            self.holder_pub.publish(holding)
 
     def spin(self) -> None:
         """Step physics so simulated time runs ``rate`` times faster than the wall clock."""
