@@ -5,10 +5,11 @@ Parameters (private):
     ~scenario      scenario file (YAML): place poses, abilities            required
     ~robot         this robot's name                                       default: the namespace
     ~team_file     team file from make_team_keys (endpoints, public keys)  required unless ~plain
+    ~run_keys      without ~team_file: the node that makes this run's keys (ros/run_keys.py); wait for them
     ~key           this robot's secret key file               default: <team dir>/<robot>.key_secret
     ~plain         plain ZeroMQ links, no authentication (logged)          default false
     ~team          with ~plain: every robot's endpoint, name@host:port,...
-    ~rate          update-loop rate, Hz (wall clock)                       default 20
+    ~loop_hz       update-loop rate, cycles per second                     default 20
     ~lease         seconds of silence before a teammate is presumed gone   default 2.0
     ~object_source where object poses come from: "vision" (the /vision/list_objects service, as the
                    PR2 did in the paper) or "ground_truth" (the sim's /sim/object_poses)   default ground_truth
@@ -32,17 +33,21 @@ import time
 
 import rospy
 
+from ..apps.kinematic_robot import team_links
 from ..behaviours.base import carry_work, inverse_horizontal_distance
 from ..errors import InputError
 from ..msg import NodeState, ObjectPoses, TreeState
 from ..peers.transport import PeerTransport
 from ..robot.controller import Controller, ControllerParams
-from ..robot.standalone import team_links
 from ..scenario import check_task_against_scenario, load_scenario
 from ..srv import ListObjects
 from ..tree.loader import load_task
 from ..tree.nodes import Behaviour
 from .action_executor import ActionExecutor
+from .cli import init_node, start_node
+from .run_keys import use_run_keys
+
+PROG = "robot_node"
 
 
 class ObjectPoseCache:
@@ -110,6 +115,34 @@ class VisionPoseCache:
         return self.looks > 0
 
 
+class RosClock:
+    """The team clock in pybullet mode: ROS time (``/clock`` under ``use_sim_time``).
+
+    How much wall time a stretch of simulated time takes is estimated from the clock's recent pace, so
+    the loop can sleep until its next tick; the estimate is capped, so a sim that speeds up costs at
+    most an early wake-up.
+    """
+
+    MAX_WAIT_S = 0.05
+    SAMPLE_S = 0.25
+
+    def __init__(self) -> None:
+        self._mark = (time.monotonic(), rospy.get_time())
+        self._pace = 1.0  # simulated seconds per wall second, last measured
+
+    def now(self) -> float:
+        return rospy.get_time()
+
+    def wall_for(self, team_s: float) -> float:
+        wall, sim = time.monotonic(), rospy.get_time()
+        if wall - self._mark[0] >= self.SAMPLE_S:
+            self._pace = (sim - self._mark[1]) / (wall - self._mark[0])
+            self._mark = (wall, sim)
+        if self._pace <= 1e-6:  # paused, or not started: look again soon
+            return min(self.MAX_WAIT_S, max(0.0, team_s))
+        return min(self.MAX_WAIT_S, max(0.0, team_s) / self._pace)
+
+
 def reachable_objects(robot: str, scenario) -> set[str]:
     """Objects whose position and place this robot's arm reaches (IK on the robot model)."""
     from ..sim.reach import reach_table  # pybullet only where the check is wanted
@@ -130,7 +163,7 @@ def tree_state_msg(controller: Controller, stamp: rospy.Time) -> TreeState:
     for node in controller.tree.nodes:
         s = node.state
         msg.nodes.append(NodeState(
-            id=node.id, label=node.label, kind=node.kind.value,
+            id=node.id, label=node.label, kind=node.kind,
             activation_level=s.activation_level, activation_potential=s.activation_potential,
             active=s.active, done=s.done, peer_active=s.peer_active, peer_done=s.peer_done,
             owner=s.owner or ""))
@@ -138,30 +171,34 @@ def tree_state_msg(controller: Controller, stamp: rospy.Time) -> TreeState:
 
 
 def main(argv: list[str] | None = None) -> int:
-    rospy.init_node("task_tree")
+    start_node(PROG, __doc__, argv)
+    init_node("task_tree")
     robot = rospy.get_param("~robot", rospy.get_namespace().strip("/"))
     try:
         task_file = rospy.get_param("~task")
         scenario_file = rospy.get_param("~scenario")
     except KeyError as err:
-        rospy.logfatal(f"{robot}: missing required parameter {err}")
+        print(f"{PROG} {robot}: error: missing required parameter {err}", file=sys.stderr)
         return 2
     try:
         tree = load_task(task_file)
         scenario = load_scenario(scenario_file)
         check_task_against_scenario(tree, scenario)
         scenario.robot(robot)
+        use_run_keys()
         team_file = rospy.get_param("~team_file", "") or None
+        if not team_file and not rospy.get_param("~plain", False):
+            raise InputError(None, "team_file", "authenticated links need a team file from make_team_keys "
+                                                "(team_file:=FILE), or plain:=true with the team's endpoints")
         team, curve = team_links(robot, team_file, rospy.get_param("~team", "") or None,
                                  rospy.get_param("~key", "") or None, bool(rospy.get_param("~plain", False)))
         me = next((e for e in team if e.robot == robot), None)
         if me is None:
             raise InputError(team_file, "robots", f"robot {robot!r} has no endpoint in the team")
-        params = ControllerParams(rate_hz=float(rospy.get_param("~rate", 20.0)),
+        params = ControllerParams(loop_hz=float(rospy.get_param("~loop_hz", 20.0)),
                                   lease_s=float(rospy.get_param("~lease", ControllerParams.lease_s)))
     except (InputError, ValueError) as err:
-        rospy.logfatal(f"{robot}: {err}")
-        print(f"robot_node {robot}: error: {err}", file=sys.stderr)
+        print(f"{PROG} {robot}: error: {err}", file=sys.stderr)
         return 2
 
     reachable = reachable_objects(robot, scenario) if rospy.get_param("~check_reach", True) else None
@@ -188,14 +225,13 @@ def main(argv: list[str] | None = None) -> int:
         position = poses.position(leaf.obj)
         return 0.0 if position is None else inverse_horizontal_distance(gripper, position)
 
-    start = rospy.get_time()
     controller = Controller(
         robot, tree, [e.robot for e in team], link, executor, potential,
         place_of=lambda leaf: scenario.objects[leaf.obj].place, params=params,
         can_do=lambda leaf: scenario.can_do(robot, leaf.label, leaf.obj) and (
             reachable is None or leaf.obj in reachable),
         work=lambda leaf: carry_work(scenario.objects[leaf.obj].position, scenario.objects[leaf.obj].place),
-        clock=time.monotonic, timestamp=lambda: rospy.get_time() - start)
+        team_clock=RosClock())
     state_pub = rospy.Publisher("~state", TreeState, queue_size=10)
     rospy.loginfo(f"{robot}: task {tree.name} ({len(tree.nodes)} nodes), team "
                   f"{', '.join(str(e) for e in team)}, {'CURVE' if curve else 'PLAIN'} links")
