@@ -109,7 +109,7 @@ def test_a_robot_node_reads_who_holds_what_and_what_is_at_its_place_from_the_sim
     env, procs = master_env
     sim_log = (tmp_path / "sim.log").open("w")
     procs.append(subprocess.Popen(["rosrun", "multi_robot_task_tree", "sim_node", f"_scenario:={SCENARIO}",
-                                   "_rate:=4.0"], env=env, stdout=sim_log, stderr=subprocess.STDOUT,
+                                   "_real_time_factor:=4.0"], env=env, stdout=sim_log, stderr=subprocess.STDOUT,
                                   start_new_session=True))
     checker = subprocess.run([sys.executable, "-c", CHECKER, str(SCENARIO)], env=env, capture_output=True,
                              text=True, timeout=240)
