@@ -23,7 +23,7 @@ import rospy
 
 from ..errors import InputError
 from ..peers.team import TEAM_FILE, write_team
-from ..robot.standalone import parse_team
+from ..apps.kinematic_robot import parse_team
 from .cli import init_node, start_node
 
 PROG = "run_keys"
