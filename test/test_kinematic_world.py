@@ -264,15 +264,16 @@ def test_every_registered_behaviour_names_an_action_and_a_sim_motion_that_exist(
     pytest.importorskip("pybullet")
     for behaviour in REGISTRY.values():
         if behaviour.action_type:
-            resolve(behaviour.action_type), resolve(behaviour.goal_type)
+            pytest.importorskip("rospy")
+            for part in ("Action", "Goal", "Result", "Feedback"):
+                assert behaviour.action_message(part).__name__ == behaviour.name + part
         if behaviour.sim_motion:
             assert callable(resolve(behaviour.sim_motion))
 
 
 def test_a_pick_and_place_goal_carries_the_object_and_its_place():
     pytest.importorskip("rospy")
-    goal_type = resolve(behaviour_for("PickAndPlace").goal_type)
-    goal = goal_type()
+    goal = behaviour_for("PickAndPlace").action_message("Goal")()
     behaviour_for("PickAndPlace").fill_goal(goal, "Cup", (0.1, -0.2, 0.65))
     assert goal.object_name == "Cup"
     assert (goal.place_pose.position.x, goal.place_pose.position.y, goal.place_pose.position.z) == (0.1, -0.2, 0.65)

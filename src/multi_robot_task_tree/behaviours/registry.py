@@ -9,7 +9,8 @@ A behaviour class says everything the system needs to run a leaf ``Name(Object)`
 - :meth:`~BehaviourType.kinematic_start`: how kinematic mode runs it (a motion in the shared
   kinematic world);
 - ``action_name`` / ``action_type`` and :meth:`~BehaviourType.fill_goal`: the ROS action each robot
-  serves for it (``/<robot>/<action_name>``), if any;
+  serves for it (``/<robot>/<action_name>``), if any (:meth:`~BehaviourType.action_message` gives its
+  Goal, Result and Feedback types);
 - ``sim_motion`` and :meth:`~BehaviourType.start_sim_motion`: the pybullet motion that serves that action.
 
 The ROS and pybullet parts are named as import paths (``"package.module:Name"``) and loaded by the
@@ -40,7 +41,6 @@ class BehaviourType:
     name: ClassVar[str] = ""
     action_name: ClassVar[str] = ""  # the ROS action each robot serves: /<robot>/<action_name>; "" = none
     action_type: ClassVar[str] = ""  # its Python type, "package.module:NameAction"
-    goal_type: ClassVar[str] = ""  # its goal message type, "package.module:NameGoal"
     sim_motion: ClassVar[str] = ""  # the pybullet motion that serves the action, "package.module:Name"
 
     def precondition(self, obj: str, world: World) -> Check:
@@ -55,12 +55,18 @@ class BehaviourType:
         """Start the leaf in the kinematic world: its motion plan, or the reason it cannot start."""
         return f"{self.name} has no kinematic model"
 
+    def action_message(self, part: str) -> Any:
+        """The action's ``"Action"``, ``"Goal"``, ``"Result"`` or ``"Feedback"`` type (actionlib's naming)."""
+        if not self.action_type.endswith("Action"):
+            raise NotImplementedError(f"{self.name} has no ROS action")
+        return resolve(self.action_type[: -len("Action")] + part)
+
     def fill_goal(self, goal: Any, obj: str, target: Point) -> None:
-        """Fill the fields of a goal message of ``goal_type`` for the leaf on ``obj``."""
+        """Fill the fields of a goal message (``action_message("Goal")()``) for the leaf on ``obj``."""
         raise NotImplementedError(f"{self.name} has no ROS action")
 
     def start_sim_motion(self, world: Any, robot: str, goal: Any) -> Any:
-        """Start the pybullet motion for ``goal`` (a ``goal_type`` message) in the sim world."""
+        """Start the pybullet motion for ``goal`` (an ``action_message("Goal")``) in the sim world."""
         raise NotImplementedError(f"{self.name} has no sim motion")
 
 
@@ -102,7 +108,6 @@ class PickAndPlace(BehaviourType):
     name = "PickAndPlace"
     action_name = "pick_and_place"
     action_type = "multi_robot_task_tree.msg:PickAndPlaceAction"
-    goal_type = "multi_robot_task_tree.msg:PickAndPlaceGoal"
     sim_motion = "multi_robot_task_tree.sim.pick_and_place:PickAndPlaceMotion"
 
     def precondition(self, obj: str, world: World) -> Check:

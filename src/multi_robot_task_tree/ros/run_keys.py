@@ -21,9 +21,9 @@ from pathlib import Path
 
 import rospy
 
+from ..apps.kinematic_robot import parse_team
 from ..errors import InputError
 from ..peers.team import TEAM_FILE, write_team
-from ..apps.kinematic_robot import parse_team
 from .cli import init_node, start_node
 
 PROG = "run_keys"
