@@ -1,7 +1,9 @@
-"""PickAndPlace through actionlib: the controller's behaviour executor when a simulator (or a robot) runs.
+"""Behaviours through actionlib: the controller's behaviour executor when a simulator (or a robot) runs.
 
-The controller starts a behaviour and polls it each cycle; this adapter turns that into an actionlib
-goal on ``/<robot>/pick_and_place`` and the goal's terminal state into a
+The controller starts a behaviour and polls it each cycle; this adapter turns that into a goal on the
+robot's action server for the leaf's behaviour (``/<robot>/<action_name>``, e.g.
+``/pr2/pick_and_place``; the registry in ``behaviours/registry.py`` names the action and fills its
+goal) and the goal's terminal state into a
 :class:`~multi_robot_task_tree.behaviours.base.BehaviourResult`. The gripper position comes from the
 ``gripper_pose`` topic the sim publishes.
 """
@@ -13,10 +15,10 @@ import threading
 import actionlib
 import rospy
 from actionlib_msgs.msg import GoalStatus
-from geometry_msgs.msg import Pose, PoseStamped
+from geometry_msgs.msg import PoseStamped
 
 from ..behaviours.base import BehaviourResult, Point
-from ..msg import PickAndPlaceAction, PickAndPlaceGoal
+from ..behaviours.registry import REGISTRY, behaviour_for
 from ..tree.nodes import Behaviour
 
 TERMINAL = {GoalStatus.SUCCEEDED: "succeeded", GoalStatus.ABORTED: "aborted", GoalStatus.REJECTED: "rejected",
@@ -24,17 +26,21 @@ TERMINAL = {GoalStatus.SUCCEEDED: "succeeded", GoalStatus.ABORTED: "aborted", Go
 
 
 class ActionExecutor:
-    """Runs PickAndPlace leaves as goals of one robot's action server."""
+    """Runs a robot's leaves as goals of its action servers, one per registered behaviour with an action."""
 
-    def __init__(self, action_name: str, gripper_topic: str, server_timeout_s: float = 30.0):
-        self.client = actionlib.SimpleActionClient(action_name, PickAndPlaceAction)
+    def __init__(self, robot: str, gripper_topic: str, server_timeout_s: float = 30.0):
+        self.clients = {name: actionlib.SimpleActionClient(f"/{robot}/{b.action_name}", b.action_message("Action"))
+                        for name, b in REGISTRY.items() if b.action_name}
+        self.client: actionlib.SimpleActionClient | None = None  # the running leaf's
         self._lock = threading.Lock()
         self._gripper: Point | None = None
         self._sub = rospy.Subscriber(gripper_topic, PoseStamped, self._on_gripper, queue_size=1)
         self._running = False
         self.last_phase = ""
-        if not self.client.wait_for_server(rospy.Duration(server_timeout_s)):
-            raise RuntimeError(f"action server {action_name} did not come up in {server_timeout_s:g} s")
+        for name, client in self.clients.items():
+            if not client.wait_for_server(rospy.Duration(server_timeout_s)):
+                raise RuntimeError(f"action server /{robot}/{REGISTRY[name].action_name} did not come up in "
+                                   f"{server_timeout_s:g} s")
 
     def _on_gripper(self, msg: PoseStamped) -> None:
         p = msg.pose.position
@@ -51,9 +57,12 @@ class ActionExecutor:
         return self._gripper is not None
 
     def start(self, leaf: Behaviour, place: Point) -> None:
-        goal = PickAndPlaceGoal(object_name=leaf.obj, place_pose=Pose())
-        goal.place_pose.position.x, goal.place_pose.position.y, goal.place_pose.position.z = place
-        goal.place_pose.orientation.w = 1.0
+        behaviour = behaviour_for(leaf)
+        if behaviour.name not in self.clients:
+            raise RuntimeError(f"{behaviour.name} has no ROS action to run it with")
+        goal = behaviour.action_message("Goal")()
+        behaviour.fill_goal(goal, leaf.obj, place)
+        self.client = self.clients[behaviour.name]
         self._running = True
         self.client.send_goal(goal, feedback_cb=self._on_feedback)
 
@@ -78,5 +87,5 @@ class ActionExecutor:
             return self._gripper
 
     def cancel(self) -> None:
-        if self._running:
-            self.client.cancel_all_goals()
+        if self._running and self.client is not None:
+            self.client.cancel_goal()  # our own goal only: another client's goals are not ours to cancel

@@ -215,7 +215,7 @@ def main(argv: list[str] | None = None) -> int:
     rospy.loginfo(f"{robot}: object poses from {source}")
     if isinstance(poses, VisionPoseCache) and not poses.wait_first_look():
         rospy.logwarn(f"{robot}: no answer from the vision service yet; starting without object poses")
-    executor = ActionExecutor(f"/{robot}/pick_and_place", f"/{robot}/gripper_pose")
+    executor = ActionExecutor(robot, f"/{robot}/gripper_pose")
     if not executor.wait_for_gripper():
         rospy.logfatal(f"{robot}: no gripper pose on /{robot}/gripper_pose")
         return 1
