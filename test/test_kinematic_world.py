@@ -282,3 +282,14 @@ def test_a_pick_and_place_goal_carries_the_object_and_its_place():
 def test_an_unregistered_behaviour_is_named_with_the_registered_ones():
     with pytest.raises(KeyError, match="no registered behaviour 'Pour'; registered: PickAndPlace"):
         behaviour_for("Pour")
+
+
+def test_a_planner_asks_the_motion_model_how_long_a_step_takes_and_where_it_ends(scenario):
+    from multi_robot_task_tree.behaviours.motion import PickAndPlaceSteps
+
+    model = MotionModel.load()
+    steps = PickAndPlaceSteps.for_scenario(model, scenario)
+    baxter, meat = scenario.robot("baxter"), scenario.objects["Meat"]
+    plan = model.plan("baxter", baxter.base, (0.3, 0.0, 0.9), "Meat", meat.position, meat.place, baxter.gripper_start, 0)
+    assert steps.duration("baxter", (0.3, 0.0, 0.9), leaf("Meat")) == pytest.approx(plan.end)
+    assert steps.end_position("baxter", leaf("Meat")) == baxter.gripper_start

@@ -87,15 +87,27 @@ class MemoryStore:
 
 
 class FileStore:
-    """The document in a file that every robot process of the run reads; writers take ``<file>.lock``."""
+    """The document in a file that every robot process of the run reads; writers take ``<file>.lock``.
 
-    def __init__(self, path: str | Path):
+    A look within ``max_age_s`` (wall) of the last ``stat`` reuses it: a robot's cycle asks the world
+    once per leaf, and nothing a teammate writes (a motion starting) needs to be seen within
+    milliseconds, the claims already keep two robots off one step. This process's own writes are
+    seen at once.
+    """
+
+    def __init__(self, path: str | Path, max_age_s: float = 0.005):
         self.path = Path(path)
         self._lock_path = self.path.with_name(self.path.name + ".lock")
         self._signature: tuple | None = None
         self._doc: dict | None = None
+        self.max_age_s = max_age_s
+        self._checked = -math.inf
 
     def read(self) -> dict:
+        now = time.monotonic()
+        if self._doc is not None and now - self._checked < self.max_age_s:
+            return self._doc
+        self._checked = now
         try:
             st = os.stat(self.path)
         except OSError as err:

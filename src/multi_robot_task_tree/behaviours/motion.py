@@ -317,3 +317,31 @@ class MotionModel:
     def from_dict(cls, data: Mapping, file: str | None = None) -> MotionModel:
         return cls({str(k): RobotTiming.from_dict(v, file, f"model.robots.{k}") for k, v in data["robots"].items()},
                    RobotTiming.from_dict(data["generic"], file, "model.generic"), str(data.get("source", "")))
+
+
+class PickAndPlaceSteps:
+    """The motion model as a planner's step model: how long a robot's PickAndPlace of a leaf takes from a
+    given gripper position, and where it leaves the gripper (home: every motion parks there).
+
+    ``robots``: name -> (base, home); ``objects`` and ``places``: where each object lies and goes.
+    """
+
+    def __init__(self, model: MotionModel, robots: Mapping[str, tuple[Point, Point]], objects: Mapping[str, Point],
+                 places: Mapping[str, Point]):
+        self.model = model
+        self.robots = dict(robots)
+        self.objects = dict(objects)
+        self.places = dict(places)
+
+    @classmethod
+    def for_scenario(cls, model: MotionModel, scenario) -> PickAndPlaceSteps:
+        return cls(model, {r.name: (r.base, r.gripper_start) for r in scenario.robots},
+                   {name: o.position for name, o in scenario.objects.items()},
+                   {name: o.place for name, o in scenario.objects.items()})
+
+    def duration(self, robot: str, position: Point, leaf) -> float:
+        base, home = self.robots[robot]
+        return self.model.duration(robot, base, position, self.objects[leaf.obj], self.places[leaf.obj], home)
+
+    def end_position(self, robot: str, leaf) -> Point:
+        return self.robots[robot][1]
