@@ -293,3 +293,16 @@ def test_a_planner_asks_the_motion_model_how_long_a_step_takes_and_where_it_ends
     plan = model.plan("baxter", baxter.base, (0.3, 0.0, 0.9), "Meat", meat.position, meat.place, baxter.gripper_start, 0)
     assert steps.duration("baxter", (0.3, 0.0, 0.9), leaf("Meat")) == pytest.approx(plan.end)
     assert steps.end_position("baxter", leaf("Meat")) == baxter.gripper_start
+
+
+def test_a_world_known_by_looking_calls_an_object_seen_off_the_table_held():
+    from multi_robot_task_tree.behaviours.world import LIFTED_M, SOMEONE, SeenWorld
+
+    seen = {"Cup": (0.10, 0.20, 0.66)}
+    world = SeenWorld(seen.get, {"Cup": (0.10, 0.21, 0.65), "Tea": (0.0, 0.0, 0.65)})
+    pick = behaviour_for("PickAndPlace")
+    assert world.at_place("Cup") and pick.effect("Cup", world).ok
+    assert pick.precondition("Tea", world).reason == "Tea is nowhere the world knows"  # never seen
+    seen["Cup"] = (0.10, 0.21, 0.65 + LIFTED_M + 0.01)
+    assert world.held_by("Cup") == SOMEONE and not world.at_place("Cup")
+    assert pick.precondition("Cup", world).reason == f"Cup is held by {SOMEONE}"
