@@ -18,6 +18,7 @@ add_message_files(FILES
   Detection.msg
   ObjectPoses.msg
   ObjectHolders.msg
+  TaskEvent.msg
 )
 add_service_files(FILES
   GetObjectPose.srv

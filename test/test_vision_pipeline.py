@@ -16,10 +16,11 @@ from multi_robot_task_tree.vision.classifier import UNKNOWN
 from multi_robot_task_tree.vision.dataset import Distractor, PlacedObject, SceneLayout, Studio
 from multi_robot_task_tree.vision.features import FeatureExtractor, FeatureSettings, hog
 from multi_robot_task_tree.vision.localise import pixels_to_world, world_to_pixels
-from multi_robot_task_tree.vision.model_file import load_model
 from multi_robot_task_tree.vision.pipeline import VisionPipeline, annotate
 from multi_robot_task_tree.vision.regions import RegionSettings, find_regions
 from multi_robot_task_tree.vision.rendering import Lighting
+
+pytestmark = pytest.mark.slow  # the renderer
 
 # five objects in clear view of the PR2's head camera, away from its arm (on the -y side)
 FIVE = [PlacedObject("Cup", -0.15, 0.20, 0.4), PlacedObject("Tea", 0.10, 0.05, 1.1),
@@ -32,11 +33,6 @@ def studio():
     s = Studio()
     yield s
     s.close()
-
-
-@pytest.fixture(scope="module")
-def model():
-    return load_model()
 
 
 def regions_of(studio: Studio, layout: SceneLayout, settings: RegionSettings | None = None):

@@ -1,9 +1,10 @@
 """``run_experiment``: a team of robot processes on one task, then the execution table and JSON.
 
-Kinematic mode (the default) starts one :mod:`multi_robot_task_tree.apps.kinematic_robot` process per robot
-of the scenario, each with its own ZeroMQ endpoint on ``--host`` (loopback by default), waits for them,
-merges what they did into one timeline and checks it (THEN order, no step twice, one OR child, no robot
-doing two things at once, the task complete). The result goes to stdout as a table and to ``--json``.
+Kinematic mode (the default) is the team launcher's (:mod:`multi_robot_task_tree.apps.team`): one
+:mod:`multi_robot_task_tree.apps.kinematic_robot` process per robot of the scenario, each with its own
+ZeroMQ endpoint on ``--host`` (loopback by default); what they did, from their journals of events, is
+merged into one timeline and checked (THEN order, no step twice, one OR child, no robot doing two things
+at once, the task complete). The result goes to stdout as a table and to ``--json``.
 """
 
 from __future__ import annotations
@@ -17,22 +18,16 @@ import sys
 import tempfile
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 
-from .analysis.executions import executions_from_events
-from .analysis.timeline import check_executions, execution_table, executions_from_dicts, makespan_of
-from .apps.journal import Journal
-from .behaviours.kinematic_world import KinematicWorld, sim_reach
+from .analysis.timeline import execution_table, executions_from_dicts
+from .apps.team import STARTUP_S, kinematic_run, stop_process
 from .errors import InputError, exit_on_input_error
-from .peers.team import TEAM_FILE, write_team
-from .peers.transport import Endpoint, free_ports
-from .robot.events import Event, EventKind
-from .scenario import check_task_against_scenario, load_scenario
+from .peers.transport import free_ports
+from .scenario import check_starts_apart, check_task_against_scenario, load_scenario
 from .tree.loader import load_task
 
-# Time the robot processes get to import and bind before the run's clock starts.
-STARTUP_S = 1.0
+__all__ = ["STARTUP_S", "build_parser", "main", "run_kinematic", "run_pybullet", "stop_process"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -117,52 +112,14 @@ def interruptible():
             signal.signal(s, handler)
 
 
-def stop_process(proc: subprocess.Popen, first: int = signal.SIGTERM, grace_s: float = 5.0) -> None:
-    """Signal ``proc``'s process group, then SIGKILL it if it has not ended within ``grace_s``."""
-    if proc.poll() is not None:
-        return
-    try:
-        os.killpg(proc.pid, first)
-        proc.wait(timeout=grace_s)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
-    except ProcessLookupError:
-        proc.wait()
-
-
-@dataclass
-class RobotProcess:
-    """One robot's OS process (and its earlier incarnations, if it was restarted)."""
-
-    name: str
-    cmd: list[str]
-    journal: Path
-    report: Path
-    proc: subprocess.Popen | None = None
-    killed_at: float | None = None  # run time (simulated seconds) of the SIGKILL
-    restart_at: float | None = None
-    restarts: int = 0
-
-    def start(self) -> None:
-        # Its own process group: a Ctrl-C in the terminal reaches run_experiment only, which stops
-        # the robots itself (stop_process) and then removes what it made.
-        self.proc = subprocess.Popen(self.cmd, start_new_session=True)
-
-    def kill(self, now: float) -> None:
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGKILL)
-            self.proc.wait()
-            self.killed_at = now
-
-
 def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, real_time_factor: float = 1.0,
                   robot_speed: float = 0.1, loop_hz: float = 20.0, traffic: str = "changes",
                   host: str = "127.0.0.1", log_level: str = "WARNING", extra_args: dict | None = None,
                   faults: dict | None = None, kill: dict[str, float] | None = None,
                   kill_at_start: dict[str, int] | None = None,
                   restart: dict[str, float] | None = None, plain: bool = False) -> dict:
-    """Run the team once and return the run's JSON document (see README).
+    """Run the team once and return the run's JSON document (see README): the team launcher's kinematic
+    run (:func:`~multi_robot_task_tree.apps.team.kinematic_run`).
 
     ``faults``: fault injection for every robot's sends (peers/faults.py fields). ``kill``: robot ->
     run time (simulated seconds) at which its process gets SIGKILL; ``kill_at_start``: robot -> n,
@@ -174,118 +131,10 @@ def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, real
     """
     check_run_values(real_time_factor=real_time_factor, loop_hz=loop_hz, robot_speed=robot_speed,
                      timeout=timeout)
-    tree = load_task(task)
-    scenario = load_scenario(scenario_file)
-    check_task_against_scenario(tree, scenario)
-    names = [robot.name for robot in scenario.robots]
-    for name in (*(kill or {}), *(kill_at_start or {}), *(restart or {})):
-        scenario.robot(name)  # an unknown robot name is an InputError
-    team = [Endpoint(name, host, port) for name, port in zip(names, free_ports(len(names)), strict=True)]
-    reach = sim_reach(scenario)  # the sim's IK for the robots it has: about a second, before the clock starts
-    t0 = time.time() + STARTUP_S
-
-    def run_time() -> float:
-        return (time.time() - t0) * real_time_factor
-
-    with tempfile.TemporaryDirectory(prefix="mrtt_run_") as tmp:
-        if plain:
-            links = ["--plain", "--team", ",".join(f"{e.robot}@{e.host}:{e.port}" for e in team)]
-        else:
-            write_team(Path(tmp, "keys"), team)
-            links = ["--team-file", str(Path(tmp, "keys", TEAM_FILE))]
-        # The team's one world, in which their behaviours move the objects (behaviours/kinematic_world.py).
-        world = Path(tmp, "world.json")
-        KinematicWorld.create(world, scenario, t0=t0, real_time_factor=real_time_factor, robot_speed=robot_speed, reach=reach)
-        robots: dict[str, RobotProcess] = {}
-        for name in names:
-            journal, report = Path(tmp, f"{name}.journal"), Path(tmp, f"{name}.json")
-            cmd = [sys.executable, "-m", "multi_robot_task_tree.apps.kinematic_robot",
-                   "--task", task, "--scenario", scenario_file, "--robot", name, *links,
-                   "--out", str(report), "--journal", str(journal), "--world", str(world), "--t0", repr(t0),
-                   "--real-time-factor", str(real_time_factor), "--robot-speed", str(robot_speed),
-                   "--loop-hz", str(loop_hz), "--timeout", str(timeout),
-                   "--traffic", traffic, "--log-level", log_level]
-            if faults:
-                cmd += ["--faults", json.dumps(faults)]
-            for flag, value in (extra_args or {}).get(name, {}).items():
-                cmd += [flag, str(value)]
-            robots[name] = RobotProcess(name, cmd, journal, report)
-        try:
-            for robot in robots.values():
-                robot.start()
-            _supervise(robots, run_time, STARTUP_S + timeout + 10.0, dict(kill or {}), dict(kill_at_start or {}),
-                       restart or {})
-        finally:  # past the time budget, or interrupted: SIGTERM lets a robot write its report
-            for robot in robots.values():
-                if robot.proc is not None:
-                    stop_process(robot.proc)
-        reports = {name: json.loads(r.report.read_text()) if r.report.exists() else None
-                   for name, r in robots.items()}
-        events = [e for r in robots.values() for e in _journal_events(r)]
-    records = executions_from_events(events)
-    # The run is complete when the robots alive at the end all saw the task done.
-    finals = {name: reports[name] for name, r in robots.items() if r.killed_at is None or r.restarts}
-    completed = bool(finals) and all(rep is not None and rep["completed"] for rep in finals.values())
-    violations = check_executions(tree, records, completed=completed)
-    lost = [name for name in finals if reports[name] is None]
-    if lost:
-        violations.append(f"no report from robot(s) {', '.join(lost)} (crashed)")
-    return {
-        "task": tree.name,
-        "scenario": scenario.name,
-        "robots": names,
-        "executions": [e.to_dict() for e in records],
-        "makespan": round(makespan_of(records), 3),
-        "completed": completed,
-        "violations": violations,
-        "killed": {name: round(r.killed_at, 3) for name, r in robots.items() if r.killed_at is not None},
-        "restarted": sorted(name for name, r in robots.items() if r.restarts),
-        "robot_stats": {name: rep and {k: rep[k] for k in ("stats", "transport", "cycles")}
-                        for name, rep in reports.items()},
-        "robot_done": {name: rep["done"] for name, rep in reports.items() if rep is not None},
-    }
-
-
-def _supervise(robots: dict[str, RobotProcess], run_time, budget_s: float, kill_plan: dict[str, float],
-               kill_at_start: dict[str, int], restart: dict[str, float]) -> None:
-    """Wait for the robots to end, killing and restarting them as planned, within ``budget_s``."""
-    deadline = time.monotonic() + budget_s
-    while time.monotonic() < deadline:
-        now = run_time()
-        due = [name for name, at in kill_plan.items() if now >= at]
-        due += [name for name, n in kill_at_start.items() if _starts(robots[name]) >= n]
-        for name in due:
-            robots[name].kill(now)
-            kill_plan.pop(name, None)
-            kill_at_start.pop(name, None)
-            # A robot that had already finished and left is not brought back: alone, with
-            # nobody left to tell it what was done, it would do the whole task again.
-            if name in restart and robots[name].killed_at is not None:
-                robots[name].restart_at = now + restart[name]
-        for robot in robots.values():
-            if robot.restart_at is not None and now >= robot.restart_at:
-                robot.restart_at = None
-                if all(r.proc.poll() is not None for r in robots.values() if r is not robot):
-                    continue  # the rest of the team has finished and left: nobody to rejoin
-                robot.restarts += 1
-                robot.start()
-        pending = kill_plan or kill_at_start or any(r.restart_at is not None for r in robots.values())
-        if not pending and all(r.proc.poll() is not None for r in robots.values()):
-            return
-        time.sleep(0.02)
-
-
-def _starts(robot: RobotProcess) -> int:
-    """How many steps the robot's journal shows it has started."""
-    return sum(1 for event in Journal.read(str(robot.journal)) if event.kind is EventKind.START)
-
-
-def _journal_events(robot: RobotProcess) -> list[Event]:
-    """The robot's events from its journal, and its kill: a behaviour under way then was interrupted."""
-    events = Journal.read(str(robot.journal))
-    if robot.killed_at is not None:
-        events.append(Event(robot.killed_at, robot.name, EventKind.END, reason="killed"))
-    return events
+    return kinematic_run(task, scenario_file, timeout=timeout, real_time_factor=real_time_factor,
+                         robot_speed=robot_speed, loop_hz=loop_hz, traffic=traffic, host=host, log_level=log_level,
+                         extra_args=extra_args, faults=faults, kill=kill, kill_at_start=kill_at_start,
+                         restart=restart, plain=plain)
 
 
 def default_bag(task_name: str, scenario_name: str) -> str:
@@ -311,6 +160,7 @@ def run_pybullet(task: str, scenario_file: str, *, timeout: float = 300.0, real_
     if sorted(names) != ["baxter", "pr2"]:
         raise InputError(scenario.file, "robots", f"the pybullet demo runs pr2 and baxter; this scenario has "
                                                   f"{', '.join(names)}")
+    check_starts_apart(scenario)
     from .sim.reach import check_scenario_reach  # pybullet is needed here only
 
     check_scenario_reach(scenario)

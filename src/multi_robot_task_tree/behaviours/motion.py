@@ -31,6 +31,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ..errors import InputError
+from ..resources import package_file
 from ..sim.robots import base_yaw, model_for
 from .world import Point
 
@@ -45,7 +46,7 @@ DEFAULT_GRASP_S = 0.5
 def default_model_path() -> Path:
     """``config/motion/pick_and_place.json`` in the package (``$MRTT_MOTION_MODEL`` overrides)."""
     override = os.environ.get(MODEL_ENV)
-    return Path(override) if override else Path(__file__).resolve().parents[3] / "config" / "motion" / "pick_and_place.json"
+    return Path(override) if override else package_file("config", "motion", "pick_and_place.json")
 
 
 def _lerp(a: Point, b: Point, t: float) -> Point:

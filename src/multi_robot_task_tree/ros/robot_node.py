@@ -1,28 +1,15 @@
 """The robot node: one robot's task-tree controller as a rospy node in the robot's namespace.
 
-Parameters (private):
-    ~task          task file (YAML)                                        required
-    ~scenario      scenario file (YAML): place poses, abilities            required
-    ~robot         this robot's name                                       default: the namespace
-    ~team_file     team file from make_team_keys (endpoints, public keys)  required unless ~plain
-    ~run_keys      without ~team_file: the node that makes this run's keys (ros/run_keys.py); wait for them
-    ~key           this robot's secret key file               default: <team dir>/<robot>.key_secret
-    ~plain         plain ZeroMQ links, no authentication (logged)          default false
-    ~team          with ~plain: every robot's endpoint, name@host:port,...
-    ~loop_hz       update-loop rate, cycles per second                     default 20
-    ~lease         seconds of silence before a teammate is presumed gone   default 2.0
-    ~object_source where object poses come from: "vision" (the /vision/list_objects service, as the
-                   PR2 did in the paper) or "ground_truth" (the sim's /sim/object_poses)   default ground_truth
-    ~vision_period seconds between two looks through the vision service                  default 0.5
-    ~check_reach   leave to teammates what this arm cannot reach (pybullet IK)   default true
-    ~min_subscribers  start work only once this many nodes listen to ~state (the run monitor, the
-                   recorder), so the record of the run has its first steps             default 0
 Topics:
-    ~state (= /<robot>/task_tree/state)  multi_robot_task_tree/TreeState, every cycle
+    ~state (= /<robot>/task_tree/state)    multi_robot_task_tree/TreeState, every cycle
+    ~events (= /<robot>/task_tree/events)  multi_robot_task_tree/TaskEvent, each event as it happens
 Uses:
     /<robot>/pick_and_place (action), /<robot>/gripper_pose (geometry_msgs/PoseStamped)
 
-The node is a thin adapter: the decisions are :class:`~multi_robot_task_tree.robot.controller.Controller`'s.
+A thin adapter: it builds the robot (apps/assembly.py) from its private parameters (the robot's
+parameter table, below and in docs/api.md; an unknown one is refused, naming it) with the ROS parts:
+the /clock team clock, the PickAndPlace action executor, object poses from the sim or the vision
+service. The decisions are the controller's (robot/controller.py).
 """
 
 from __future__ import annotations
@@ -33,16 +20,15 @@ import time
 
 import rospy
 
-from ..apps.kinematic_robot import team_links
-from ..behaviours.base import carry_work, inverse_horizontal_distance
+from ..apps.assembly import Layout, build_robot, load_files
+from ..apps.params import ROS, RobotConfig, text_table
 from ..errors import InputError
-from ..msg import NodeState, ObjectPoses, TreeState
-from ..peers.transport import PeerTransport
-from ..robot.controller import Controller, ControllerParams
-from ..scenario import check_task_against_scenario, load_scenario
+from ..msg import ObjectPoses, TaskEvent, TreeState
+from ..peers.transport import TransportError
+from ..robot.controller import Controller
+from ..robot.events import Event
 from ..srv import ListObjects
-from ..tree.loader import load_task
-from ..tree.nodes import Behaviour
+from . import conversions
 from .action_executor import ActionExecutor
 from .cli import init_node, start_node
 from .run_keys import use_run_keys
@@ -63,7 +49,7 @@ class ObjectPoseCache:
             for name, pose in zip(msg.names, msg.poses, strict=False):
                 self._positions[name] = (pose.position.x, pose.position.y, pose.position.z)
 
-    def position(self, name: str) -> tuple[float, float, float] | None:
+    def object_position(self, name: str) -> tuple[float, float, float] | None:
         with self._lock:
             return self._positions.get(name)
 
@@ -103,7 +89,7 @@ class VisionPoseCache:
             except rospy.ROSInterruptException:
                 return
 
-    def position(self, name: str) -> tuple[float, float, float] | None:
+    def object_position(self, name: str) -> tuple[float, float, float] | None:
         with self._lock:
             return self._positions.get(name)
 
@@ -154,106 +140,123 @@ def reachable_objects(robot: str, scenario) -> set[str]:
 
 
 def tree_state_msg(controller: Controller, stamp: rospy.Time) -> TreeState:
-    msg = TreeState()
-    msg.header.stamp = stamp
-    msg.robot = controller.robot
-    msg.cycle = controller.cycle
-    msg.busy = controller.busy
-    msg.running = controller.running.id if controller.running is not None else ""
-    for node in controller.tree.nodes:
-        s = node.state
-        msg.nodes.append(NodeState(
-            id=node.id, label=node.label, kind=node.kind,
-            activation_level=s.activation_level, activation_potential=s.activation_potential,
-            active=s.active, done=s.done, peer_active=s.peer_active, peer_done=s.peer_done,
-            owner=s.owner or ""))
+    return conversions.tree_state_msg(
+        controller.tree, robot=controller.robot, cycle=controller.cycle, busy=controller.busy,
+        running=controller.running.id if controller.running is not None else "",
+        threshold=controller.params.activation.threshold, stamp=stamp)
+
+
+BEGIN_MARGIN_S = 1.0
+"""Simulated seconds between a robot proposing the team's start and the start: time for every robot to
+read the proposals (at a real-time factor of 8, an eighth of a wall second)."""
+BEGIN_WAIT_S = 10.0
+"""Wall seconds a robot waits for its teammates' proposals before it starts on its own."""
+
+
+def agree_on_begin(controller: Controller) -> float:
+    """The simulated time at which the team begins: the same for every robot, whatever the sim's pace.
+
+    In kinematic mode every robot starts at the run's common ``t0``; here the sim's clock runs from
+    launch, and robots form their team at wall times that differ by a few tens of milliseconds, which
+    at a real-time factor of 4 is a fifth of a simulated second. So each robot, once its team has
+    formed, proposes "now + margin" on the parameter server (``/<robot>/team_begin``: its incarnation
+    and the time), and every robot begins at the latest proposal of its live teammates. A proposal
+    counts only from the incarnation the robot has heard from, so a value an earlier run left on the
+    same master is ignored; a teammate that proposes nothing within ``BEGIN_WAIT_S`` is not waited for.
+    """
+    mine = rospy.get_time() + BEGIN_MARGIN_S
+    rospy.set_param(f"/{controller.robot}/team_begin", [str(controller.incarnation), mine])
+    deadline = time.monotonic() + BEGIN_WAIT_S
+    while True:
+        proposals, missing = [mine], []
+        for mate in controller.team.values():
+            value = rospy.get_param(f"/{mate.name}/team_begin", None)
+            if (isinstance(value, list) and len(value) == 2 and value[0] == str(mate.incarnation)
+                    and isinstance(value[1], int | float)):
+                proposals.append(float(value[1]))
+            elif mate.alive:
+                missing.append(mate.name)
+        if not missing or time.monotonic() > deadline or rospy.is_shutdown():
+            if missing:
+                rospy.logwarn(f"{controller.robot}: no start proposal from {', '.join(missing)}; starting anyway")
+            return max(proposals)
+        controller.keep_alive(0.02)
+
+
+def task_event_msg(event: Event) -> TaskEvent:
+    """An event as its ROS message; the header's stamp is the event's time (the team clock)."""
+    msg = TaskEvent(robot=event.robot, kind=event.kind.value, node=event.node, label=event.label,
+                    peer=event.peer, claim=event.claim, reason=event.reason)
+    msg.header.stamp = rospy.Time.from_sec(max(0.0, event.time))
     return msg
 
 
 def main(argv: list[str] | None = None) -> int:
-    start_node(PROG, __doc__, argv)
+    start_node(PROG, __doc__ + "\nParameters:\n" + text_table(ROS), argv)
     init_node("task_tree")
-    robot = rospy.get_param("~robot", rospy.get_namespace().strip("/"))
+    namespace_robot = rospy.get_namespace().strip("/")
     try:
-        task_file = rospy.get_param("~task")
-        scenario_file = rospy.get_param("~scenario")
-    except KeyError as err:
-        print(f"{PROG} {robot}: error: missing required parameter {err}", file=sys.stderr)
+        use_run_keys()  # sets ~team_file from the run's key node, when that is where the keys come from
+        config = RobotConfig.from_ros(rospy.get_param("~", {}), namespace_robot)
+        tree, scenario = load_files(config)
+    except InputError as err:
+        print(f"{PROG} {namespace_robot}: error: {err}", file=sys.stderr)
         return 2
-    try:
-        tree = load_task(task_file)
-        scenario = load_scenario(scenario_file)
-        check_task_against_scenario(tree, scenario)
-        scenario.robot(robot)
-        use_run_keys()
-        team_file = rospy.get_param("~team_file", "") or None
-        if not team_file and not rospy.get_param("~plain", False):
-            raise InputError(None, "team_file", "authenticated links need a team file from make_team_keys "
-                                                "(team_file:=FILE), or plain:=true with the team's endpoints")
-        team, curve = team_links(robot, team_file, rospy.get_param("~team", "") or None,
-                                 rospy.get_param("~key", "") or None, bool(rospy.get_param("~plain", False)))
-        me = next((e for e in team if e.robot == robot), None)
-        if me is None:
-            raise InputError(team_file, "robots", f"robot {robot!r} has no endpoint in the team")
-        params = ControllerParams(loop_hz=float(rospy.get_param("~loop_hz", 20.0)),
-                                  lease_s=float(rospy.get_param("~lease", ControllerParams.lease_s)))
-    except (InputError, ValueError) as err:
-        print(f"{PROG} {robot}: error: {err}", file=sys.stderr)
-        return 2
+    robot = config.robot
 
-    reachable = reachable_objects(robot, scenario) if rospy.get_param("~check_reach", True) else None
+    reachable = reachable_objects(robot, scenario) if config.check_reach else None
     if reachable is not None:
         rospy.loginfo(f"{robot}: can reach {', '.join(sorted(reachable)) or 'nothing'}")
-    source = rospy.get_param("~object_source", "ground_truth")
-    if source == "vision":
-        poses = VisionPoseCache(float(rospy.get_param("~vision_period", 0.5)))
-    elif source == "ground_truth":
-        poses = ObjectPoseCache("/sim/object_poses")
+    if config.object_source == "vision":
+        poses = VisionPoseCache(config.vision_period)
     else:
-        rospy.logfatal(f"{robot}: ~object_source must be 'vision' or 'ground_truth', not {source!r}")
-        return 2
-    rospy.loginfo(f"{robot}: object poses from {source}")
+        poses = ObjectPoseCache("/sim/object_poses")
+    rospy.loginfo(f"{robot}: object poses from {config.object_source}")
     if isinstance(poses, VisionPoseCache) and not poses.wait_first_look():
         rospy.logwarn(f"{robot}: no answer from the vision service yet; starting without object poses")
     executor = ActionExecutor(robot, f"/{robot}/gripper_pose")
     if not executor.wait_for_gripper():
         rospy.logfatal(f"{robot}: no gripper pose on /{robot}/gripper_pose")
         return 1
-    link = PeerTransport(me, [e for e in team if e.robot != robot], curve=curve)
-
-    def potential(leaf: Behaviour, gripper) -> float:
-        position = poses.position(leaf.obj)
-        return 0.0 if position is None else inverse_horizontal_distance(gripper, position)
-
-    controller = Controller(
-        robot, tree, [e.robot for e in team], link, executor, potential,
-        place_of=lambda leaf: scenario.objects[leaf.obj].place, params=params,
-        can_do=lambda leaf: scenario.can_do(robot, leaf.label, leaf.obj) and (
-            reachable is None or leaf.obj in reachable),
-        work=lambda leaf: carry_work(scenario.objects[leaf.obj].position, scenario.objects[leaf.obj].place),
-        team_clock=RosClock())
+    try:
+        assembled = build_robot(
+            config, tree=tree, layout=Layout.from_scenario(scenario, robot), executor=executor, world=poses,
+            team_clock=RosClock(), can_do=None if reachable is None else (lambda leaf: leaf.obj in reachable))
+    except (InputError, TransportError) as err:
+        print(f"{PROG} {robot}: error: {err}", file=sys.stderr)
+        return 2
+    controller = assembled.controller
     state_pub = rospy.Publisher("~state", TreeState, queue_size=10)
-    rospy.loginfo(f"{robot}: task {tree.name} ({len(tree.nodes)} nodes), team "
-                  f"{', '.join(str(e) for e in team)}, {'CURVE' if curve else 'PLAIN'} links")
+    # Events are few and each matters (the run monitor builds the executions from them): a deep queue.
+    events_pub = rospy.Publisher("~events", TaskEvent, queue_size=1000)
+    assembled.on_event(lambda event: events_pub.publish(task_event_msg(event)))
+    rospy.loginfo(f"{robot}: task {tree.name} ({len(tree.nodes)} nodes), "
+                  f"{'PLAIN' if config.plain else 'CURVE'} links")
 
-    wanted = int(rospy.get_param("~min_subscribers", 0))
+    wanted = config.min_subscribers
     deadline = time.monotonic() + 30.0
-    while state_pub.get_num_connections() < wanted and time.monotonic() < deadline and not rospy.is_shutdown():
+
+    def listeners() -> int:
+        return min(state_pub.get_num_connections(), events_pub.get_num_connections())
+
+    while listeners() < wanted and time.monotonic() < deadline and not rospy.is_shutdown():
         controller.keep_alive(0.05)
-    if state_pub.get_num_connections() < wanted:
-        rospy.logwarn(f"{robot}: only {state_pub.get_num_connections()} of {wanted} listeners on "
-                      f"{state_pub.resolved_name} after 30 s; starting anyway")
+    if listeners() < wanted:
+        rospy.logwarn(f"{robot}: only {listeners()} of {wanted} listeners on {state_pub.resolved_name} and "
+                      f"{events_pub.resolved_name} after 30 s; starting anyway")
     if not controller.form_team(timeout_s=30.0):
         rospy.logwarn(f"{robot}: not every teammate answered within 30 s; starting anyway")
+    begin_at = agree_on_begin(controller)
+    while rospy.get_time() < begin_at and not rospy.is_shutdown():
+        controller.keep_alive(0.01)
 
     def publish() -> None:
         state_pub.publish(tree_state_msg(controller, rospy.Time.now()))
 
     try:
-        controller.run(rospy.is_shutdown, after_step=publish)
+        assembled.run(rospy.is_shutdown, after_step=publish)
     finally:
-        executor.cancel()
-        link.close()
+        assembled.close("complete" if controller.complete else "stopped")
     return 0
 
 
