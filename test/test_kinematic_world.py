@@ -203,6 +203,7 @@ ROBOT_PROCESS = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow  # robot processes
 def test_a_robot_killed_mid_motion_leaves_its_motion_to_end_and_the_object_at_its_place(tmp_path, scenario):
     path = tmp_path / "world.json"
     t0 = time.time()
@@ -223,6 +224,7 @@ def test_a_robot_killed_mid_motion_leaves_its_motion_to_end_and_the_object_at_it
     assert json.loads(path.read_text())["format"] == WORLD_FORMAT
 
 
+@pytest.mark.slow  # robot processes
 def test_two_processes_starting_on_one_object_get_one_motion(tmp_path, scenario):
     path = tmp_path / "world.json"
     KinematicWorld.create(path, scenario, t0=time.time(), real_time_factor=1.0)

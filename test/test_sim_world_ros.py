@@ -6,19 +6,15 @@ held by the Baxter during the motion and at its place, in no gripper, after it.
 """
 
 import json
-import os
-import signal
-import socket
 import subprocess
 import sys
 import textwrap
-import time
-import xmlrpc.client
 from pathlib import Path
 
 import pytest
 
 pytest.importorskip("rospy")
+pytestmark = pytest.mark.slow  # a roscore, the sim node and a rospy process
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIO = REPO / "config" / "scenarios" / "simple_1.yaml"
@@ -60,58 +56,11 @@ CHECKER = textwrap.dedent("""
 """)
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        try:
-            os.killpg(proc.pid, signal.SIGINT)
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(5)
-        except ProcessLookupError:
-            pass
-
-
-@pytest.fixture
-def master_env(tmp_path):
-    port = free_port()
-    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_IP="127.0.0.1",
-               ROS_LOG_DIR=str(tmp_path / "log"), ROS_HOME=str(tmp_path / "ros_home"))
-    env.pop("ROS_HOSTNAME", None)
-    core = subprocess.Popen(["roscore", "-p", str(port)], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
-    master = xmlrpc.client.ServerProxy(env["ROS_MASTER_URI"])
-    deadline = time.time() + 30
-    while True:
-        try:
-            master.getSystemState("/test")
-            break
-        except OSError:
-            if time.time() > deadline or core.poll() is not None:
-                stop(core)
-                raise AssertionError("roscore did not come up") from None
-            time.sleep(0.1)
-    procs: list[subprocess.Popen] = []
-    yield env, procs
-    for proc in reversed(procs):
-        stop(proc)
-    stop(core)
-
-
 @pytest.mark.timeout(300)
-def test_a_robot_node_reads_who_holds_what_and_what_is_at_its_place_from_the_sim(master_env, tmp_path):
-    env, procs = master_env
-    sim_log = (tmp_path / "sim.log").open("w")
-    procs.append(subprocess.Popen(["rosrun", "multi_robot_task_tree", "sim_node", f"_scenario:={SCENARIO}",
-                                   "_real_time_factor:=4.0"], env=env, stdout=sim_log, stderr=subprocess.STDOUT,
-                                  start_new_session=True))
-    checker = subprocess.run([sys.executable, "-c", CHECKER, str(SCENARIO)], env=env, capture_output=True,
+def test_a_robot_node_reads_who_holds_what_and_what_is_at_its_place_from_the_sim(ros_master, tmp_path):
+    ros_master.start(["rosrun", "multi_robot_task_tree", "sim_node", f"_scenario:={SCENARIO}",
+                      "_real_time_factor:=4.0"], log=tmp_path / "sim.log")
+    checker = subprocess.run([sys.executable, "-c", CHECKER, str(SCENARIO)], env=ros_master.env, capture_output=True,
                              text=True, timeout=240)
     lines = [line for line in checker.stdout.splitlines() if line.startswith("REPORT ")]
     assert lines, f"checker failed:\n{checker.stderr[-3000:]}\nsim:\n{(tmp_path / 'sim.log').read_text()[-3000:]}"
