@@ -23,7 +23,7 @@ from pathlib import Path
 
 from ..analysis.executions import executions_from_events, run_start_of
 from ..analysis.timeline import check_executions, makespan_of
-from ..behaviours.kinematic_world import KinematicWorld, sim_reach
+from ..behaviours.kinematic_world import KinematicWorld, check_reach_covers, sim_reach
 from ..peers.team import TEAM_FILE, write_team
 from ..peers.transport import Endpoint, free_ports
 from ..robot.clocks import ScaledClock
@@ -182,6 +182,7 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real
         scenario.robot(name)  # an unknown robot name is an InputError
     team = [Endpoint(name, host, port) for name, port in zip(names, free_ports(len(names)), strict=True)]
     reach = sim_reach(scenario)  # the sim's IK for the robots it has: about a second, before the clock starts
+    check_reach_covers(tree, scenario, reach)
     clock = ScaledClock(time.time() + STARTUP_S, real_time_factor)
     with tempfile.TemporaryDirectory(prefix="mrtt_run_") as tmp:
         # The team's one world, in which their behaviours move the objects (behaviours/kinematic_world.py).

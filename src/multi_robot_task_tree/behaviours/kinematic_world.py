@@ -189,6 +189,16 @@ def sim_reach(scenario: Any) -> dict[str, list[str] | None]:
     return reach
 
 
+def check_reach_covers(tree: Any, scenario: Any, reach: Mapping[str, list[str] | None]) -> None:
+    """Raise InputError naming the first step that no robot both may do and can reach (as the sim refuses)."""
+    for leaf in tree.leaves:
+        able = [r.name for r in scenario.robots if scenario.can_do(r.name, leaf.label, leaf.obj)]
+        if able and not any(reach.get(name) is None or leaf.obj in reach[name] for name in able):
+            raise InputError(scenario.file, f"objects.{leaf.obj}",
+                             f"{leaf.label}: no robot that may do it can reach it or its place "
+                             f"({', '.join(able)} may; the sim's inverse kinematics says they cannot reach)")
+
+
 def new_document(scenario: Any, model: MotionModel, t0: float | None = None, real_time_factor: float = 1.0,
                  reach: Mapping[str, list[str] | None] | None = None) -> dict:
     """The world at the start of a run: objects at their scenario positions, arms at their starts.
