@@ -13,6 +13,7 @@ its journal as they happen. Nothing here is ROS: the ROS robot node assembles th
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import signal
@@ -22,7 +23,7 @@ import time
 from ..analysis.executions import executions_from_events
 from ..behaviours.kinematic import KinematicExecutor
 from ..behaviours.kinematic_world import KinematicWorld
-from ..behaviours.motion import MotionModel
+from ..behaviours.motion import MotionModel, PickAndPlaceSteps
 from ..errors import InputError, exit_on_input_error
 from ..peers.transport import TransportError
 from ..robot.clocks import ScaledClock
@@ -48,7 +49,9 @@ def report(robot: Robot, link_stats) -> dict:
         "events": [e.to_dict() for e in robot.events],
         "executions": [e.to_dict() for e in executions_from_events(robot.events, run_start=0.0)],
         "done": sorted(controller.tree.by_id[n].label for n in controller.claims.done),
-        "stats": controller.stats,
+        # With how often the allocation rule planned, and fell back to the paper's rule after a stall.
+        "stats": {**controller.stats, "plans": controller.allocator.plans,
+                  "fallbacks": controller.allocator.fallbacks},
         "cycles": controller.cycle,
         "transport": {key: ({str(k): v for k, v in value.items()} if isinstance(value, dict) else value)
                       for key, value in vars(link_stats).items()},
@@ -63,13 +66,18 @@ def main(argv: list[str] | None = None) -> int:
         logging.basicConfig(level=config.log_level, stream=sys.stderr, format=f"[{name}] %(levelname)s %(message)s")
         tree, scenario = load_files(config)
         clock = ScaledClock(config.t0 or time.time(), config.real_time_factor)
-        layout = Layout.from_scenario(scenario, config.robot)
         # The run's shared world (run_experiment makes it), or, without one, a world of this robot alone.
         world = (KinematicWorld.open(config.world, clock.now) if config.world else
                  KinematicWorld.in_memory(scenario, clock.now, MotionModel.load(robot_speed=config.robot_speed)))
         executor = KinematicExecutor(config.robot, world)
+        # What every robot reaches and how long its steps take come from the world, for this robot's own
+        # choices and for the look-ahead's plan of the team.
+        layout = Layout.from_scenario(scenario, config.robot)
+        able = layout.team_can_do
+        layout = dataclasses.replace(layout, team_can_do=lambda r, leaf: able(r, leaf) and world.reaches(r, leaf.obj))
         robot = build_robot(config, tree=tree, layout=layout, executor=executor, world=world, team_clock=clock,
-                            can_do=lambda leaf: world.reaches(config.robot, leaf.obj))
+                            can_do=lambda leaf: world.reaches(config.robot, leaf.obj),
+                            steps=PickAndPlaceSteps.for_scenario(world.model, scenario))
     except InputError as err:
         exit_on_input_error(err, f"robot {name}")
     except TransportError as err:

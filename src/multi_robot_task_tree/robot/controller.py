@@ -36,6 +36,8 @@ from ..behaviours.base import BehaviourExecutor, Point
 from ..tree import activation
 from ..tree.activation import ActivationParams
 from ..tree.nodes import Behaviour, TaskTree
+from . import allocation
+from .allocation import Allocator, Choice
 from .claims import ClaimBook, ClaimEvents, OwnClaim, Priority
 from .clocks import TeamClock
 from .events import Event, EventKind
@@ -78,6 +80,11 @@ class ControllerParams:
     # "takeover": released, the team carries on (a cut-off robot that still works may be duplicated);
     # "wait": kept, and its grant still awaited (never a duplicate; a dead robot stalls its part).
     on_silence: str = "takeover"
+    # Which free step a robot claims (robot/allocation.py): "paper", the published nearest-first rule;
+    # "lookahead", every robot plans the team's remaining work and claims its own part. The look-ahead
+    # needs a model of the team (where each robot starts, how long steps take), so the Controller is
+    # given the allocator built from it; without one only "paper" can be chosen here.
+    allocation: str = "paper"
 
     def __post_init__(self) -> None:
         if self.loop_hz <= 0:
@@ -90,6 +97,8 @@ class ControllerParams:
             raise ValueError(f"traffic must be one of {TRAFFIC_MODES}, got {self.traffic!r}")
         if self.on_silence not in SILENCE_POLICIES:
             raise ValueError(f"on_silence must be one of {SILENCE_POLICIES}, got {self.on_silence!r}")
+        if self.allocation not in allocation.MODES:
+            raise ValueError(f"allocation must be one of {allocation.MODES}, got {self.allocation!r}")
 
 
 @dataclass
@@ -124,6 +133,7 @@ class Controller:
         team_clock: TeamClock,
         wall_clock: Callable[[], float] = time.monotonic,
         incarnation: int | None = None,
+        allocator: Allocator | None = None,
     ):
         self.robot = robot
         self.tree = tree
@@ -159,6 +169,12 @@ class Controller:
         self._last_digest = now
         self._announced: dict[str, tuple] = {}
         self.stats = {"claims": 0, "won": 0, "lost": 0, "timeouts": 0, "rejected_tree": 0, "closer": 0}
+        # The seam to the allocation rule: told the team's state every cycle, asked when free.
+        self.allocator = allocator if allocator is not None else allocation.NearestFirst()
+        if self.allocator.mode != self.params.allocation:
+            raise ValueError(f"allocation {self.params.allocation!r} asked for, but the allocator given is "
+                             f"{self.allocator.mode!r} (a look-ahead is built from the team's model: "
+                             f"allocation.LookAhead)")
         self.link.send(self._hello())
 
     # --- the loop -------------------------------------------------------------------------------
@@ -189,6 +205,7 @@ class Controller:
         self._check_liveness(now)
         self._poll_behaviour()
         self._refresh_tree(cycles=self._due_cycles())
+        self.allocator.observe(self.team_clock.now(), self.claims.done, self._held())
         own = self.claims.own
         if own is not None and not own.won:
             if now - own.since > self.params.claim_timeout_s:
@@ -400,22 +417,35 @@ class Controller:
         return {name for name, mate in self.team.items() if mate.alive}
 
     def _closer_for(self, node: str, claimant: str, potential: float) -> bool:
-        """Free, synced, claiming nothing, and ``node`` is our best candidate, where we outrank the claimant."""
+        """Free, synced, claiming nothing, and ``node`` is what our allocation rule would claim, outranking the claimant."""
         if self.busy or self.claims.own is not None or self.complete or not self._synced():
             return False
         if self.claims.blocked(node) is not None:
             return False
-        best = activation.best_candidate(activation.candidates(self.tree, self.params.activation))
-        return best is not None and best.id == node and (
-            Priority.of(best.state.activation_potential, self.robot) > Priority.of(potential, claimant))
+        choice = self._choose()
+        return choice is not None and choice.leaf.id == node and (
+            Priority.of(choice.potential, self.robot) > Priority.of(potential, claimant))
+
+    def _held(self) -> dict[str, str]:
+        return {hold.node: hold.robot for hold in self.claims.holds.values()}
+
+    def _choose(self) -> Choice | None:
+        """The allocation rule's pick among the candidates, and the priority to claim it with."""
+        candidates = [leaf for leaf in activation.candidates(self.tree, self.params.activation)
+                      if leaf.state.activation_potential > 0.0]
+        able = frozenset(leaf.id for leaf in self.tree.leaves if leaf.state.activation_potential > 0.0)
+        return self.allocator.choose(allocation.View(
+            self.team_clock.now(), self.wall_clock(), tuple(self.executor.gripper_position()),
+            tuple(sorted(self._live_peers())),
+            self.claims.done, self._held(), tuple(candidates), able))
 
     def _try_claim(self, now: float) -> None:
-        leaf = activation.best_candidate(activation.candidates(self.tree, self.params.activation))
-        if leaf is None:
+        choice = self._choose()
+        if choice is None:
             return
+        leaf, potential = choice.leaf, choice.potential
         self._claim_counter += 1
         claim_id = self.incarnation * 1000 + self._claim_counter
-        potential = leaf.state.activation_potential
         own = self.claims.start_claim(leaf, claim_id, potential, self._live_peers(), now)
         self.stats["claims"] += 1
         self._claim_sent_at = now
