@@ -31,6 +31,7 @@ from .assembly import Layout, Robot, build_robot, load_files
 from .params import PROCESS, RobotConfig
 
 PROG = "multi_robot_task_tree.apps.kinematic_robot"
+FORM_TEAM_S = 30.0  # wall seconds to wait for every teammate's digest before beginning without it
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -86,6 +87,10 @@ def main(argv: list[str] | None = None) -> int:
 
     stop = {"signal": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.update(signal=True))
+    # Form the team first (every teammate heard and synced, as the robot node does), then begin at the
+    # run's common start: a process that came up late on a busy machine does not leave its teammates
+    # claiming alone (and the first claims go to the nearest robot, as in pybullet mode).
+    robot.controller.form_team(FORM_TEAM_S)
     robot.wait_for_start(clock.t0, lambda: stop["signal"])  # every robot's clock reads 0 at the same moment
     deadline = time.monotonic() + config.timeout
 
