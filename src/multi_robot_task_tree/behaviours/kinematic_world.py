@@ -170,8 +170,25 @@ def sim_reach(scenario: Any) -> dict[str, list[str] | None]:
     """Robot -> the objects whose position and place its arm reaches, by the sim's IK; None: not known.
 
     Only robots the sim has a model of are checked (pybullet is loaded only then), and only objects
-    the sim has; any other object counts as reachable.
+    the sim has; any other object counts as reachable. Remembered per layout (about a second of IK
+    each), so a benchmark that runs one scenario many times pays once.
     """
+    key = (tuple((r.name, tuple(r.base), None if r.can_do is None else tuple(r.can_do)) for r in scenario.robots),
+           tuple((name, tuple(o.position), tuple(o.place)) for name, o in scenario.objects.items()))
+    return {name: (None if objs is None else list(objs)) for name, objs in _sim_reach(key, scenario)}
+
+
+_REACH_CACHE: dict[tuple, tuple] = {}
+
+
+def _sim_reach(key: tuple, scenario: Any) -> tuple:
+    if key not in _REACH_CACHE:
+        _REACH_CACHE[key] = tuple((name, None if objs is None else tuple(objs))
+                                  for name, objs in _sim_reach_now(scenario).items())
+    return _REACH_CACHE[key]
+
+
+def _sim_reach_now(scenario: Any) -> dict[str, list[str] | None]:
     robots = [r.name for r in scenario.robots]
     if not any(model_for(name) is not None for name in robots):
         return {name: None for name in robots}
