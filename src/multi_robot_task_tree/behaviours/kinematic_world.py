@@ -253,6 +253,9 @@ class KinematicWorld:
         self._model_doc: object = None
         self._model: MotionModel | None = None
         self._plans: dict[str, tuple[object, MotionPlan]] = {}  # parsed plans, by the data they came from
+        self._parsed_doc: object = None
+        self._by_robot: dict[str, MotionPlan] = {}
+        self._by_object: dict[str, MotionPlan] = {}
 
     # -- construction ----------------------------------------------------------------------------------
     @classmethod
@@ -313,15 +316,23 @@ class KinematicWorld:
         return list(self.store.read()["robots"])
 
     def _motions(self, doc: dict) -> dict[str, MotionPlan]:
-        cache = self._plans
-        for robot, data in doc["motions"].items():
-            if robot not in cache or cache[robot][0] is not data:
-                cache[robot] = (data, MotionPlan.from_dict(data))
-        return {robot: cache[robot][1] for robot in doc["motions"]}
+        """Each robot's latest motion, parsed once per version of the document."""
+        if self._parsed_doc is not doc:
+            cache = self._plans
+            for robot, data in doc["motions"].items():
+                if robot not in cache or cache[robot][0] is not data:
+                    cache[robot] = (data, MotionPlan.from_dict(data))
+            self._by_robot = {robot: cache[robot][1] for robot in doc["motions"]}
+            by_object: dict[str, MotionPlan] = {}
+            for plan in self._by_robot.values():  # an object's latest motion is the one that counts
+                if plan.obj not in by_object or plan.start > by_object[plan.obj].start:
+                    by_object[plan.obj] = plan
+            self._by_object, self._parsed_doc = by_object, doc
+        return self._by_robot
 
     def _latest_motion_of(self, doc: dict, name: str) -> MotionPlan | None:
-        plans = [m for m in self._motions(doc).values() if m.obj == name]
-        return max(plans, key=lambda m: m.start) if plans else None
+        self._motions(doc)
+        return self._by_object.get(name)
 
     def object_position(self, name: str) -> Point | None:
         doc = self.store.read()
