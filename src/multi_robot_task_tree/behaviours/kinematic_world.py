@@ -20,6 +20,8 @@ What happens when a robot dies mid-motion, defined to match the pybullet mode:
   the robot node that sent it dies: the arm is not the controller. The object ends at its place.
 - stopped (the executor cancels, e.g. on SIGTERM or preemption): the arm stops where it is; an object
   it held drops straight down onto the table below the gripper, as a pybullet gripper that opens.
+- restarted: the new process finds its arm still in the motion the killed one started, until it ends;
+  a motion it asks for meanwhile is refused, as the sim's action server rejects a goal while it runs one.
 
 The world refuses what the sim refuses: an unknown object, a robot whose arm is still in a motion, an
 object held (or being picked) by another robot, an object or place out of the robot's reach. Reach is
