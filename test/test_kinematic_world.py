@@ -308,3 +308,15 @@ def test_a_world_known_by_looking_calls_an_object_seen_off_the_table_held():
     seen["Cup"] = (0.10, 0.21, 0.65 + LIFTED_M + 0.01)
     assert world.held_by("Cup") == SOMEONE and not world.at_place("Cup")
     assert pick.precondition("Cup", world).reason == f"Cup is held by {SOMEONE}"
+
+
+def test_the_executor_says_when_its_behaviour_ends(world, clock, scenario):
+    baxter = KinematicExecutor("baxter", world)
+    assert baxter.ends_at() is None
+    baxter.start(leaf("Meat"), scenario.objects["Meat"].place)
+    assert baxter.ends_at() == world.motion("baxter").end
+    clock.t = baxter.ends_at()
+    assert baxter.poll().success and baxter.ends_at() is None
+    pr2 = KinematicExecutor("pr2", world)
+    pr2.start(leaf("Meat"), scenario.objects["Meat"].place)  # out of its reach: refused, ends at once
+    assert pr2.ends_at() == clock.t

@@ -63,6 +63,15 @@ class KinematicExecutor:
         plan = self.motion
         return plan.phase_at(self.world.now()) if plan is not None else None
 
+    def ends_at(self) -> float | None:
+        """When the running behaviour ends (the world's clock), so the loop can sleep until then."""
+        if not self._running:
+            return None
+        if self._refused is not None:
+            return self.world.now()  # a refused start ends at once
+        plan = self.world.motion(self.robot)
+        return plan.end if plan is not None else None
+
     def gripper_position(self) -> Point:
         return self.world.gripper_position(self.robot)
 

@@ -36,6 +36,7 @@ class ActionExecutor:
         self._gripper: Point | None = None
         self._sub = rospy.Subscriber(gripper_topic, PoseStamped, self._on_gripper, queue_size=1)
         self._running = False
+        self._cancelled = False  # this robot asked for the running goal to be cancelled
         self.last_phase = ""
         for name, client in self.clients.items():
             if not client.wait_for_server(rospy.Duration(server_timeout_s)):
@@ -63,7 +64,7 @@ class ActionExecutor:
         goal = behaviour.action_message("Goal")()
         behaviour.fill_goal(goal, leaf.obj, place)
         self.client = self.clients[behaviour.name]
-        self._running = True
+        self._running, self._cancelled = True, False
         self.client.send_goal(goal, feedback_cb=self._on_feedback)
 
     def poll(self) -> BehaviourResult | None:
@@ -78,6 +79,10 @@ class ActionExecutor:
         if state == GoalStatus.SUCCEEDED and result is not None and result.success:
             return BehaviourResult(True)
         reason = result.reason if result is not None and result.reason else f"goal {TERMINAL[state]}"
+        if state in (GoalStatus.PREEMPTED, GoalStatus.RECALLED) and not self._cancelled:
+            # Cancelled, but not by this robot (a stray client, a cancel-all on the topic): the step
+            # did not fail, and must not count against the robot's attempts at it.
+            return BehaviourResult(False, f"{reason} (cancelled by another client)", counts_as_attempt=False)
         return BehaviourResult(False, reason)
 
     def gripper_position(self) -> Point:
@@ -88,4 +93,5 @@ class ActionExecutor:
 
     def cancel(self) -> None:
         if self._running and self.client is not None:
+            self._cancelled = True
             self.client.cancel_goal()  # our own goal only: another client's goals are not ours to cancel
