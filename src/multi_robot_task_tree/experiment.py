@@ -17,6 +17,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -122,15 +123,18 @@ def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, real
                   faults: dict | None = None, kill: dict[str, float] | None = None,
                   kill_at_start: dict[str, int] | None = None,
                   restart: dict[str, float] | None = None, plain: bool = False,
-                  allocation: str = "lookahead") -> dict:
+                  allocation: str = "lookahead", kill_after_done: dict[str, int] | None = None,
+                  companions: Callable | None = None) -> dict:
     """Run the team once and return the run's JSON document (see README): the team launcher's kinematic
     run (:func:`~multi_robot_task_tree.apps.team.kinematic_run`).
 
     ``faults``: fault injection for every robot's sends (peers/faults.py fields). ``kill``: robot ->
     run time (simulated seconds) at which its process gets SIGKILL; ``kill_at_start``: robot -> n,
     SIGKILL as soon as its journal shows it started its n-th step (an event, not a time: the same
-    moment of the run however loaded the machine); ``restart``: robot -> seconds after its kill at
-    which a new process takes its place (same endpoint, new incarnation). Links are
+    moment of the run however loaded the machine); ``kill_after_done``: robot -> n, SIGKILL within
+    about a millisecond of its journal showing its n-th finished step; ``restart``: robot -> seconds
+    after its kill at which a new process takes its place (same endpoint, new incarnation).
+    ``companions``: processes started beside the robots (see ``kinematic_run``). Links are
     CURVE-authenticated with keys made for this run, unless ``plain``. The robot processes never
     outlive the call, and the keys are removed, also when it is interrupted.
     """
@@ -139,7 +143,8 @@ def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, real
     return kinematic_run(task, scenario_file, timeout=timeout, real_time_factor=real_time_factor,
                          robot_speed=robot_speed, loop_hz=loop_hz, traffic=traffic, host=host, log_level=log_level,
                          extra_args=extra_args, faults=faults, kill=kill, kill_at_start=kill_at_start,
-                         restart=restart, plain=plain, allocation=allocation)
+                         restart=restart, plain=plain, allocation=allocation, kill_after_done=kill_after_done,
+                         companions=companions)
 
 
 def default_bag(task_name: str, scenario_name: str) -> str:
@@ -150,14 +155,16 @@ def default_bag(task_name: str, scenario_name: str) -> str:
 def run_pybullet(task: str, scenario_file: str, *, timeout: float = 300.0, real_time_factor: float = 1.0,
                  loop_hz: float = 20.0, host: str = "127.0.0.1", plain: bool = False, gui: bool = False,
                  record: bool = False, bag: str | None = None, quiet: bool = True, vision: bool = False,
-                 allocation: str = "lookahead") -> dict:
+                 allocation: str = "lookahead", companions: Callable | None = None) -> dict:
     """Run the roslaunch demo once on a master of its own (a free port) and return the run's JSON.
 
     The launch makes the run's keys itself (and removes them). The master, the sim and the robot nodes
     all end with the run, also when it is interrupted. roslaunch's output goes to the terminal unless
     ``quiet``; then it goes to a log whose error lines the returned document carries as
     ``launch_errors`` when the task did not complete. ``allocation``: the robots' rule (``paper`` for the
-    published one).
+    published one). ``companions(env)`` starts processes beside the launch (``env`` names its master: the
+    fault campaign's stray action goals); their standard output, one JSON line each, comes back as
+    ``companions`` in the result, and they are killed when the run ends.
     """
     check_run_values(sim="pybullet", real_time_factor=real_time_factor, loop_hz=loop_hz, timeout=timeout)
     tree = load_task(task)
@@ -191,17 +198,26 @@ def run_pybullet(task: str, scenario_file: str, *, timeout: float = 300.0, real_
             # Its own process group, stopped by us: roslaunch shuts its nodes down on SIGINT.
             launch = subprocess.Popen(cmd, env=env, stdout=output if quiet else None,
                                       stderr=subprocess.STDOUT if quiet else None, start_new_session=True)
+            extra = companions(env) if companions else []
             try:
                 launch.wait(timeout=timeout + 60.0)
             except subprocess.TimeoutExpired:
                 pass
             finally:
                 stop_process(launch, signal.SIGINT, grace_s=40.0)
+                said = []
+                for proc in extra:
+                    if proc.poll() is None:
+                        proc.kill()
+                    text = proc.communicate()[0] if proc.stdout else ""
+                    said += [json.loads(line) for line in (text or "").splitlines() if line.startswith("{")]
         errors = [line for line in log.read_text(errors="replace").splitlines()
                   if "error:" in line or "REQUIRED process" in line or "Traceback" in line] if quiet else []
         if not out.exists():
             raise RuntimeError("the pybullet run left no result" + "".join(f"\n  {line}" for line in errors))
         run = json.loads(out.read_text())
+        if companions:
+            run["companions"] = said
         if errors and not run["completed"]:
             run["launch_errors"] = errors
         if record:

@@ -41,7 +41,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def report(robot: Robot, link_stats) -> dict:
+def loop_periods(ticks: list[float]) -> dict[str, float] | None:
+    """Median, 99th percentile and largest wall-clock period between cycles, in milliseconds."""
+    periods = sorted(1000 * (b - a) for a, b in zip(ticks, ticks[1:], strict=False))
+    if not periods:
+        return None
+    return {"median": round(periods[len(periods) // 2], 2),
+            "p99": round(periods[min(len(periods) - 1, int(0.99 * len(periods)))], 2),
+            "max": round(periods[-1], 2)}
+
+
+def report(robot: Robot, link_stats, ticks: list[float] | None = None) -> dict:
     """What the process writes to ``--out``: its events, its executions on the run's clock, statistics."""
     controller = robot.controller
     return {
@@ -54,6 +64,7 @@ def report(robot: Robot, link_stats) -> dict:
         "stats": {**controller.stats, "plans": controller.allocator.plans,
                   "fallbacks": controller.allocator.fallbacks},
         "cycles": controller.cycle,
+        "loop_period_ms": loop_periods(ticks or []),  # wall time: what the fault campaign's flood case holds
         "transport": {key: ({str(k): v for k, v in value.items()} if isinstance(value, dict) else value)
                       for key, value in vars(link_stats).items()},
     }
@@ -97,13 +108,14 @@ def main(argv: list[str] | None = None) -> int:
     def should_stop() -> bool:
         return stop["signal"] or time.monotonic() > deadline or robot.controller.finished
 
+    ticks: list[float] = []  # wall time of every cycle
     if not stop["signal"]:  # stopped before the start: it never joined the run
-        robot.run(should_stop)
+        robot.run(should_stop, after_step=lambda: ticks.append(time.monotonic()))
     complete = robot.controller.complete
     robot.close("complete" if complete else "stopped" if stop["signal"] else "timeout")
     if config.out:
         with open(config.out, "w") as f:
-            json.dump(report(robot, robot.link.stats), f, indent=1)
+            json.dump(report(robot, robot.link.stats, ticks), f, indent=1)
     return 0 if complete else 1
 
 

@@ -16,8 +16,9 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -84,9 +85,16 @@ class Member:
 
     def starts(self) -> int:
         """How many steps the member's journal shows it has started."""
+        return self._count(EventKind.START)
+
+    def dones(self) -> int:
+        """How many steps the member's journal shows it has finished."""
+        return self._count(EventKind.DONE)
+
+    def _count(self, kind: EventKind) -> int:
         if self.journal is None:
             return 0
-        return sum(1 for event in Journal.read(str(self.journal)) if event.kind is EventKind.START)
+        return sum(1 for event in Journal.read(str(self.journal)) if event.kind is kind)
 
     def stop(self) -> None:
         """SIGTERM (the process writes its report), SIGKILL if it does not end soon after."""
@@ -117,26 +125,69 @@ def stop_process(proc: subprocess.Popen, first: int = signal.SIGTERM, grace_s: f
         proc.wait()
 
 
+class KillAfterDone(threading.Thread):
+    """SIGKILLs a member as soon as its journal shows its n-th finished step: the worst moment to die.
+
+    A robot journals DONE before its teammates hear of it, so a kill right after the journal line may
+    come before the step's 'done' has left the process. The launcher's loop looks every 20 ms; this
+    thread looks at the journals' sizes every half millisecond. With several candidates, the first to
+    reach n is killed (``victim``); ``delay_ms``: its journal line to the SIGKILL.
+    """
+
+    def __init__(self, candidates: list[Member], n: int, clock: ScaledClock):
+        super().__init__(daemon=True)
+        self.candidates, self.n, self.clock = candidates, n, clock
+        self.stop = threading.Event()
+        self.victim: Member | None = None
+        self.delay_ms: float | None = None
+
+    def run(self) -> None:
+        sizes = {member.name: -1 for member in self.candidates}
+        while not self.stop.is_set():
+            for member in self.candidates:
+                if not member.running:
+                    continue  # not started yet, or ended on its own
+                try:
+                    stat = os.stat(member.journal)
+                except OSError:
+                    continue
+                if stat.st_size != sizes[member.name]:
+                    sizes[member.name] = stat.st_size
+                    if member.dones() >= self.n:
+                        self.delay_ms = round(1000 * (time.time() - stat.st_mtime), 2)
+                        member.kill(self.clock)
+                        self.victim = member
+                        return
+            time.sleep(0.0005)
+
+
 def launch(members: list[Member], clock: ScaledClock, deadline_s: float, *,
            kill: Mapping[str, float] | None = None, kill_at_start: Mapping[str, int] | None = None,
-           restart: Mapping[str, float] | None = None) -> None:
+           kill_after_done: Mapping[str, int] | None = None,
+           restart: Mapping[str, float] | None = None) -> dict[str, float]:
     """Start every member, carry out the kill and restart plans, return when all have ended.
 
     ``kill``: member -> run time (simulated seconds from the run's start, the team's earliest BEGIN in
     the members' journals) at which its process gets SIGKILL;
     ``kill_at_start``: member -> n, SIGKILL as soon as its journal shows it started its n-th step (an
-    event, not a time: the same moment of the run however loaded the machine); ``restart``: member ->
-    seconds after its kill at which a new process takes its place (same endpoint, new incarnation).
-    ``deadline_s``: wall seconds from now after which whatever still runs is stopped. The processes
-    never outlive the call, also when it is interrupted.
+    event, not a time: the same moment of the run however loaded the machine); ``kill_after_done``:
+    member -> n, SIGKILL within about a millisecond of the journal line of its n-th finished step
+    (:class:`KillAfterDone`; member ``"*"``: whichever member gets there first); ``restart``: member -> seconds after its kill at which a new process takes
+    its place (same endpoint, new incarnation). ``deadline_s``: wall seconds from now after which whatever
+    still runs is stopped. The processes never outlive the call, also when it is interrupted. Returns,
+    per member killed after a step, the milliseconds from its journal line to the SIGKILL.
     """
     by_name = {member.name: member for member in members}
     deadline = time.monotonic() + deadline_s
     kill_plan, kill_on_start = dict(kill or {}), dict(kill_at_start or {})
     run_start: float | None = None
+    watchers = [KillAfterDone(members if name == "*" else [by_name[name]], n, clock)
+                for name, n in (kill_after_done or {}).items()]
     try:
         for member in members:
             member.start()
+        for watcher in watchers:
+            watcher.start()
         while time.monotonic() < deadline:
             now = clock.now()
             if kill_plan and run_start is None:
@@ -151,6 +202,11 @@ def launch(members: list[Member], clock: ScaledClock, deadline_s: float, *,
                 # nobody left to tell it what was done, it would do the whole task again.
                 if restart and name in restart and by_name[name].killed_at is not None:
                     by_name[name].restart_at = by_name[name].killed_at + restart[name]
+            for watcher in watchers:  # killed after a step: restarted like any other kill
+                victim = watcher.victim
+                if (victim is not None and victim.killed_at is not None and restart and victim.name in restart
+                        and not victim.restarts and victim.restart_at is None):
+                    victim.restart_at = victim.killed_at + restart[victim.name]
             for member in members:
                 if member.restart_at is not None and now >= member.restart_at:
                     member.restart_at = None
@@ -171,8 +227,13 @@ def launch(members: list[Member], clock: ScaledClock, deadline_s: float, *,
                 break
             time.sleep(0.02)
     finally:  # past the time budget, or interrupted: SIGTERM lets a robot write its report
+        for watcher in watchers:
+            watcher.stop.set()
+            if watcher.is_alive():
+                watcher.join()
         for member in members:
             member.stop()
+    return {w.victim.name: w.delay_ms for w in watchers if w.victim is not None}
 
 
 def run_start_in(members: list[Member]) -> float | None:
@@ -195,18 +256,23 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real
                   host: str = "127.0.0.1", log_level: str = "WARNING", extra_args: dict | None = None,
                   faults: dict | None = None, kill: dict[str, float] | None = None,
                   kill_at_start: dict[str, int] | None = None, restart: dict[str, float] | None = None,
-                  plain: bool = False, allocation: str = "lookahead") -> dict:
+                  plain: bool = False, allocation: str = "lookahead", kill_after_done: dict[str, int] | None = None,
+                  companions: Callable[[Path | None, list[Endpoint], float], list[subprocess.Popen]] | None = None,
+                  ) -> dict:
     """Run the team once, kinematically, and return the run's JSON document (see README).
 
     ``faults``: fault injection for every robot's sends (peers/faults.py fields). ``kill``,
-    ``kill_at_start`` and ``restart``: as :func:`launch`, by robot. ``extra_args``: robot -> {flag: value} added to its
-    command line. Links are CURVE-authenticated with keys made for this run, unless ``plain``.
+    ``kill_at_start``, ``kill_after_done`` and ``restart``: as :func:`launch`, by robot. ``extra_args``:
+    robot -> {flag: value} added to its command line. Links are CURVE-authenticated with keys made for
+    this run, unless ``plain``. ``companions(team_file, endpoints, t0)`` starts processes beside the
+    robots (the fault campaign's attackers; ``team_file`` is None with plain links); they are killed
+    when the run ends.
     """
     tree = load_task(task)
     scenario = load_scenario(scenario_file)
     check_task_against_scenario(tree, scenario)
     names = [robot.name for robot in scenario.robots]
-    for name in (*(kill or {}), *(kill_at_start or {}), *(restart or {})):
+    for name in (*(kill or {}), *(kill_at_start or {}), *(set(kill_after_done or {}) - {"*"}), *(restart or {})):
         scenario.robot(name)  # an unknown robot name is an InputError
     team = [Endpoint(name, host, port) for name, port in zip(names, free_ports(len(names)), strict=True)]
     reach = sim_reach(scenario)  # the sim's IK for the robots it has: about a second, before the clock starts
@@ -234,8 +300,15 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real
             for flag, value in (extra_args or {}).get(name, {}).items():
                 cmd += [flag, str(value)]
             members.append(Member(name, cmd, report, journal))
-        launch(members, clock, STARTUP_S + timeout + EXTRA_WAIT_S, kill=kill, kill_at_start=kill_at_start,
-               restart=restart)
+        extra = companions(None if plain else Path(tmp, "keys", TEAM_FILE), team, clock.t0) if companions else []
+        try:
+            kill_delays = launch(members, clock, STARTUP_S + timeout + EXTRA_WAIT_S, kill=kill,
+                                 kill_at_start=kill_at_start, kill_after_done=kill_after_done, restart=restart)
+        finally:
+            for proc in extra:
+                if proc.poll() is None:
+                    proc.kill()
+                proc.wait()
         reports = {m.name: m.read_report() for m in members}
         events = [e for m in members for e in journal_events(m)]
     run_start = run_start_of(events)  # time 0 of the tables: the team's earliest BEGIN
@@ -259,7 +332,8 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real
         "killed": {m.name: round(m.killed_at - run_start, 3) for m in members if m.killed_at is not None},
         "restarted": sorted(m.name for m in members if m.restarts),
         "abandoned": sorted(m.name for m in members if m.abandoned),
-        "robot_stats": {name: rep and {k: rep[k] for k in ("stats", "transport", "cycles")}
+        "kill_delays_ms": kill_delays,
+        "robot_stats": {name: rep and {k: rep.get(k) for k in ("stats", "transport", "cycles", "loop_period_ms")}
                         for name, rep in reports.items()},
         # What each robot of the run's end knew was done (an abandoned restart never rejoined: left out).
         "robot_done": {m.name: reports[m.name]["done"] for m in members

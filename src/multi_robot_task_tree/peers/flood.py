@@ -4,6 +4,9 @@ It holds a team key (``--as ROBOT``: that robot's secret key file next to the te
 key would be used) or none (``--plain``), and sends for ``--seconds`` as fast as ZeroMQ takes it:
 
 * ``junk``: invalid frames of ``--size`` bytes (not JSON);
+* ``costly``: invalid frames that are as dear to refuse as a frame can be (a 60 KB digest whose last
+  of some 4,000 entries is wrong), each on a new connection, so that no connection is ignored for having
+  sent one;
 * ``spoof``: well-formed messages in another robot's name (``--name``), with a routing id of that name;
 * ``done``: well-formed ``done`` messages for node ids ``0`` .. ``0.N.N`` in the key's own robot's name;
 * ``silent``: connections that say nothing, one after another (``--reconnect-s`` apart), named ``--name``.
@@ -28,7 +31,7 @@ from ..errors import InputError, exit_on_input_error
 from .team import SECRET_SUFFIX, load_key_pair, load_team
 from .wire import encode
 
-KINDS = ("junk", "spoof", "done", "silent")
+KINDS = ("junk", "costly", "spoof", "done", "silent")
 
 
 def connect(context: zmq.Context, url: str, curve: tuple[bytes, bytes, bytes] | None,
@@ -53,14 +56,36 @@ def node_ids(depth: int = 3, width: int = 8) -> list[str]:
     return ids
 
 
+def costly_frame(robot: str) -> bytes:
+    """A digest that checks out until its very last entry (about 60 KB): the dearest frame to refuse."""
+    entry = ["0.1.2", robot]
+    done = [entry] * (60_000 // len(json.dumps(entry, separators=(",", ":")))) + [["0.1", 5]]
+    return json.dumps({"v": 1, "type": "digest", "robot": robot, "seq": 0, "time": 0.0, "done": done, "held": [],
+                       "last_claim": 0, "tree": "ab"}, separators=(",", ":")).encode()
+
+
 def flood(url: str, curve: tuple[bytes, bytes, bytes] | None, kind: str, seconds: float, *, robot: str = "",
-          name: str = "", size: int = 60_000, reconnect_s: float = 0.06) -> dict:
-    """Send for ``seconds``; returns counts of what was sent and what ZeroMQ refused to queue."""
+          name: str = "", size: int = 60_000, reconnect_s: float = 0.06, rate: float = 0.0) -> dict:
+    """Send for ``seconds`` (at most ``rate`` frames per second; 0: as fast as ZeroMQ takes them);
+    returns counts of what was sent and what ZeroMQ refused to queue."""
     context = zmq.Context()
     sent = refused = connections = 0
     deadline = time.monotonic() + seconds
     try:
-        if kind == "silent":
+        if kind == "costly":
+            frame, open_socks = costly_frame(robot or "pr2"), []
+            while time.monotonic() < deadline:
+                sock = connect(context, url, curve, None)
+                sock.send(frame, copy=False)
+                sent += 1
+                connections += 1
+                open_socks.append((time.monotonic(), sock))
+                while open_socks and time.monotonic() - open_socks[0][0] > 1.0:  # its frame has gone by then
+                    open_socks.pop(0)[1].close(linger=0)
+                time.sleep(1.0 / (rate or 200.0))  # new connections per second: 200 unless told
+            for _, sock in open_socks:
+                sock.close(linger=0)
+        elif kind == "silent":
             while time.monotonic() < deadline:
                 sock = connect(context, url, curve, name.encode() or None)
                 connections += 1
@@ -77,8 +102,12 @@ def flood(url: str, curve: tuple[bytes, bytes, bytes] | None, kind: str, seconds
                 frames = [encode({"v": 1, "type": mtype, "robot": sender, "seq": seq, "time": 0.0, "node": node,
                                   "claim": 1}) for seq, node in enumerate(node_ids())]
             seq = 0
+            batch = 100 if rate <= 0 else max(1, int(rate / 100))
+            started = time.monotonic()
             while time.monotonic() < deadline:
-                for _ in range(100):
+                if rate > 0 and (ahead := seq / rate - (time.monotonic() - started)) > 0:
+                    time.sleep(ahead)
+                for _ in range(batch):
                     try:
                         sock.send(frames[seq % len(frames)], zmq.NOBLOCK, copy=False)
                         sent += 1
@@ -104,6 +133,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--size", type=int, default=60_000, help="junk: bytes per frame (default 60000)")
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--reconnect-s", type=float, default=0.06, help="silent: seconds between connections")
+    parser.add_argument("--rate", type=float, default=0.0,
+                        help="frames per second at most (default 0: as fast as ZeroMQ takes them)")
     parser.add_argument("--delay-s", type=float, default=0.0, help="wait this long before starting")
     args = parser.parse_args(argv)
     try:
@@ -119,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
         exit_on_input_error(err, parser.prog)
     time.sleep(max(0.0, args.delay_s))
     result = flood(url, curve, args.kind, args.seconds, robot=args.robot or "", name=args.name, size=args.size,
-                   reconnect_s=args.reconnect_s)
+                   reconnect_s=args.reconnect_s, rate=args.rate)
     print(json.dumps(result), flush=True)
     return 0
 
