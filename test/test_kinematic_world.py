@@ -320,3 +320,14 @@ def test_the_executor_says_when_its_behaviour_ends(world, clock, scenario):
     pr2 = KinematicExecutor("pr2", world)
     pr2.start(leaf("Meat"), scenario.objects["Meat"].place)  # out of its reach: refused, ends at once
     assert pr2.ends_at() == clock.t
+
+
+def test_leaf_checks_ask_the_leafs_behaviour_against_the_world(world, clock, scenario):
+    from multi_robot_task_tree.behaviours.registry import LeafChecks
+
+    checks = LeafChecks(world)
+    assert checks.may_start(leaf("Meat")) and not checks.is_done(leaf("Meat"))
+    world.start_motion("baxter", "Meat", scenario.objects["Meat"].place)
+    clock.t = world.motion("baxter").end
+    assert not checks.may_start(leaf("Meat")) and checks.is_done(leaf("Meat"))
+    assert checks.may_start(leaf("Meat")).reason == "Meat is already at its place"

@@ -143,6 +143,21 @@ class PickAndPlace(BehaviourType):
         return resolve(self.sim_motion)(world, robot, goal.object_name, (position.x, position.y, position.z))
 
 
+class LeafChecks:
+    """Each leaf's registered precondition and effect against one world: what the controller asks
+    before it starts a step, takes over a gone teammate's, or believes a teammate's 'done'
+    (``Controller(world=LeafChecks(world))``; its ``WorldCheck``)."""
+
+    def __init__(self, world: World):
+        self.world = world
+
+    def may_start(self, leaf: Behaviour) -> Check:
+        return behaviour_for(leaf).precondition(leaf.obj, self.world)
+
+    def is_done(self, leaf: Behaviour) -> Check:
+        return behaviour_for(leaf).effect(leaf.obj, self.world)
+
+
 if names() != frozenset(BEHAVIOURS):
     raise ImportError(f"the behaviour registry ({', '.join(sorted(names()))}) and the task-file loader's "
                       f"names (tree/loader.py BEHAVIOURS: {', '.join(sorted(BEHAVIOURS))}) disagree")
