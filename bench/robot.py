@@ -47,7 +47,9 @@ from pathlib import Path
 from multi_robot_task_tree.analysis.executions import executions_from_events
 from multi_robot_task_tree.apps.assembly import Layout, Robot, build_robot, run_in_threads
 from multi_robot_task_tree.apps.params import PROCESS, RobotConfig
-from multi_robot_task_tree.behaviours.kinematic import KinematicPickAndPlace
+from multi_robot_task_tree.behaviours.kinematic import KinematicExecutor
+from multi_robot_task_tree.behaviours.kinematic_world import KinematicWorld
+from multi_robot_task_tree.behaviours.motion import MotionModel
 from multi_robot_task_tree.robot.clocks import ScaledClock
 from multi_robot_task_tree.robot.controller import Controller
 from multi_robot_task_tree.tree import activation
@@ -244,14 +246,18 @@ def build_robots(args: argparse.Namespace, case: dict) -> tuple[list[Robot], Sca
     clock = ScaledClock(base.t0 or time.time(), base.real_time_factor)
     objects = {name: tuple(obj["position"]) for name, obj in case["objects"].items()}
     places = {name: tuple(obj["place"]) for name, obj in case["objects"].items()}
+    # The robots of this process share one kinematic world (robots in other processes do not see it).
+    world = KinematicWorld.for_points({n: tuple(r["gripper_start"]) for n, r in case["robots"].items()}, objects,
+                                      clock.now, MotionModel.load(robot_speed=base.robot_speed), places,
+                                      {n: tuple(r["base"]) for n, r in case["robots"].items() if "base" in r})
     robots = []
     for name in filter(None, args.robots.split(",")):
         config = dataclasses.replace(base, robot=name)
         layout = Layout(objects, places, tuple(case["robots"][name]["gripper_start"]),
                         starts={r: tuple(spec["gripper_start"]) for r, spec in case["robots"].items()})
-        executor = KinematicPickAndPlace(layout.gripper_start, objects, clock.now, speed=config.robot_speed)
+        executor = KinematicExecutor(name, world)
         tree = parse_task(case["task"], file=args.case)  # every robot its own copy, as on separate machines
-        robots.append(build_robot(config, tree=tree, layout=layout, executor=executor, world=executor,
+        robots.append(build_robot(config, tree=tree, layout=layout, executor=executor, world=world,
                                   team_clock=clock))
     return robots, clock
 

@@ -13,6 +13,7 @@ its journal as they happen. Nothing here is ROS: the ROS robot node assembles th
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import signal
@@ -20,7 +21,9 @@ import sys
 import time
 
 from ..analysis.executions import executions_from_events
-from ..behaviours.kinematic import KinematicPickAndPlace
+from ..behaviours.kinematic import KinematicExecutor
+from ..behaviours.kinematic_world import KinematicWorld
+from ..behaviours.motion import MotionModel, PickAndPlaceSteps
 from ..errors import InputError, exit_on_input_error
 from ..peers.transport import TransportError
 from ..robot.clocks import ScaledClock
@@ -28,6 +31,7 @@ from .assembly import Layout, Robot, build_robot, load_files
 from .params import PROCESS, RobotConfig
 
 PROG = "multi_robot_task_tree.apps.kinematic_robot"
+FORM_TEAM_S = 30.0  # wall seconds to wait for every teammate's digest before beginning without it
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -74,10 +78,18 @@ def main(argv: list[str] | None = None) -> int:
         logging.basicConfig(level=config.log_level, stream=sys.stderr, format=f"[{name}] %(levelname)s %(message)s")
         tree, scenario = load_files(config)
         clock = ScaledClock(config.t0 or time.time(), config.real_time_factor)
+        # The run's shared world (run_experiment makes it), or, without one, a world of this robot alone.
+        world = (KinematicWorld.open(config.world, clock.now) if config.world else
+                 KinematicWorld.in_memory(scenario, clock.now, MotionModel.load(robot_speed=config.robot_speed)))
+        executor = KinematicExecutor(config.robot, world)
+        # What every robot reaches and how long its steps take come from the world, for this robot's own
+        # choices and for the look-ahead's plan of the team.
         layout = Layout.from_scenario(scenario, config.robot)
-        executor = KinematicPickAndPlace(layout.gripper_start, dict(layout.objects), clock.now,
-                                         speed=config.robot_speed)
-        robot = build_robot(config, tree=tree, layout=layout, executor=executor, world=executor, team_clock=clock)
+        able = layout.team_can_do
+        layout = dataclasses.replace(layout, team_can_do=lambda r, leaf: able(r, leaf) and world.reaches(r, leaf.obj))
+        robot = build_robot(config, tree=tree, layout=layout, executor=executor, world=world, team_clock=clock,
+                            can_do=lambda leaf: world.reaches(config.robot, leaf.obj),
+                            steps=PickAndPlaceSteps.for_scenario(world.model, scenario))
     except InputError as err:
         exit_on_input_error(err, f"robot {name}")
     except TransportError as err:
@@ -86,6 +98,10 @@ def main(argv: list[str] | None = None) -> int:
 
     stop = {"signal": False}
     signal.signal(signal.SIGTERM, lambda *_: stop.update(signal=True))
+    # Form the team first (every teammate heard and synced, as the robot node does), then begin at the
+    # run's common start: a process that came up late on a busy machine does not leave its teammates
+    # claiming alone (and the first claims go to the nearest robot, as in pybullet mode).
+    robot.controller.form_team(FORM_TEAM_S)
     robot.wait_for_start(clock.t0, lambda: stop["signal"])  # every robot's clock reads 0 at the same moment
     deadline = time.monotonic() + config.timeout
 

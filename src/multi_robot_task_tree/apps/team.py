@@ -24,6 +24,7 @@ from pathlib import Path
 
 from ..analysis.executions import executions_from_events, run_start_of
 from ..analysis.timeline import check_executions, makespan_of
+from ..behaviours.kinematic_world import KinematicWorld, check_reach_covers, sim_reach
 from ..peers.team import TEAM_FILE, write_team
 from ..peers.transport import Endpoint, free_ports
 from ..robot.clocks import ScaledClock
@@ -274,8 +275,14 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real
     for name in (*(kill or {}), *(kill_at_start or {}), *(set(kill_after_done or {}) - {"*"}), *(restart or {})):
         scenario.robot(name)  # an unknown robot name is an InputError
     team = [Endpoint(name, host, port) for name, port in zip(names, free_ports(len(names)), strict=True)]
+    reach = sim_reach(scenario)  # the sim's IK for the robots it has: about a second, before the clock starts
+    check_reach_covers(tree, scenario, reach)
     clock = ScaledClock(time.time() + STARTUP_S, real_time_factor)
     with tempfile.TemporaryDirectory(prefix="mrtt_run_") as tmp:
+        # The team's one world, in which their behaviours move the objects (behaviours/kinematic_world.py).
+        world = Path(tmp, "world.json")
+        KinematicWorld.create(world, scenario, t0=clock.t0, real_time_factor=real_time_factor,
+                              robot_speed=robot_speed, reach=reach)
         if plain:
             links = {"plain": True, "team": ",".join(str(e) for e in team)}
         else:
@@ -287,6 +294,7 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real
             config = RobotConfig(task=task, scenario=scenario_file, robot=name, **links, loop_hz=loop_hz,
                                  traffic=traffic, allocation=allocation, journal=str(journal), faults=json.dumps(faults) if faults else "",
                                  real_time_factor=real_time_factor, robot_speed=robot_speed, t0=clock.t0,
+                                 world=str(world),
                                  timeout=timeout, out=str(report), log_level=log_level)
             cmd = [sys.executable, "-m", "multi_robot_task_tree.apps.kinematic_robot", *config.to_argv(PROCESS)]
             for flag, value in (extra_args or {}).get(name, {}).items():

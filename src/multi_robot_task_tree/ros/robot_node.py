@@ -14,6 +14,7 @@ service. The decisions are the controller's (robot/controller.py).
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import threading
 import time
@@ -22,6 +23,8 @@ import rospy
 
 from ..apps.assembly import Layout, build_robot, load_files
 from ..apps.params import ROS, RobotConfig, text_table
+from ..behaviours.kinematic_world import sim_reach
+from ..behaviours.motion import MotionModel, PickAndPlaceSteps
 from ..errors import InputError
 from ..msg import ObjectPoses, TaskEvent, TreeState
 from ..peers.transport import TransportError
@@ -129,16 +132,6 @@ class RosClock:
         return min(self.MAX_WAIT_S, max(0.0, team_s) / self._pace)
 
 
-def reachable_objects(robot: str, scenario) -> set[str]:
-    """Objects whose position and place this robot's arm reaches (IK on the robot model)."""
-    from ..sim.reach import reach_table  # pybullet only where the check is wanted
-
-    table = reach_table(scenario)
-    return {obj for obj in scenario.objects
-            if all(table.get((robot, obj, field)) is not None and table[(robot, obj, field)].ok
-                   for field in ("position", "place"))}
-
-
 def tree_state_msg(controller: Controller, stamp: rospy.Time) -> TreeState:
     return conversions.tree_state_msg(
         controller.tree, robot=controller.robot, cycle=controller.cycle, busy=controller.busy,
@@ -204,7 +197,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     robot = config.robot
 
-    reachable = reachable_objects(robot, scenario) if config.check_reach else None
+    # Every robot's reach (the sim's IK): this robot leaves alone what it cannot reach, and the
+    # look-ahead plans its teammates' work with theirs.
+    reach = sim_reach(scenario) if config.check_reach else {}
+    reachable = None if reach.get(robot) is None else set(reach[robot])
     if reachable is not None:
         rospy.loginfo(f"{robot}: can reach {', '.join(sorted(reachable)) or 'nothing'}")
     if config.object_source == "vision":
@@ -214,14 +210,19 @@ def main(argv: list[str] | None = None) -> int:
     rospy.loginfo(f"{robot}: object poses from {config.object_source}")
     if isinstance(poses, VisionPoseCache) and not poses.wait_first_look():
         rospy.logwarn(f"{robot}: no answer from the vision service yet; starting without object poses")
-    executor = ActionExecutor(f"/{robot}/pick_and_place", f"/{robot}/gripper_pose")
+    executor = ActionExecutor(robot, f"/{robot}/gripper_pose")
     if not executor.wait_for_gripper():
         rospy.logfatal(f"{robot}: no gripper pose on /{robot}/gripper_pose")
         return 1
     try:
+        layout = Layout.from_scenario(scenario, robot)
+        able = layout.team_can_do
+        layout = dataclasses.replace(layout, team_can_do=lambda r, leaf: able(r, leaf) and (
+            reach.get(r) is None or leaf.obj in reach[r]))
         assembled = build_robot(
-            config, tree=tree, layout=Layout.from_scenario(scenario, robot), executor=executor, world=poses,
-            team_clock=RosClock(), can_do=None if reachable is None else (lambda leaf: leaf.obj in reachable))
+            config, tree=tree, layout=layout, executor=executor, world=poses,
+            team_clock=RosClock(), can_do=None if reachable is None else (lambda leaf: leaf.obj in reachable),
+            steps=PickAndPlaceSteps.for_scenario(MotionModel.load(), scenario))
     except (InputError, TransportError) as err:
         print(f"{PROG} {robot}: error: {err}", file=sys.stderr)
         return 2
