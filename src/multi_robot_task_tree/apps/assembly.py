@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 from ..behaviours.base import BehaviourExecutor, Point, carry_work, inverse_horizontal_distance
+from ..behaviours.registry import LeafChecks
+from ..behaviours.world import World
 from ..errors import InputError
 from ..peers.curve import CurveConfig
 from ..peers.team import curve_for, load_team
@@ -179,8 +181,14 @@ class Robot:
 def build_robot(config: RobotConfig, *, tree: TaskTree, layout: Layout, executor: BehaviourExecutor,
                 world: ObjectLocator, team_clock: TeamClock, wall_clock: Callable[[], float] = time.monotonic,
                 can_do: Callable[[Behaviour], bool] | None = None, link: Link | None = None,
-                teammates: list[str] | None = None, steps: allocation.StepModel | None = None) -> Robot:
+                teammates: list[str] | None = None, steps: allocation.StepModel | None = None,
+                checks: World | None = None) -> Robot:
     """Wire one robot: potentials from ``world``, places and work from ``layout``, links from ``config``.
+
+    ``checks``: the world the whole team shares (the run's kinematic world, the sim, what vision sees),
+    asked before a step starts and before a teammate's 'done' is believed; None where the robot's world
+    is its own (a benchmark process's, a kinematic robot without the run's world): then the messages
+    alone decide.
 
     ``link`` and ``teammates`` replace the transport the config describes (tests pass a fake link).
     ``can_do`` narrows what the layout allows (e.g. what the arm reaches). With ``config.journal``, the
@@ -202,7 +210,7 @@ def build_robot(config: RobotConfig, *, tree: TaskTree, layout: Layout, executor
         config.robot, tree, teammates, link, executor, potential,
         place_of=lambda leaf: layout.places[leaf.obj], params=config.controller_params(), can_do=allowed,
         work=lambda leaf: carry_work(layout.objects[leaf.obj], layout.places[leaf.obj]),
-        team_clock=team_clock, wall_clock=wall_clock,
+        team_clock=team_clock, wall_clock=wall_clock, world=None if checks is None else LeafChecks(checks),
         allocator=make_allocator(config, tree, layout, teammates, steps))
     journal = None
     if config.journal:

@@ -88,6 +88,7 @@ def main(argv: list[str] | None = None) -> int:
         able = layout.team_can_do
         layout = dataclasses.replace(layout, team_can_do=lambda r, leaf: able(r, leaf) and world.reaches(r, leaf.obj))
         robot = build_robot(config, tree=tree, layout=layout, executor=executor, world=world, team_clock=clock,
+                            checks=world if config.world else None,
                             can_do=lambda leaf: world.reaches(config.robot, leaf.obj),
                             steps=PickAndPlaceSteps.for_scenario(world.model, scenario))
     except InputError as err:

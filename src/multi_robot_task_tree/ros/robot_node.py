@@ -25,8 +25,9 @@ from ..apps.assembly import Layout, build_robot, load_files
 from ..apps.params import ROS, RobotConfig, text_table
 from ..behaviours.kinematic_world import sim_reach
 from ..behaviours.motion import MotionModel, PickAndPlaceSteps
+from ..behaviours.world import SeenWorld
 from ..errors import InputError
-from ..msg import ObjectPoses, TaskEvent, TreeState
+from ..msg import TaskEvent, TreeState
 from ..peers.transport import TransportError
 from ..robot.controller import Controller
 from ..robot.events import Event
@@ -35,26 +36,9 @@ from . import conversions
 from .action_executor import ActionExecutor
 from .cli import init_node, start_node
 from .run_keys import use_run_keys
+from .sim_world import SimWorldClient
 
 PROG = "robot_node"
-
-
-class ObjectPoseCache:
-    """The latest known position of each object, from an ObjectPoses topic."""
-
-    def __init__(self, topic: str):
-        self._lock = threading.Lock()
-        self._positions: dict[str, tuple[float, float, float]] = {}
-        self._sub = rospy.Subscriber(topic, ObjectPoses, self._on_poses, queue_size=1)
-
-    def _on_poses(self, msg: ObjectPoses) -> None:
-        with self._lock:
-            for name, pose in zip(msg.names, msg.poses, strict=False):
-                self._positions[name] = (pose.position.x, pose.position.y, pose.position.z)
-
-    def object_position(self, name: str) -> tuple[float, float, float] | None:
-        with self._lock:
-            return self._positions.get(name)
 
 
 class VisionPoseCache:
@@ -203,13 +187,19 @@ def main(argv: list[str] | None = None) -> int:
     reachable = None if reach.get(robot) is None else set(reach[robot])
     if reachable is not None:
         rospy.loginfo(f"{robot}: can reach {', '.join(sorted(reachable)) or 'nothing'}")
+    # The world this robot checks steps and teammates' dones against, and reads object positions from:
+    # the sim's ground truth (poses and who holds what), or what the vision service sees.
+    places = {name: obj.place for name, obj in scenario.objects.items()}
     if config.object_source == "vision":
         poses = VisionPoseCache(config.vision_period)
+        world = SeenWorld(poses.object_position, places)
     else:
-        poses = ObjectPoseCache("/sim/object_poses")
+        poses = world = SimWorldClient(places)
     rospy.loginfo(f"{robot}: object poses from {config.object_source}")
     if isinstance(poses, VisionPoseCache) and not poses.wait_first_look():
         rospy.logwarn(f"{robot}: no answer from the vision service yet; starting without object poses")
+    if isinstance(poses, SimWorldClient) and not poses.wait_ready():
+        rospy.logwarn(f"{robot}: no object poses or holders from the sim yet; starting without them")
     executor = ActionExecutor(robot, f"/{robot}/gripper_pose")
     if not executor.wait_for_gripper():
         rospy.logfatal(f"{robot}: no gripper pose on /{robot}/gripper_pose")
@@ -220,7 +210,7 @@ def main(argv: list[str] | None = None) -> int:
         layout = dataclasses.replace(layout, team_can_do=lambda r, leaf: able(r, leaf) and (
             reach.get(r) is None or leaf.obj in reach[r]))
         assembled = build_robot(
-            config, tree=tree, layout=layout, executor=executor, world=poses,
+            config, tree=tree, layout=layout, executor=executor, world=poses, checks=world,
             team_clock=RosClock(), can_do=None if reachable is None else (lambda leaf: leaf.obj in reachable),
             steps=PickAndPlaceSteps.for_scenario(MotionModel.load(), scenario))
     except (InputError, TransportError) as err:
