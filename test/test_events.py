@@ -116,3 +116,15 @@ def test_an_event_from_a_message_of_either_reader():
         Event.from_message(Msg())
     with pytest.raises(InputError, match="not a TaskEvent message"):
         Event.from_message(object())
+
+
+def test_a_step_cut_short_that_the_world_later_shows_done_is_done_by_its_robot():
+    events = [
+        ev(0.0, "pr2", K.BEGIN), ev(0.0, "baxter", K.BEGIN),
+        ev(1.0, "pr2", K.START, CUP, claim=11), ev(1.5, "pr2", K.END, reason="node gone"),
+        ev(6.0, "baxter", K.WORLD_DONE, CUP, reason="Cup is already at its place"),
+        ev(7.0, "baxter", K.START, TEA, claim=21), ev(8.0, "baxter", K.END, reason="killed"),
+    ]
+    runs = {e.behavior: e for e in executions_from_events(events)}
+    assert (runs[CUP].robot, runs[CUP].outcome, runs[CUP].end) == ("pr2", "done", 6.0)
+    assert runs[TEA].outcome == "interrupted"  # nobody found the Tea done

@@ -1,5 +1,6 @@
 """A robot node killed mid-step: the run monitor ends the run when the live robot completes the task,
-and the dead robot's attempt is interrupted, not running and not a success.
+and the dead robot's attempt is interrupted (not running, not a success), or, when the sim's arm
+finished the goal the dead node had sent, done, and not done again.
 
 Real master, real sim node, two robot nodes, the run monitor; the PR2's node gets SIGKILL as soon as
 its journal shows it started a step (an event, not a time: the same moment however loaded the
@@ -60,8 +61,10 @@ def test_a_killed_robot_node_does_not_hold_the_run_up_and_its_step_is_interrupte
     assert monitor.wait(timeout=300) == 0, (tmp_path / "monitor.log").read_text()[-3000:]
     run = json.loads(out.read_text())
     assert run["completed"] and run["violations"] == [], run
-    pr2 = [e for e in run["executions"] if e["robot"] == "pr2"]
-    assert [e.get("outcome") for e in pr2] == ["interrupted"], pr2
+    (cut,) = [e for e in run["executions"] if e["robot"] == "pr2"]
     done_by_baxter = {e["behavior"] for e in run["executions"] if e["robot"] == "baxter" and "outcome" not in e}
-    assert pr2[0]["behavior"] in done_by_baxter  # the step the PR2 had under way was taken over
-    assert len(done_by_baxter) == 4, run["executions"]
+    if cut.get("outcome") == "interrupted":  # the sim had not begun the goal: the Baxter took the step over
+        assert cut["behavior"] in done_by_baxter and len(done_by_baxter) == 4, run["executions"]
+    else:  # the sim's PR2 arm finished the goal its dead node had sent; the Baxter found it done
+        assert "outcome" not in cut and cut["behavior"] not in done_by_baxter, run["executions"]
+        assert len(done_by_baxter) == 3, run["executions"]

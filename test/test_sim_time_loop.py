@@ -8,10 +8,12 @@ Tolerance, and why: the robots' common start is agreed on the parameter server a
 spreads per loop period of simulated time (a loop that falls behind spreads the periods it missed), so
 the curves are the same function of simulated time. What differs is wall latency multiplied by the
 factor: a goal reaches the sim, and its result the robot, a few wall milliseconds late, which at 4x is
-up to ~0.1 simulated second per step edge. So for every state sample of one run, some sample of the
-other within 0.1 s (two loop periods at 20 Hz) must have a level within 10% of the node's peak level.
-Without the catch-up (one spread per step, as before: a loop that falls behind at 4x loses periods)
-this test measured 17.5% on a loaded 2-core machine (load 14); without the common start, 35%.
+up to ~0.1 simulated second per step edge; and a teammate's 'done' is believed once the world shows
+it, at the sim's next pose message (every 0.05 simulated second) and the robot's next cycle after it.
+So for every state sample of one run, some sample of the other within 0.2 s (four loop periods at
+20 Hz) must have a level within 10% of the node's peak level.
+Measured on this 2-core machine at load 4: 7.2%; without the catch-up (one spread per step, as before:
+a loop that falls behind at 4x loses periods) 12.2%, so the test fails; without the common start, 35%.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from multi_robot_task_tree.experiment import run_pybullet
 
 ROOT = Path(__file__).resolve().parents[1]
 FACTORS = (0.5, 4.0)
-SHIFT_S = 0.1
+SHIFT_S = 0.2
 LEVEL_TOLERANCE = 0.10
 
 

@@ -9,10 +9,16 @@ INTERRUPTED of that claim closes it with that outcome. A START with no such end 
 its robot may still be at work, and ``interrupted`` once the robot is known to have stopped: its own
 END, or a later BEGIN of it (a restart: a new process does not carry on the old one's behaviour).
 A teammate's PEER_GONE is not such proof: a robot presumed gone may only be cut off, and still working.
+
+An arm can finish what its robot's process began: the sim's action server carries on a goal whose
+client died, a kinematic motion runs to its end in the shared world. A START cut short so (interrupted,
+or running) whose leaf a teammate later finds done in the world (its WORLD_DONE) is ``done``: nobody
+else worked on it; its end is when the world was seen to show it (the arm finished by then).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable
 
 from ..robot.events import EXECUTION_ENDS, Event, EventKind
@@ -38,6 +44,7 @@ def executions_from_events(events: Iterable[Event], run_start: float | None = No
     for event in ordered:
         by_robot.setdefault(event.robot, []).append(event)
     out: list[Execution] = []
+    started: list[Event] = []  # the START of each execution in ``out``
     for robot, mine in by_robot.items():
         for i, event in enumerate(mine):
             if event.kind is not EventKind.START:
@@ -53,8 +60,23 @@ def executions_from_events(events: Iterable[Event], run_start: float | None = No
             label = event.label or event.node
             out.append(Execution(robot, label, object_of(label), event.time - start_at,
                                  None if end is None else end - start_at, outcome))
+            started.append(event)
+    for found in (e for e in ordered if e.kind is EventKind.WORLD_DONE):
+        _finished_in_the_world(out, started, found, start_at)
     out.sort(key=lambda e: (e.start, e.robot))
     return out
+
+
+def _finished_in_the_world(out: list[Execution], started: list[Event], found: Event, start_at: float) -> None:
+    """The latest attempt at ``found``'s leaf cut short before ``found`` becomes done, unless one is done."""
+    node, seen = found.node, found.time - start_at
+    attempts = [i for i, start in enumerate(started) if start.node == node and out[i].start <= seen]
+    if any(out[i].outcome == "done" for i in attempts):
+        return
+    cut = [i for i in attempts if out[i].outcome in ("interrupted", "running")]
+    if cut:
+        last = max(cut, key=lambda i: out[i].start)
+        out[last] = dataclasses.replace(out[last], outcome="done", end=seen)
 
 
 def _same_attempt(start: Event, end: Event) -> bool:
