@@ -7,13 +7,16 @@ objects in one JSON) instead of a task and a scenario file, so trees of 1,000 no
 file holds at most 64 objects). What it measures, per *phase* of the run (cycle-aligned, so a phase
 holds whole cycles):
 
-* cycles, hence the achieved loop rate;
-* the CPU time of each ``step()`` (``time.thread_time``: the cycle's own work, whatever else the machine
+* cycles run (the loop cycles at its rate only while it has something to decide, and otherwise sleeps
+  until a message or a deadline), and of them the *ticks* (cycles the loop's period called for) and the
+  late ticks (started more than a period after they were due: the loop could not keep its rate);
+* the CPU time of each cycle (``time.thread_time``: the cycle's own work, whatever else the machine
   does) and its wall time;
-* the process's CPU time (``time.process_time``: every thread, ZeroMQ's I/O threads included, and the
+* the process's CPU time (``time.process_time``: every thread, ZeroMQ's I/O threads included, plus its
+  child processes', the transport's receive process among them, from ``/proc``; and the
   message handling ``Controller.run`` does between cycles);
 * messages and bytes sent and received (the transport's counters);
-* at the end, the process's resident memory (``VmRSS``, peak ``VmHWM``).
+* at the end, the resident memory (``VmRSS``, peak ``VmHWM``) of the process and its children.
 
 Phases: ``--mode window`` runs ``warmup`` then ``window`` wall seconds from the common start ``--t0``;
 ``--mode complete`` runs until the task is complete (``run``), lets the team settle, then loops ``idle``
@@ -44,7 +47,9 @@ from pathlib import Path
 from multi_robot_task_tree.analysis.executions import executions_from_events
 from multi_robot_task_tree.apps.assembly import Layout, Robot, build_robot, run_in_threads
 from multi_robot_task_tree.apps.params import PROCESS, RobotConfig
-from multi_robot_task_tree.behaviours.kinematic import KinematicPickAndPlace
+from multi_robot_task_tree.behaviours.kinematic import KinematicExecutor
+from multi_robot_task_tree.behaviours.kinematic_world import KinematicWorld
+from multi_robot_task_tree.behaviours.motion import MotionModel
 from multi_robot_task_tree.robot.clocks import ScaledClock
 from multi_robot_task_tree.robot.controller import Controller
 from multi_robot_task_tree.tree import activation
@@ -54,7 +59,8 @@ SETTLE_S = 0.5  # after the task is complete, before the idle window: late 'done
 
 
 class StepMeter:
-    """Times each ``step()`` of one controller (CPU of its thread, and wall); optionally profiles it."""
+    """Times each cycle (``cycle_once``, what ``Controller.run`` calls) of one controller (CPU of its
+    thread, and wall); optionally profiles it."""
 
     def __init__(self, controller: Controller, profiler: cProfile.Profile | None):
         self.controller = controller
@@ -63,7 +69,7 @@ class StepMeter:
         self.step_start: list[float] = []
         self.profiler = profiler
         self._profiling = False
-        step, handle = controller.step, controller.handle
+        step, handle = controller.cycle_once, controller.handle
 
         def timed_step() -> None:
             cpu, wall = time.thread_time(), time.perf_counter()
@@ -77,7 +83,7 @@ class StepMeter:
             with self._profiled():
                 handle(messages)
 
-        controller.step = timed_step  # the instance's loop calls these: the product's run, metered
+        controller.cycle_once = timed_step  # the instance's loop calls these: the product's run, metered
         controller.handle = profiled_handle
 
     @contextlib.contextmanager
@@ -114,7 +120,7 @@ class Meter:
 
     def switch(self, phase: str | None) -> None:
         """Close the current phase (if any) and open ``phase`` (None: just close)."""
-        wall, cpu = time.perf_counter(), time.process_time()
+        wall, cpu = time.perf_counter(), time.process_time() + children_cpu_s()
         if self.phase is not None:
             self.phases[self.phase] = {"wall_s": wall - self._mark["wall"], "process_cpu_s": cpu - self._mark["cpu"]}
             for m, t in zip(self.meters, self.transports, strict=True):
@@ -127,6 +133,8 @@ class Meter:
                 starts = m.step_start[before["steps"]:]
                 self.robot_phases[c.robot][self.phase] = {
                     "cycles": c.cycle - before["cycles"],
+                    "ticks": c.stats["ticks"] - before["ticks"],
+                    "late_ticks": c.stats["late_ticks"] - before["late_ticks"],
                     "step_cpu_s": summary(steps_cpu),
                     "step_wall_s": summary(steps_wall),
                     "gap_s": summary([b - a for a, b in zip(starts, starts[1:], strict=False)]),
@@ -136,7 +144,8 @@ class Meter:
         self.phase = phase
         self._mark = {"wall": wall, "cpu": cpu}
         for m, t in zip(self.meters, self.transports, strict=True):
-            self._mark[m.controller.robot] = {"cycles": m.controller.cycle, "steps": len(m.step_cpu),
+            self._mark[m.controller.robot] = {"cycles": m.controller.cycle, "ticks": m.controller.stats["ticks"],
+                                              "late_ticks": m.controller.stats["late_ticks"], "steps": len(m.step_cpu),
                                               "transport": _transport_counts(t.stats)}
 
 
@@ -168,16 +177,48 @@ def leaf_census(controller: Controller) -> dict:
             "min_level": levels[0] if levels else None, "max_level": levels[-1] if levels else None}
 
 
-def memory_kb() -> dict:
+def _children() -> list[Path]:
+    """/proc entries of this process's live children (the transports' receive processes)."""
+    me, out = os.getpid(), []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1]) == me:
+                    out.append(entry)
+            except OSError:
+                continue  # gone meanwhile
+    return out
+
+
+def children_cpu_s() -> float:
+    """CPU seconds (user and system) of this process's live children."""
+    total = 0
+    for entry in _children():
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        total += int(fields[11]) + int(fields[12])  # utime, stime: fields 14 and 15 of stat
+    return total / os.sysconf("SC_CLK_TCK")
+
+
+def _status_kb(path: Path) -> dict[str, int]:
     out = {}
     try:
-        for line in Path("/proc/self/status").read_text().splitlines():
+        for line in (path / "status").read_text().splitlines():
             key, _, value = line.partition(":")
             if key in ("VmRSS", "VmHWM"):
                 out[key] = int(value.split()[0])
     except OSError:
         pass
-    return {"rss_kb": out.get("VmRSS"), "peak_rss_kb": out.get("VmHWM")}
+    return out
+
+
+def memory_kb() -> dict:
+    """Resident memory of this process and its children (the receive processes), now and at peak."""
+    parts = [_status_kb(Path("/proc/self")), *(_status_kb(c) for c in _children())]
+    return {"rss_kb": sum(p.get("VmRSS", 0) for p in parts) or None,
+            "peak_rss_kb": sum(p.get("VmHWM", 0) for p in parts) or None}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -205,14 +246,18 @@ def build_robots(args: argparse.Namespace, case: dict) -> tuple[list[Robot], Sca
     clock = ScaledClock(base.t0 or time.time(), base.real_time_factor)
     objects = {name: tuple(obj["position"]) for name, obj in case["objects"].items()}
     places = {name: tuple(obj["place"]) for name, obj in case["objects"].items()}
+    # The robots of this process share one kinematic world (robots in other processes do not see it).
+    world = KinematicWorld.for_points({n: tuple(r["gripper_start"]) for n, r in case["robots"].items()}, objects,
+                                      clock.now, MotionModel.load(robot_speed=base.robot_speed), places,
+                                      {n: tuple(r["base"]) for n, r in case["robots"].items() if "base" in r})
     robots = []
     for name in filter(None, args.robots.split(",")):
         config = dataclasses.replace(base, robot=name)
         layout = Layout(objects, places, tuple(case["robots"][name]["gripper_start"]),
                         starts={r: tuple(spec["gripper_start"]) for r, spec in case["robots"].items()})
-        executor = KinematicPickAndPlace(layout.gripper_start, objects, clock.now, speed=config.robot_speed)
+        executor = KinematicExecutor(name, world)
         tree = parse_task(case["task"], file=args.case)  # every robot its own copy, as on separate machines
-        robots.append(build_robot(config, tree=tree, layout=layout, executor=executor, world=executor,
+        robots.append(build_robot(config, tree=tree, layout=layout, executor=executor, world=world,
                                   team_clock=clock))
     return robots, clock
 

@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 from ..behaviours.base import BehaviourExecutor, Point, carry_work, inverse_horizontal_distance
+from ..behaviours.registry import LeafChecks
+from ..behaviours.world import World
 from ..errors import InputError
 from ..peers.curve import CurveConfig
 from ..peers.team import curve_for, load_team
@@ -32,6 +34,9 @@ from .journal import Journal
 from .params import RobotConfig
 
 log = logging.getLogger("multi_robot_task_tree.robot")
+
+FORM_TEAM_S = 10.0
+"""Wall seconds past the run's start a robot waits for every teammate to answer before it starts."""
 
 
 class ObjectLocator(Protocol):
@@ -132,32 +137,58 @@ class Robot:
             sink(event)
 
     def wait_for_start(self, t0: float, should_stop: Callable[[], bool] = lambda: False) -> None:
-        """Until the UNIX time ``t0``: answer teammates and send heartbeats, but take nothing."""
+        """Form the team (hellos and digests), then wait for the UNIX time ``t0``: answer, take nothing.
+
+        A robot begins once every teammate's digest is in, so from its first cycle it knows what is
+        done and may claim; on a loaded machine a process may come up after ``t0``, and the team then
+        begins when it has. A teammate that is not heard within ``FORM_TEAM_S`` past ``t0`` is not
+        waited for (it is presumed gone after the lease).
+        """
+        deadline = max(time.time(), t0) + FORM_TEAM_S
+        while not self.controller.form_team(timeout_s=0.1):
+            if should_stop():
+                return
+            if time.time() > deadline:
+                log.warning("%s: not every teammate answered; starting anyway", self.name)
+                break
         while (left := t0 - time.time()) > 0 and not should_stop():
             self.controller.keep_alive(min(0.05, left))
 
-    def run(self, should_stop: Callable[[], bool], after_step: Callable[[], None] | None = None) -> None:
-        """The update loop (from BEGIN) until ``should_stop()``."""
-        self.controller.run(should_stop, after_step)
+    def run(self, should_stop: Callable[[], bool], after_step: Callable[[], None] | None = None, *,
+            every_period: bool = False) -> None:
+        """The update loop (from BEGIN) until ``should_stop()`` (see ``Controller.run``)."""
+        self.controller.run(should_stop, after_step, every_period=every_period)
 
     def close(self, reason: str) -> None:
-        """END (INTERRUPTED first if a behaviour is under way), stop the behaviour, close link and journal."""
-        self.controller.end(reason)
-        cancel = getattr(self.executor, "cancel", None)
-        if cancel is not None:
-            cancel()
-        close = getattr(self.link, "close", None)
-        if close is not None:
-            close()
-        if self.journal is not None:
-            self.journal.close()
+        """END (INTERRUPTED first if a behaviour is under way), stop the behaviour, close link and journal.
+
+        The link and the journal are closed whatever happens before (a sink that fails at shutdown): an
+        open link keeps ZeroMQ's threads, and so the process, alive.
+        """
+        try:
+            self.controller.end(reason)
+            cancel = getattr(self.executor, "cancel", None)
+            if cancel is not None:
+                cancel()
+        finally:
+            close = getattr(self.link, "close", None)
+            if close is not None:
+                close()
+            if self.journal is not None:
+                self.journal.close()
 
 
 def build_robot(config: RobotConfig, *, tree: TaskTree, layout: Layout, executor: BehaviourExecutor,
                 world: ObjectLocator, team_clock: TeamClock, wall_clock: Callable[[], float] = time.monotonic,
                 can_do: Callable[[Behaviour], bool] | None = None, link: Link | None = None,
-                teammates: list[str] | None = None, steps: allocation.StepModel | None = None) -> Robot:
+                teammates: list[str] | None = None, steps: allocation.StepModel | None = None,
+                checks: World | None = None) -> Robot:
     """Wire one robot: potentials from ``world``, places and work from ``layout``, links from ``config``.
+
+    ``checks``: the world the whole team shares (the run's kinematic world, the sim, what vision sees),
+    asked before a step starts and before a teammate's 'done' is believed; None where the robot's world
+    is its own (a benchmark process's, a kinematic robot without the run's world): then the messages
+    alone decide.
 
     ``link`` and ``teammates`` replace the transport the config describes (tests pass a fake link).
     ``can_do`` narrows what the layout allows (e.g. what the arm reaches). With ``config.journal``, the
@@ -179,7 +210,7 @@ def build_robot(config: RobotConfig, *, tree: TaskTree, layout: Layout, executor
         config.robot, tree, teammates, link, executor, potential,
         place_of=lambda leaf: layout.places[leaf.obj], params=config.controller_params(), can_do=allowed,
         work=lambda leaf: carry_work(layout.objects[leaf.obj], layout.places[leaf.obj]),
-        team_clock=team_clock, wall_clock=wall_clock,
+        team_clock=team_clock, wall_clock=wall_clock, world=None if checks is None else LeafChecks(checks),
         allocator=make_allocator(config, tree, layout, teammates, steps))
     journal = None
     if config.journal:

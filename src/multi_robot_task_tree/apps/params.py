@@ -106,7 +106,10 @@ class RobotConfig:
     # The kinematic robot process only.
     real_time_factor: float = param(1.0, "simulated seconds per wall second of the kinematic clock",
                                     where=frozenset({PROCESS}), check=_positive)
-    robot_speed: float = param(0.1, "kinematic gripper speed, m/s of simulated time",
+    world: str = param("", "the run's shared kinematic world, a file (run_experiment makes it); without it "
+                       "the robot has a world of its own, which its teammates do not see", where=frozenset({PROCESS}))
+    robot_speed: float = param(0.1, "gripper speed, m/s of simulated time, of robots the kinematic motion "
+                               "model has no calibration for (the sim's robots move as calibrated)",
                                where=frozenset({PROCESS}), check=_positive)
     t0: float = param(0.0, "the run's common start, UNIX time, at which the kinematic clock reads 0 "
                       "(0: when the process starts)", where=frozenset({PROCESS}), check=_non_negative)

@@ -14,6 +14,7 @@ service. The decisions are the controller's (robot/controller.py).
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import threading
 import time
@@ -22,8 +23,11 @@ import rospy
 
 from ..apps.assembly import Layout, build_robot, load_files
 from ..apps.params import ROS, RobotConfig, text_table
+from ..behaviours.kinematic_world import sim_reach
+from ..behaviours.motion import MotionModel, PickAndPlaceSteps
+from ..behaviours.world import SeenWorld
 from ..errors import InputError
-from ..msg import ObjectPoses, TaskEvent, TreeState
+from ..msg import TaskEvent, TreeState
 from ..peers.transport import TransportError
 from ..robot.controller import Controller
 from ..robot.events import Event
@@ -32,26 +36,9 @@ from . import conversions
 from .action_executor import ActionExecutor
 from .cli import init_node, start_node
 from .run_keys import use_run_keys
+from .sim_world import SimWorldClient
 
 PROG = "robot_node"
-
-
-class ObjectPoseCache:
-    """The latest known position of each object, from an ObjectPoses topic."""
-
-    def __init__(self, topic: str):
-        self._lock = threading.Lock()
-        self._positions: dict[str, tuple[float, float, float]] = {}
-        self._sub = rospy.Subscriber(topic, ObjectPoses, self._on_poses, queue_size=1)
-
-    def _on_poses(self, msg: ObjectPoses) -> None:
-        with self._lock:
-            for name, pose in zip(msg.names, msg.poses, strict=False):
-                self._positions[name] = (pose.position.x, pose.position.y, pose.position.z)
-
-    def object_position(self, name: str) -> tuple[float, float, float] | None:
-        with self._lock:
-            return self._positions.get(name)
 
 
 class VisionPoseCache:
@@ -129,16 +116,6 @@ class RosClock:
         return min(self.MAX_WAIT_S, max(0.0, team_s) / self._pace)
 
 
-def reachable_objects(robot: str, scenario) -> set[str]:
-    """Objects whose position and place this robot's arm reaches (IK on the robot model)."""
-    from ..sim.reach import reach_table  # pybullet only where the check is wanted
-
-    table = reach_table(scenario)
-    return {obj for obj in scenario.objects
-            if all(table.get((robot, obj, field)) is not None and table[(robot, obj, field)].ok
-                   for field in ("position", "place"))}
-
-
 def tree_state_msg(controller: Controller, stamp: rospy.Time) -> TreeState:
     return conversions.tree_state_msg(
         controller.tree, robot=controller.robot, cycle=controller.cycle, busy=controller.busy,
@@ -204,24 +181,38 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     robot = config.robot
 
-    reachable = reachable_objects(robot, scenario) if config.check_reach else None
+    # Every robot's reach (the sim's IK): this robot leaves alone what it cannot reach, and the
+    # look-ahead plans its teammates' work with theirs.
+    reach = sim_reach(scenario) if config.check_reach else {}
+    reachable = None if reach.get(robot) is None else set(reach[robot])
     if reachable is not None:
         rospy.loginfo(f"{robot}: can reach {', '.join(sorted(reachable)) or 'nothing'}")
+    # The world this robot checks steps and teammates' dones against, and reads object positions from:
+    # the sim's ground truth (poses and who holds what), or what the vision service sees.
+    places = {name: obj.place for name, obj in scenario.objects.items()}
     if config.object_source == "vision":
         poses = VisionPoseCache(config.vision_period)
+        world = SeenWorld(poses.object_position, places)
     else:
-        poses = ObjectPoseCache("/sim/object_poses")
+        poses = world = SimWorldClient(places)
     rospy.loginfo(f"{robot}: object poses from {config.object_source}")
     if isinstance(poses, VisionPoseCache) and not poses.wait_first_look():
         rospy.logwarn(f"{robot}: no answer from the vision service yet; starting without object poses")
-    executor = ActionExecutor(f"/{robot}/pick_and_place", f"/{robot}/gripper_pose")
+    if isinstance(poses, SimWorldClient) and not poses.wait_ready():
+        rospy.logwarn(f"{robot}: no object poses or holders from the sim yet; starting without them")
+    executor = ActionExecutor(robot, f"/{robot}/gripper_pose")
     if not executor.wait_for_gripper():
         rospy.logfatal(f"{robot}: no gripper pose on /{robot}/gripper_pose")
         return 1
     try:
+        layout = Layout.from_scenario(scenario, robot)
+        able = layout.team_can_do
+        layout = dataclasses.replace(layout, team_can_do=lambda r, leaf: able(r, leaf) and (
+            reach.get(r) is None or leaf.obj in reach[r]))
         assembled = build_robot(
-            config, tree=tree, layout=Layout.from_scenario(scenario, robot), executor=executor, world=poses,
-            team_clock=RosClock(), can_do=None if reachable is None else (lambda leaf: leaf.obj in reachable))
+            config, tree=tree, layout=layout, executor=executor, world=poses, checks=world,
+            team_clock=RosClock(), can_do=None if reachable is None else (lambda leaf: leaf.obj in reachable),
+            steps=PickAndPlaceSteps.for_scenario(MotionModel.load(), scenario))
     except (InputError, TransportError) as err:
         print(f"{PROG} {robot}: error: {err}", file=sys.stderr)
         return 2
@@ -229,7 +220,13 @@ def main(argv: list[str] | None = None) -> int:
     state_pub = rospy.Publisher("~state", TreeState, queue_size=10)
     # Events are few and each matters (the run monitor builds the executions from them): a deep queue.
     events_pub = rospy.Publisher("~events", TaskEvent, queue_size=1000)
-    assembled.on_event(lambda event: events_pub.publish(task_event_msg(event)))
+    def publish_event(event: Event) -> None:
+        try:
+            events_pub.publish(task_event_msg(event))
+        except rospy.ROSException:  # the node is shutting down: its topics are closed (the END, say)
+            pass
+
+    assembled.on_event(publish_event)
     rospy.loginfo(f"{robot}: task {tree.name} ({len(tree.nodes)} nodes), "
                   f"{'PLAIN' if config.plain else 'CURVE'} links")
 
@@ -254,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
         state_pub.publish(tree_state_msg(controller, rospy.Time.now()))
 
     try:
-        assembled.run(rospy.is_shutdown, after_step=publish)
+        assembled.run(rospy.is_shutdown, after_step=publish, every_period=True)  # a state message every cycle
     finally:
         assembled.close("complete" if controller.complete else "stopped")
     return 0

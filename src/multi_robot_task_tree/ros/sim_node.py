@@ -16,6 +16,8 @@ Topics:
                                          (robot_state_publisher turns it into the robot's TF frames)
     /<robot>/gripper_pose                geometry_msgs/PoseStamped, the working gripper's tool frame
     /sim/object_poses                    multi_robot_task_tree/ObjectPoses, ground truth (tests and analysis)
+    /sim/object_holders                  multi_robot_task_tree/ObjectHolders, which gripper holds what (the
+                                         robots' world checks, ros/sim_world.py), with the poses' stamp
     /tf, /tf_static                      world -> <robot>/base_footprint, table, place/<object> (static) and
                                          object/<object> (ros/frames.py names them)
     /sim/scene                           visualization_msgs/MarkerArray, latched: the table, for rviz
@@ -50,7 +52,7 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..errors import InputError
-from ..msg import ObjectPoses, PickAndPlaceAction, PickAndPlaceFeedback, PickAndPlaceResult
+from ..msg import ObjectHolders, ObjectPoses, PickAndPlaceAction, PickAndPlaceFeedback, PickAndPlaceResult
 from ..scenario import check_starts_apart, check_task_against_scenario, load_scenario
 from ..sim import PickAndPlaceMotion, World, check_scenario_reach
 from ..sim.robots import model_for
@@ -234,6 +236,7 @@ class SimNode:
         self.pose_period = 1.0 / pose_hz
         self.clock_pub = rospy.Publisher("/clock", Clock, queue_size=10)
         self.object_pub = rospy.Publisher("/sim/object_poses", ObjectPoses, queue_size=10)
+        self.holder_pub = rospy.Publisher("/sim/object_holders", ObjectHolders, queue_size=10)
         self.gripper_pubs = {robot: rospy.Publisher(f"/{robot}/gripper_pose", PoseStamped, queue_size=10)
                              for robot in world.robot_names}
         self.joint_pubs = {robot: rospy.Publisher(f"/{robot}/joint_states", JointState, queue_size=10)
@@ -270,6 +273,7 @@ class SimNode:
             joints = {robot: self.world.joint_states(robot) for robot in self.world.robot_names}
             grippers = {robot: self.world.gripper_pose(robot) for robot in self.world.robot_names}
             objects = self.world.object_poses()
+            holders = {name: self.world.held_by(name) for name in objects}
         for robot, states in joints.items():
             msg = JointState(name=[n for n, _, _ in states], position=[q for _, q, _ in states],
                              velocity=[v for _, _, v in states])
@@ -283,6 +287,10 @@ class SimNode:
         poses.header.stamp, poses.header.frame_id = stamp, frames.WORLD
         poses.poses = [to_pose(*objects[name]) for name in poses.names]
         self.object_pub.publish(poses)
+        held = sorted(name for name, robot in holders.items() if robot is not None)
+        holding = ObjectHolders(objects=held, robots=[holders[name] for name in held])
+        holding.header.stamp, holding.header.frame_id = stamp, frames.WORLD
+        self.holder_pub.publish(holding)
         self.tf.sendTransform([to_transform(frames.WORLD, frames.object_frame(name), *objects[name], stamp)
                                for name in poses.names])
 

@@ -38,7 +38,10 @@ from multi_robot_task_tree.validation import (
     show,
 )
 
-BEHAVIOURS = {"PickAndPlace"}  # known behaviour names
+# The behaviour names task files may use: the registry's names. Each is a class in behaviours/registry.py
+# (its precondition, kinematic model, action and sim motion), which refuses to load if the two disagree;
+# the names live here because tree/ sits below behaviours/ and does not import it.
+BEHAVIOURS = {"PickAndPlace"}
 TOP_LEVEL_REQUIRED = ("name", "root")
 TOP_LEVEL_OPTIONAL = ("description",)
 
