@@ -65,11 +65,15 @@ class FakeExecutor:
         self.started: list[str] = []
         self.result: BehaviourResult | None = None
         self.running = False
+        self.refuse: list[str] = []  # reasons for the next starts the world refuses on the spot
 
-    def start(self, leaf, place) -> None:
+    def start(self, leaf, place) -> str | None:
         assert not self.running
+        if self.refuse:
+            return self.refuse.pop(0)
         self.started.append(leaf.label)
         self.running, self.result = True, None
+        return None
 
     def poll(self) -> BehaviourResult | None:
         if self.running and self.result is not None:
@@ -594,3 +598,16 @@ def test_a_behaviour_stopped_from_outside_is_not_counted_against_the_attempts():
     team.executors["pr2"].finish()
     run_until(team, lambda: team.robots["pr2"].complete)
     assert len(team.of("pr2", K.FAILED)) == 3 and len(team.of("pr2", K.DONE)) == 1
+
+
+def test_a_start_the_world_refuses_on_the_spot_is_no_attempt_on_record_and_is_tried_again():
+    """Two robots on one object at one instant (a partition longer than the lease): the world lets one
+    begin and refuses the other; the refused one never moved, so no START, and it looks again later."""
+    team = Team(ONE_CUP, {"pr2": {"Cup": 1.0}}, world_retry_s=0.5)
+    team.executors["pr2"].refuse = ["Cup is being picked by baxter"]
+    team.start()
+    run_until(team, lambda: team.executors["pr2"].running)
+    (lost,) = team.of("pr2", K.LOST)
+    assert lost.reason == "the world refused the start: Cup is being picked by baxter"
+    assert len(team.of("pr2", K.START)) == 1 and team.of("pr2", K.CLAIM)[0].claim == lost.claim
+    assert team.robots["pr2"].stats["world_blocked"] == 1 and team.robots["pr2"].failures == {"0.0": 1}

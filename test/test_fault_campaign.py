@@ -27,9 +27,6 @@ def test_short_fault_campaign_completes_without_duplicates_violations_or_loss():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="kinematic robots do not share one world yet (each moves the objects in its own "
-                          "copy), so the world check cannot see a step done by a robot that died or sits "
-                          "across a long partition", strict=False)
 def test_short_fault_campaign_of_the_cases_the_world_check_decides():
     outcomes = run_campaign(3, workers=2, seed=7, cases=list(NEEDS_WORLD_CHECK))
     assert all(o.crashes == 0 for o in outcomes)
@@ -38,8 +35,6 @@ def test_short_fault_campaign_of_the_cases_the_world_check_decides():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="a goal that arrives while a step runs still preempts the step (the action server "
-                          "replaces its goal): the robot node must reject it and keep its step", strict=False)
 def test_a_stray_action_goal_run_in_pybullet():
     outcomes = run_campaign(1, workers=1, seed=7, cases=["stray_goal"])
     assert outcomes[0].fault["stray_goals"] >= 1  # the stray client did send goals while pr2 worked

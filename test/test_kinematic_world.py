@@ -18,7 +18,7 @@ import pytest
 from multi_robot_task_tree.behaviours.kinematic import KinematicExecutor
 from multi_robot_task_tree.behaviours.kinematic_world import WORLD_FORMAT, KinematicWorld
 from multi_robot_task_tree.behaviours.motion import PHASES, MotionModel, RobotTiming
-from multi_robot_task_tree.behaviours.registry import REGISTRY, behaviour_for, names, resolve
+from multi_robot_task_tree.behaviours.registry import REGISTRY, LeafChecks, behaviour_for, names, resolve
 from multi_robot_task_tree.behaviours.world import PLACE_TOLERANCE_M
 from multi_robot_task_tree.errors import InputError
 from multi_robot_task_tree.scenario import load_scenario
@@ -140,8 +140,9 @@ def test_an_executor_moves_the_object_in_the_world_everyone_sees(world, clock, s
 
 def test_the_world_refuses_what_the_sim_refuses(world, clock, scenario):
     baxter, pr2 = KinematicExecutor("baxter", world), KinematicExecutor("pr2", world)
-    pr2.start(leaf("Meat"), scenario.objects["Meat"].place)  # out of the PR2's reach
-    assert pr2.poll().reason == "Meat or its place is out of reach of pr2"
+    # out of the PR2's reach: refused on the spot, nothing runs
+    assert pr2.start(leaf("Meat"), scenario.objects["Meat"].place) == "Meat or its place is out of reach of pr2"
+    assert pr2.poll() is None and pr2.ends_at() is None
     baxter.start(leaf("Meat"), scenario.objects["Meat"].place)
     with pytest.raises(RuntimeError, match="already running"):
         baxter.start(leaf("Left_Bread"), scenario.objects["Left_Bread"].place)
@@ -318,16 +319,34 @@ def test_the_executor_says_when_its_behaviour_ends(world, clock, scenario):
     clock.t = baxter.ends_at()
     assert baxter.poll().success and baxter.ends_at() is None
     pr2 = KinematicExecutor("pr2", world)
-    pr2.start(leaf("Meat"), scenario.objects["Meat"].place)  # out of its reach: refused, ends at once
-    assert pr2.ends_at() == clock.t
+    assert pr2.start(leaf("Meat"), scenario.objects["Meat"].place)  # out of its reach: refused, never running
+    assert pr2.ends_at() is None
 
 
 def test_leaf_checks_ask_the_leafs_behaviour_against_the_world(world, clock, scenario):
-    from multi_robot_task_tree.behaviours.registry import LeafChecks
-
     checks = LeafChecks(world)
     assert checks.may_start(leaf("Meat")) and not checks.is_done(leaf("Meat"))
     world.start_motion("baxter", "Meat", scenario.objects["Meat"].place)
     clock.t = world.motion("baxter").end
     assert not checks.may_start(leaf("Meat")) and checks.is_done(leaf("Meat"))
     assert checks.may_start(leaf("Meat")).reason == "Meat is already at its place"
+
+
+def test_an_object_another_arm_reaches_for_may_not_be_started_on(world, clock, scenario):
+    """A robot taking over a step (its owner wrongly presumed gone) must not reach for an object whose
+    pick-and-place another arm has begun: the precondition says so before the claim, not the motion after."""
+    baxter = KinematicExecutor("baxter", world)
+    baxter.start(leaf("Left_Bread"), scenario.objects["Left_Bread"].place)
+    plan = world.motion("baxter")
+    checks = LeafChecks(world)
+    clock.t = plan.grasped_at / 2  # still reaching: in no gripper yet
+    assert world.held_by("Left_Bread") is None and world.picking("Left_Bread") == "baxter"
+    refused = checks.may_start(leaf("Left_Bread"))
+    assert not refused and refused.reason == "Left_Bread is being picked by baxter"
+    clock.t = (plan.grasped_at + plan.released_at) / 2
+    assert checks.may_start(leaf("Left_Bread")).reason == "Left_Bread is held by baxter"
+    clock.t = plan.released_at + 0.01  # let go, retreating: at its place, but the step is not done yet
+    assert world.at_place("Left_Bread") and world.picking("Left_Bread") == "baxter"
+    assert checks.is_done(leaf("Left_Bread")).reason == "Left_Bread is at its place and baxter's arm is still at work on it"
+    clock.t = plan.end
+    assert world.picking("Left_Bread") is None and checks.is_done(leaf("Left_Bread"))

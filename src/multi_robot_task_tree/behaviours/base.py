@@ -27,8 +27,14 @@ class BehaviourResult:
 
 
 class BehaviourExecutor(Protocol):
-    def start(self, leaf: Behaviour, place: Point) -> None:
-        """Begin ``leaf`` (e.g. pick its object, place it at ``place``); returns at once."""
+    def start(self, leaf: Behaviour, place: Point) -> str | None:
+        """Begin ``leaf`` (e.g. pick its object, place it at ``place``); returns at once.
+
+        None once it began. A reason where the world refused it on the spot, atomically, so that nothing
+        moved (the shared kinematic world does, when another arm began on the object first): no attempt
+        was made, and :meth:`poll` has nothing to report. An executor that learns of refusals later
+        reports them as a failed result instead.
+        """
 
     def poll(self) -> BehaviourResult | None:
         """The result once the behaviour has ended, None while it runs."""

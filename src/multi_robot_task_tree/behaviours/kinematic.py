@@ -27,21 +27,19 @@ class KinematicExecutor:
         self.robot = robot
         self.world = world
         self._running = False
-        self._refused: BehaviourResult | None = None
 
-    def start(self, leaf: Behaviour, place: Point) -> None:
+    def start(self, leaf: Behaviour, place: Point) -> str | None:
         if self._running:
             raise RuntimeError(f"{self.robot}: a behaviour is already running")
         started = behaviour_for(leaf).kinematic_start(self.world, self.robot, leaf.obj, place)
+        if isinstance(started, str):
+            return started  # refused inside the world's one transaction: the arm never moved
         self._running = True
-        self._refused = BehaviourResult(False, started) if isinstance(started, str) else None
+        return None
 
     def poll(self) -> BehaviourResult | None:
         if not self._running:
             return None
-        if self._refused is not None:
-            result, self._refused, self._running = self._refused, None, False
-            return result
         plan = self.world.motion(self.robot)
         if plan is None or self.world.now() < plan.end:
             return None
@@ -50,7 +48,7 @@ class KinematicExecutor:
 
     def cancel(self, reason: str = "cancelled") -> None:
         """Stop the running motion where the arm is (a held object drops); poll() then reports the failure."""
-        if self._running and self._refused is None:
+        if self._running:
             self.world.cancel_motion(self.robot, reason)
 
     @property
@@ -67,8 +65,6 @@ class KinematicExecutor:
         """When the running behaviour ends (the world's clock), so the loop can sleep until then."""
         if not self._running:
             return None
-        if self._refused is not None:
-            return self.world.now()  # a refused start ends at once
         plan = self.world.motion(self.robot)
         return plan.end if plan is not None else None
 

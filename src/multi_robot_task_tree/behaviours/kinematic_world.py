@@ -349,6 +349,12 @@ class KinematicWorld:
         motion = self._latest_motion_of(self.store.read(), name)
         return motion.robot if motion is not None and motion.holding_at(self.clock()) else None
 
+    def picking(self, name: str) -> str | None:
+        motion = self._latest_motion_of(self.store.read(), name)
+        if motion is None or self.clock() >= motion.end:
+            return None
+        return motion.robot
+
     def place_of(self, name: str) -> Point | None:
         entry = self.store.read()["objects"].get(name)
         return _point(entry["place"]) if entry is not None else None

@@ -111,10 +111,14 @@ class PickAndPlace(BehaviourType):
     sim_motion = "multi_robot_task_tree.sim.pick_and_place:PickAndPlaceMotion"
 
     def precondition(self, obj: str, world: World) -> Check:
-        """The object is not at its place and is in no gripper (the paper's precondition)."""
+        """The object is not at its place and is in no gripper (the paper's precondition), nor in the
+        middle of another arm's pick-and-place (a step taken over from a robot wrongly presumed gone)."""
         holder = world.held_by(obj)
         if holder is not None:
             return Check(False, f"{obj} is held by {holder}")
+        picker = world.picking(obj)
+        if picker is not None:
+            return Check(False, f"{obj} is being picked by {picker}")
         if world.object_position(obj) is None:
             return Check(False, f"{obj} is nowhere the world knows")
         if world.at_place(obj):
@@ -122,13 +126,16 @@ class PickAndPlace(BehaviourType):
         return HOLDS
 
     def effect(self, obj: str, world: World) -> Check:
-        """The object rests at its place, in no gripper."""
-        if world.at_place(obj):
-            return HOLDS
+        """The object rests at its place, in no gripper, and no arm is at work on it any more."""
         holder = world.held_by(obj)
         if holder is not None:
             return Check(False, f"{obj} is held by {holder}")
-        return Check(False, f"{obj} is not at its place")
+        if not world.at_place(obj):
+            return Check(False, f"{obj} is not at its place")
+        picker = world.picking(obj)
+        if picker is not None:
+            return Check(False, f"{obj} is at its place and {picker}'s arm is still at work on it")
+        return HOLDS
 
     def kinematic_start(self, world: KinematicWorld, robot: str, obj: str, target: Point) -> MotionPlan | str:
         return world.start_motion(robot, obj, target)

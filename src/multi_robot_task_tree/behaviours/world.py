@@ -41,6 +41,12 @@ class World(Protocol):
     def held_by(self, name: str) -> str | None:
         """The robot whose gripper holds the object, None when it is in no gripper."""
 
+    def picking(self, name: str) -> str | None:
+        """The robot whose arm is at work on the object: a pick-and-place of it under way, from the
+        approach to the end of the retreat; None when none. Wider than :meth:`held_by`: a robot that took
+        a step over does not reach for an object another arm is already reaching for, and a step is done
+        in the world only once the arm that did it has finished (as it is in the robots' records)."""
+
     def at_place(self, name: str) -> bool:
         """The object rests at its place (horizontally within :data:`PLACE_TOLERANCE_M`, in no gripper)."""
 
@@ -86,6 +92,10 @@ class SeenWorld:
         if position is None or place is None:
             return None
         return SOMEONE if position[2] > place[2] + self.lifted_m else None
+
+    def picking(self, name: str) -> str | None:
+        """Seeing cannot tell an arm reaching for an object: only one holding it up (:meth:`held_by`)."""
+        return self.held_by(name)
 
     def at_place(self, name: str) -> bool:
         position, place = self.position_of(name), self.places.get(name)

@@ -645,11 +645,15 @@ class Controller:
             self.link.send({"type": "done", "node": leaf.id, "claim": self.incarnation * 1000 + self._claim_counter})
             self._refresh_tree()
             return False
-        self.stats["world_blocked"] += 1
         log.info("%s: %s may not start now: %s", self.robot, leaf.label, reason)
-        self._world_blocked[leaf.id] = self.wall_clock() + self.params.world_retry_s
-        leaf.state.activation_level = 0.0  # look elsewhere meanwhile
+        self._hold_back(leaf)
         return False
+
+    def _hold_back(self, leaf: Behaviour) -> None:
+        """Not claimed again for ``world_retry_s``: the world said no, so look elsewhere meanwhile."""
+        self.stats["world_blocked"] += 1
+        self._world_blocked[leaf.id] = self.wall_clock() + self.params.world_retry_s
+        leaf.state.activation_level = 0.0
 
     def _start(self, own: OwnClaim) -> None:
         leaf = self.leaves[own.node]
@@ -661,11 +665,23 @@ class Controller:
                 self.link.send({"type": "release", "node": own.node, "claim": own.claim})
             self._emit(EventKind.LOST, leaf, claim=own.claim, reason="the world says it may not start")
             return
+        refusal = self.executor.start(leaf, self.place_of(leaf))
+        if refusal:  # the world's own arbitration (two robots on one object at one instant): nothing moved
+            # Counted, so a refusal the precondition cannot foresee (out of reach, say) ends after
+            # max_attempts like a failure; not an execution on record, since no arm moved.
+            self.failures[leaf.id] = self.failures.get(leaf.id, 0) + 1
+            self.claims.drop_own()
+            self.link.send({"type": "release", "node": own.node, "claim": own.claim})
+            self._emit(EventKind.LOST, leaf, claim=own.claim, reason=f"the world refused the start: {refusal}")
+            self._hold_back(leaf)
+            log.warning("%s: the world refused to start %s (%s)", self.robot, leaf.label, refusal)
+            return
         self.stats["won"] += 1
         self.running, self.running_claim = leaf, own
         leaf.state.active = True
+        # After the executor began, so a refused start is never on record as an attempt; a crash between
+        # the two leaves the motion in the world, whose effect the team checks before redoing the step.
         self._emit(EventKind.START, leaf, claim=own.claim)
-        self.executor.start(leaf, self.place_of(leaf))
         log.info("%s: started %s", self.robot, leaf.label)
         self._refresh_tree()
 

@@ -274,6 +274,7 @@ class SimNode:
             grippers = {robot: self.world.gripper_pose(robot) for robot in self.world.robot_names}
             objects = self.world.object_poses()
             holders = {name: self.world.held_by(name) for name in objects}
+            pickers = {name: self.world.picking(name) for name in objects}
         for robot, states in joints.items():
             msg = JointState(name=[n for n, _, _ in states], position=[q for _, q, _ in states],
                              velocity=[v for _, _, v in states])
@@ -288,7 +289,9 @@ class SimNode:
         poses.poses = [to_pose(*objects[name]) for name in poses.names]
         self.object_pub.publish(poses)
         held = sorted(name for name, robot in holders.items() if robot is not None)
-        holding = ObjectHolders(objects=held, robots=[holders[name] for name in held])
+        picked = sorted(name for name, robot in pickers.items() if robot is not None)
+        holding = ObjectHolders(objects=held, robots=[holders[name] for name in held],
+                                picked_objects=picked, picking_robots=[pickers[name] for name in picked])
         holding.header.stamp, holding.header.frame_id = stamp, frames.WORLD
         self.holder_pub.publish(holding)
         self.tf.sendTransform([to_transform(frames.WORLD, frames.object_frame(name), *objects[name], stamp)

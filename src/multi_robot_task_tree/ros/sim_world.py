@@ -28,6 +28,7 @@ class SimWorldClient:
         self._lock = threading.Lock()
         self._positions: dict[str, Point] = {}
         self._holders: dict[str, str] = {}
+        self._pickers: dict[str, str] = {}
         self._heard_holders = False
         self._subs = [rospy.Subscriber(poses_topic, ObjectPoses, self._on_poses, queue_size=1),
                       rospy.Subscriber(holders_topic, ObjectHolders, self._on_holders, queue_size=1)]
@@ -40,8 +41,9 @@ class SimWorldClient:
 
     def _on_holders(self, msg: ObjectHolders) -> None:
         holders = dict(zip(msg.objects, msg.robots, strict=False))
+        pickers = dict(zip(msg.picked_objects, msg.picking_robots, strict=False))
         with self._lock:
-            self._holders, self._heard_holders = holders, True
+            self._holders, self._pickers, self._heard_holders = holders, pickers, True
 
     def ready(self) -> bool:
         with self._lock:
@@ -62,6 +64,10 @@ class SimWorldClient:
     def held_by(self, name: str) -> str | None:
         with self._lock:
             return self._holders.get(name)
+
+    def picking(self, name: str) -> str | None:
+        with self._lock:
+            return self._pickers.get(name) or self._holders.get(name)
 
     def at_place(self, name: str) -> bool:
         position, place = self.object_position(name), self.places.get(name)

@@ -323,6 +323,14 @@ class World:
         """The robot whose gripper holds the object (a grasp constraint), None when none does."""
         return self.holder_of(name)
 
+    def picking(self, name: str) -> str | None:
+        """The robot whose running motion is on the object (from its approach to the end of its retreat),
+        else the one holding it."""
+        for running in self._controllers:
+            if getattr(running, "object_name", None) == name:
+                return running.robot
+        return self.holder_of(name)
+
     def place_of(self, name: str) -> Vec3 | None:
         """The object's place from the scenario, None when the scenario gives none."""
         return self._places.get(name)
