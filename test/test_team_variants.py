@@ -75,8 +75,9 @@ def any_reach_copy(scenario: str) -> str:
 
 def test_killed_robot_step_is_taken_over_and_what_it_finished_stays_done():
     # Killed as it starts its second step: its first is done and its teammate knows (the claim for the
-    # second went out after the 'done' of the first, on the same link), the second is cut short. An
-    # event, not a time, so the same moment of the run however busy the machine is.
+    # second went out after the 'done' of the first, on the same link). The second is either cut short
+    # and taken over, or, where its motion had begun in the shared world, finished by the arm and found
+    # done there: never done twice. An event, not a time, so the same moment however busy the machine is.
     run = run_kinematic(str(ROOT / "config/tasks/tea_time.yaml"), any_reach_copy("tea_time_1.yaml"),
                         real_time_factor=10, loop_hz=50, kill_at_start={"r1": 2})
     assert run["completed"] and run["violations"] == [], run["violations"]
@@ -86,10 +87,12 @@ def test_killed_robot_step_is_taken_over_and_what_it_finished_stays_done():
     assert len(finished_before) == 1, baxter
     redone = [e for e in run["executions"] if e["robot"] == "r0" and e["behavior"] in finished_before]
     assert redone == []
-    cut = [e for e in baxter if e.get("outcome", "done") != "done"]
-    assert len(cut) == 1 and cut[0]["outcome"] == "interrupted", baxter
-    assert any(e["robot"] == "r0" and e["behavior"] == cut[0]["behavior"] for e in run["executions"]), \
-        "r0 should have taken over the step r1 was killed in"
+    (second,) = [e for e in baxter if e["start"] >= killed_at - 1.0 and e["behavior"] not in finished_before]
+    by_r0 = [e for e in run["executions"] if e["robot"] == "r0" and e["behavior"] == second["behavior"]]
+    if second.get("outcome") == "interrupted":  # cut short before the motion began in the shared world
+        assert by_r0, "r0 should have taken over the step r1 was killed in"
+    else:  # the motion r1 had begun ran to its end in the shared world: r0 found the step done there
+        assert second.get("outcome", "done") == "done" and by_r0 == [], run["executions"]
 
 
 def test_restarted_robot_rejoins_without_redoing_done_steps():
