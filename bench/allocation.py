@@ -50,6 +50,7 @@ from multi_robot_task_tree.instances import write_case
 from multi_robot_task_tree.robot import allocation as product_allocation
 from multi_robot_task_tree.tree.activation import ActivationParams
 from multi_robot_task_tree.tree.loader import parse_task
+from multi_robot_task_tree.tree.nodes import TaskTree
 
 from .cases import random_instance
 from .common import Progress, mean, percentile, table, write_result
@@ -57,6 +58,8 @@ from .schedule import Model, Schedule, auction, greedy, optimum, replay
 from .simulated_team import chained, lookahead, simulate
 
 NAME = "allocation"
+# m/s: the team runs' robots (r0, r1, ...: not calibrated) move at it, and the model's robots with them.
+ROBOT_SPEED = 0.1
 TEAM_MODES = {"lookahead": "ours", "paper": "ours_paper"}  # allocation mode -> method key of its team run
 TEAM_PARTS = ("", "_net", "_replayed")
 MODELLED = ("auction", "greedy", "greedy_or_aware", "greedy_eta_aware", "sim_lookahead", "sim_list_schedule",
@@ -78,7 +81,7 @@ NAMES = {"ours": "ours (team run, look-ahead)", "ours_net": "ours, from the firs
 
 # --- the baselines, on the duration model ------------------------------------------------------------------
 def _optimum_worker(case: dict, incumbent_steps: list, conn) -> None:
-    tree, model = parse_task(case["task"]), Model.of_case(case)
+    tree, model = parse_task(case["task"]), Model.of_case(case, ROBOT_SPEED)
     started = time.process_time()
     best, info = optimum(model, tree, Schedule(list(incumbent_steps)))
     conn.send({"makespan": best.makespan, "allocation": best.allocation(), "steps": best.steps,
@@ -101,7 +104,7 @@ def bounded_optimum(case: dict, incumbent: Schedule, timeout_s: float) -> dict |
 
 
 def baselines(case: dict, optimum_timeout_s: float) -> dict:
-    tree, model = parse_task(case["task"]), Model.of_case(case)
+    tree, model = parse_task(case["task"]), Model.of_case(case, ROBOT_SPEED)
     spans = {"auction": auction(model, tree), "greedy": greedy(model, tree),
              "greedy_or_aware": greedy(model, tree, or_aware=True),
              "greedy_eta_aware": greedy(model, tree, eta_aware=True),
@@ -120,14 +123,16 @@ def baselines(case: dict, optimum_timeout_s: float) -> dict:
 def our_run(case: dict, tmp: Path, mode: str, speed: float, rate: float, threshold: float, falloff: float) -> dict:
     task, scenario = write_case(case, tmp / f"{case['name']}_{mode}_{threshold:g}_{falloff:g}")
     extra = {robot: {"--threshold": threshold, "--falloff": falloff, "--allocation": mode} for robot in case["robots"]}
-    return run_kinematic(task, scenario, real_time_factor=speed, loop_hz=rate, timeout=60.0, extra_args=extra)
+    return run_kinematic(task, scenario, real_time_factor=speed, loop_hz=rate, timeout=60.0, extra_args=extra,
+                         robot_speed=ROBOT_SPEED)
 
 
-def far_grabs(model: Model, schedule_steps: list[tuple[str, str, float, float]]) -> list[dict]:
+def far_grabs(model: Model, tree: TaskTree, schedule_steps: list[tuple[str, str, float, float]]) -> list[dict]:
     """Steps another robot would have reached sooner, counting the work it still had to finish.
 
     For each step robot A started at t, robot B's arrival at the object is (B free) + (B's distance
-    from where it would be) / speed. Fewer than A's arrival: A took the step because it was free first.
+    from where it would be: where its last step left it) / speed. Fewer than A's arrival: A took the
+    step because it was free first.
     """
     by_robot: dict[str, list[tuple[str, float, float]]] = {}
     for robot, label, start, end in sorted(schedule_steps, key=lambda s: s[2]):
@@ -138,12 +143,12 @@ def far_grabs(model: Model, schedule_steps: list[tuple[str, str, float, float]])
         for label, start, end in by_robot.get(robot, []):
             if start >= t:
                 break
-            pos, free = model.places[label[label.index("(") + 1: -1]], end
+            pos, free = model.end_position(robot, tree.by_label[label]), end
         return pos, max(free, t)
 
     out = []
     for robot, label, start, _ in schedule_steps:
-        obj = label[label.index("(") + 1: -1]
+        obj = tree.by_label[label].obj
         pos, _ = where_and_when(robot, start)
         mine = start + math.dist(pos, model.objects[obj]) / model.speed
         for other in model.robots:
@@ -162,7 +167,7 @@ def far_grabs(model: Model, schedule_steps: list[tuple[str, str, float, float]])
 
 def evaluate(case: dict, base: dict, tmp: Path, modes: list[str], speed: float, rate: float, threshold: float,
              falloff: float) -> dict:
-    tree, model = parse_task(case["task"]), Model.of_case(case)
+    tree, model = parse_task(case["task"]), Model.of_case(case, ROBOT_SPEED)
     optimum_span = base["optimum"]
     spans: dict[str, float | None] = {m: base[m] for m in MODELLED}
     runs, far, fallbacks, plans = {}, [], 0, 0
@@ -181,7 +186,7 @@ def evaluate(case: dict, base: dict, tmp: Path, modes: list[str], speed: float, 
                       "executions": run["executions"], "claim_stats": stats,
                       "allocation": sorted(f"{e['robot']}:{e['behavior']}" for e in run["executions"])}
         if mode == "lookahead":
-            far = far_grabs(model, replayed.steps) if ok else []
+            far = far_grabs(model, tree, replayed.steps) if ok else []
             fallbacks, plans = stats["fallbacks"], stats["plans"]
     ratio = {m: (v / optimum_span if v is not None and optimum_span else None) for m, v in spans.items()}
     return {

@@ -1,8 +1,12 @@
-"""Allocation baselines on the kinematic duration model: the optimum, an auction, a greedy planner.
+"""Allocation baselines on the robots' own duration model: the optimum, an auction, a greedy planner.
 
-The model is the one ``behaviours/kinematic.py`` runs: a robot's gripper moves in straight lines at
-``speed`` m/s from where it is to the object, grasps (``grasp_s``), moves to the place pose, releases
-(``grasp_s``), and stays there. A step may start when the leaves before it under every THEN above it are
+The model is the one the kinematic robots run and plan with: a step is a PickAndPlace timed by
+:class:`~multi_robot_task_tree.behaviours.motion.MotionModel` (approach, grasp, lift, carry, place,
+retreat; calibrated for the sim's pr2 and baxter, straight lines at ``speed`` m/s with ``grasp_s`` to
+grasp and again to release for every other robot, such as the benchmarks' r0, r1, ...), taken from
+wherever the gripper is, and it leaves the gripper at the robot's home (its ``gripper_start``), as
+:class:`~multi_robot_task_tree.behaviours.motion.PickAndPlaceSteps` says: the very step model the
+robots' look-ahead plans with. A step may start when the leaves before it under every THEN above it are
 done; an OR needs one child, and once a leaf under one child is started the other children are closed.
 
 Planners (all with zero decision latency, so they bound what a perfect protocol could do):
@@ -28,6 +32,12 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from multi_robot_task_tree.behaviours.motion import (
+    DEFAULT_GRASP_S,
+    DEFAULT_ROBOT_SPEED,
+    MotionModel,
+    PickAndPlaceSteps,
+)
 from multi_robot_task_tree.robot.claims import conflict_sets
 from multi_robot_task_tree.tree import activation
 from multi_robot_task_tree.tree.nodes import Behaviour, Node, TaskTree
@@ -37,23 +47,49 @@ Point = tuple[float, float, float]
 
 @dataclass
 class Model:
-    """Where everything is, and how long a step takes from a given gripper position."""
+    """Where everything is, and the robots' step model: how long a robot's step takes from a given gripper
+    position, and where it leaves the gripper.
 
-    robots: dict[str, Point]  # gripper start, in team order
+    ``motion``: the robots' motion model; by default the shipped calibration with ``speed`` and ``grasp_s``
+    for the robots it does not cover, as ``MotionModel.load`` gives the kinematic robots. ``bases``: each
+    robot's base (the calibrated robots' pause beside the place depends on it); a robot without one has
+    its gripper start for base, as in ``KinematicWorld.for_points``.
+    """
+
+    robots: dict[str, Point]  # gripper start, which is also home, in team order
     objects: dict[str, Point]
     places: dict[str, Point]
-    speed: float = 0.1
-    grasp_s: float = 0.5
+    bases: dict[str, Point] = field(default_factory=dict)
+    speed: float = DEFAULT_ROBOT_SPEED
+    grasp_s: float = DEFAULT_GRASP_S
+    motion: MotionModel | None = None
+
+    def __post_init__(self) -> None:
+        if self.motion is None:
+            self.motion = MotionModel.load(robot_speed=self.speed, grasp_s=self.grasp_s)
+        self.bases = {name: tuple(self.bases.get(name, start)) for name, start in self.robots.items()}
+        self.steps = PickAndPlaceSteps(self.motion, {name: (self.bases[name], start)
+                                                     for name, start in self.robots.items()},
+                                       self.objects, self.places)
 
     @classmethod
-    def of_case(cls, case: dict, speed: float = 0.1, grasp_s: float = 0.5) -> Model:
+    def of_case(cls, case: dict, speed: float = DEFAULT_ROBOT_SPEED, grasp_s: float = DEFAULT_GRASP_S) -> Model:
+        """A case's model; every robot needs its ``base``, as the scenario ``run_kinematic`` writes for it."""
+        missing = [name for name, r in case["robots"].items() if "base" not in r]
+        if missing:
+            raise ValueError(f"case {case.get('name', '?')}: robots {', '.join(missing)} have no base")
         return cls({name: tuple(r["gripper_start"]) for name, r in case["robots"].items()},
                    {name: tuple(o["position"]) for name, o in case["objects"].items()},
-                   {name: tuple(o["place"]) for name, o in case["objects"].items()}, speed, grasp_s)
+                   {name: tuple(o["place"]) for name, o in case["objects"].items()},
+                   {name: tuple(r["base"]) for name, r in case["robots"].items()}, speed, grasp_s)
 
-    def duration(self, gripper: Point, obj: str) -> float:
-        return (math.dist(gripper, self.objects[obj]) + math.dist(self.objects[obj], self.places[obj])) / self.speed \
-            + 2 * self.grasp_s
+    def duration(self, robot: str, gripper: Point, leaf: Behaviour) -> float:
+        """How long ``robot`` takes for ``leaf`` with its gripper at ``gripper`` (the robots' PickAndPlace)."""
+        return self.steps.duration(robot, gripper, leaf)
+
+    def end_position(self, robot: str, leaf: Behaviour) -> Point:
+        """Where ``leaf`` leaves ``robot``'s gripper: home."""
+        return self.steps.end_position(robot, leaf)
 
     def bid(self, gripper: Point, obj: str) -> float:
         """A robot's distance bid: how far its gripper is from the object."""
@@ -144,10 +180,10 @@ class _Sim:
         return self.schedule
 
     def _start(self, robot: str, leaf: Behaviour) -> None:
-        end = self.t + self.model.duration(self.position[robot], leaf.obj)
+        end = self.t + self.model.duration(robot, self.position[robot], leaf)
         self.schedule.steps.append((robot, leaf.label, self.t, end))
         self.taken.add(leaf.id)
-        self.position[robot] = self.model.places[leaf.obj]
+        self.position[robot] = self.model.end_position(robot, leaf)
         self.free_at[robot] = end
         self.running.append((end, robot, leaf))
         mark(self.tree, self.done, self.taken)
@@ -198,10 +234,17 @@ def greedy(model: Model, tree: TaskTree, *, or_aware: bool = False, eta_aware: b
 
 
 def least_durations(model: Model, tree: TaskTree) -> dict[str, float]:
-    """Each leaf's shortest possible duration: from the nearest position a gripper could be in."""
-    positions = list(model.robots.values()) + [model.places[leaf.obj] for leaf in tree.leaves]
-    return {leaf.id: min(model.duration(p, leaf.obj) for p in positions if p != model.places[leaf.obj])
+    """Each leaf's shortest possible duration: by any robot, from any position its gripper could be in
+    when it starts the leaf (its start, or where another leaf leaves it)."""
+    return {leaf.id: min(model.duration(r, p, leaf) for r in model.robots
+                         for p in _positions_before(model, r, leaf, tree.leaves))
             for leaf in tree.leaves}
+
+
+def _positions_before(model: Model, robot: str, leaf: Behaviour, leaves: list[Behaviour]) -> set[Point]:
+    """Where ``robot``'s gripper may be as it starts ``leaf``: its start, or where one of the other
+    ``leaves`` leaves it."""
+    return {model.robots[robot]} | {model.end_position(robot, other) for other in leaves if other.id != leaf.id}
 
 
 # --- the optimum ---------------------------------------------------------------------------------------
@@ -245,14 +288,26 @@ class _BranchAndBound:
         self.ids = sorted(leaves, key=lambda i: tree.by_id[i].index)
         n, k = len(self.ids), len(self.robots)
         index = {leaf_id: i for i, leaf_id in enumerate(self.ids)}
-        objs = [tree.by_id[i].obj for i in self.ids]
+        chosen = [tree.by_id[i] for i in self.ids]
         preds = predecessors(tree, leaves)
         self.pred_mask = [sum(1 << index[p] for p in preds[i]) for i in self.ids]
         self.preds = [[index[p] for p in preds[i]] for i in self.ids]
-        # Gripper positions: robot starts 0..k-1, then the place of leaf u at k+u.
-        positions = [model.robots[r] for r in self.robots] + [model.places[o] for o in objs]
-        self.dur = [[model.duration(p, o) for o in objs] for p in positions]
-        self.min_dur = [min(self.dur[p][u] for p in range(len(positions)) if p != k + u) for u in range(n)]
+        # Gripper positions, numbered: the robots' starts 0..k-1, then where a step leaves a robot (home).
+        positions: dict[Point, int] = {}
+        for r in self.robots:
+            positions.setdefault(model.robots[r], len(positions))
+        self.start_pos = [positions[model.robots[r]] for r in self.robots]
+        self.end_pos = [[positions.setdefault(model.end_position(r, leaf), len(positions)) for leaf in chosen]
+                        for r in self.robots]
+        # dur[r][p][u]: robot r's duration of step u from position p (None where r's gripper never is).
+        reach = [{self.start_pos[r], *self.end_pos[r]} for r in range(k)]
+        points = list(positions)
+        self.dur = [[[model.duration(self.robots[r], points[p], leaf) for leaf in chosen] if p in reach[r] else None
+                     for p in range(len(points))] for r in range(k)]
+        # The least duration of u: any robot, from its start or from where another chosen step leaves it.
+        self.min_dur = [min(self.dur[r][p][u] for r in range(k)
+                            for p in {self.start_pos[r]} | {self.end_pos[r][v] for v in range(n) if v != u})
+                        for u in range(n)]
         succs = [[v for v in range(n) if u in self.preds[v]] for u in range(n)]
         self.tail = [0.0] * n  # the longest chain of minimal durations that must follow u
         for u in reversed(range(n)):  # successors come later in pre-order
@@ -264,7 +319,7 @@ class _BranchAndBound:
         self.nodes = 0
 
     def solve(self) -> float:
-        self._dfs(0, [r for r in range(self.k)], [0.0] * self.k, [0.0] * self.n, (-1.0, -1, -1), 0.0, [])
+        self._dfs(0, list(self.start_pos), [0.0] * self.k, [0.0] * self.n, (-1.0, -1, -1), 0.0, [])
         return self.best
 
     def _bound(self, mask: int, free: list[float], ends: list[float], last_start: float, span: float) -> float:
@@ -302,13 +357,13 @@ class _BranchAndBound:
                 key = (start, r, u)
                 if start < last[0] - self.EPS or (abs(start - last[0]) <= self.EPS and (r, u) <= last[1:]):
                     continue
-                options.append((start + self.dur[pos[r]][u], key))
+                options.append((start + self.dur[r][pos[r]][u], key))
         options.sort()
         for end, (start, r, u) in options:
             if max(span, end) >= self.best - self.EPS:
                 continue
             old_pos, old_free, old_end = pos[r], free[r], ends[u]
-            pos[r], free[r], ends[u] = self.k + u, end, end
+            pos[r], free[r], ends[u] = self.end_pos[r][u], end, end
             plan.append((r, u, start, end))
             self._dfs(mask | 1 << u, pos, free, ends, (start, r, u), max(span, end), plan)
             plan.pop()
@@ -356,9 +411,9 @@ def replay(model: Model, tree: TaskTree, executions: list[dict]) -> Schedule:
             while queue and all(p in ends for p in preds[queue[0].id]):
                 leaf = queue.pop(0)
                 start = max([free[robot]] + [ends[p] for p in preds[leaf.id]])
-                end = start + model.duration(position[robot], leaf.obj)
+                end = start + model.duration(robot, position[robot], leaf)
                 schedule.steps.append((robot, leaf.label, start, end))
-                position[robot], free[robot], ends[leaf.id] = model.places[leaf.obj], end, end
+                position[robot], free[robot], ends[leaf.id] = model.end_position(robot, leaf), end, end
                 progressed = True
         if not progressed:
             raise ValueError("the executions' orders contradict the tree's THEN order")

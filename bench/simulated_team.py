@@ -1,5 +1,8 @@
 """The team's decision rules simulated on the duration model of :mod:`bench.schedule` (a diagnostic).
 
+The model is the robots' own (their motion model; every step leaves the gripper at home), so a rule's
+simulated makespan is what a team run would take without the protocol's latency.
+
 Each robot, when free, decides from the exact shared state (no messages, no latency): robots free at the
 same moment decide one after the other, in team order, each seeing the steps the others just took, as the
 claim rule serialises them. Rules:
@@ -29,19 +32,6 @@ from .schedule import Model, Schedule, least_durations, mark
 Rule = Callable[["TeamSim", str], Behaviour | None]
 
 
-class ModelSteps:
-    """:class:`bench.schedule.Model` as an allocation step model."""
-
-    def __init__(self, model: Model):
-        self.model = model
-
-    def duration(self, robot, position, leaf):
-        return self.model.duration(position, leaf.obj)
-
-    def end_position(self, robot, leaf):
-        return self.model.places[leaf.obj]
-
-
 class TeamSim:
     """Robots deciding one at a time whenever they are free; steps end on the model's durations.
 
@@ -50,7 +40,6 @@ class TeamSim:
 
     def __init__(self, model: Model, tree: TaskTree):
         self.model, self.tree = model, copy.deepcopy(tree)
-        self.steps = ModelSteps(model)
         self.t = 0.0
         self.position = dict(model.robots)
         self.free_at = dict.fromkeys(model.robots, 0.0)
@@ -87,18 +76,18 @@ class TeamSim:
 
     def _start(self, robot: str, leaf: Behaviour) -> None:
         assert leaf in self.allowed_now(), f"{robot} took {leaf.label}, which is not allowed"
-        end = self.t + self.model.duration(self.position[robot], leaf.obj)
+        end = self.t + self.model.duration(robot, self.position[robot], leaf)
         self.schedule.steps.append((robot, leaf.label, self.t, end))
         self.running[leaf.id] = (robot, end)
-        self.position[robot] = self.model.places[leaf.obj]
+        self.position[robot] = self.model.end_position(robot, leaf)
         self.free_at[robot] = end
 
 
 def lookahead(budget: int = allocation.DEFAULT_BUDGET) -> Callable[[Model, TaskTree], Rule]:
-    """Each robot its own :class:`~multi_robot_task_tree.robot.allocation.LookAhead`, as in the product."""
+    """Each robot its own :class:`~multi_robot_task_tree.robot.allocation.LookAhead`, as in the product, on
+    the product's step model (the model's :class:`~multi_robot_task_tree.behaviours.motion.PickAndPlaceSteps`)."""
     def make(model: Model, tree: TaskTree) -> Rule:
-        steps = ModelSteps(model)
-        minds = {r: allocation.LookAhead(r, tree, steps, model.robots, budget=budget) for r in model.robots}
+        minds = {r: allocation.LookAhead(r, tree, model.steps, model.robots, budget=budget) for r in model.robots}
 
         def rule(sim: TeamSim, me: str | None) -> Behaviour | None:
             held = {leaf_id: robot for leaf_id, (robot, _) in sim.running.items()}

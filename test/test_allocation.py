@@ -27,9 +27,9 @@ from multi_robot_task_tree.tree.loader import parse_task  # noqa: E402
 Z_OBJ, Z_GRIP = 0.65, 0.85
 
 
-def steps_of(case: dict) -> KinematicSteps:
-    return KinematicSteps({n: tuple(o["position"]) for n, o in case["objects"].items()},
-                          {n: tuple(o["place"]) for n, o in case["objects"].items()})
+def steps_of(case: dict) -> allocation.StepModel:
+    """The case's step model as the kinematic robots plan with it (the motion model's PickAndPlaceSteps)."""
+    return Model.of_case(case).steps
 
 
 def task(root) -> object:
@@ -67,19 +67,21 @@ def chain_case():
     """r0 stands by the head of a three-step chain and, a little nearer, by a one-step branch; r1 is far.
 
     Nearest-first sends r0 to the short branch and leaves the chain to far r1; the plan gives r0 the chain.
+    The step model is the kinematic robots' (every step ends with the gripper back at its start), the one
+    the benchmark's greedy runs on too.
     """
     tree = task({"AND": [{"THEN": ["PickAndPlace(A)", "PickAndPlace(B)", "PickAndPlace(C)"]}, "PickAndPlace(D)"]})
     objects = {"A": (0.12, 0.0, Z_OBJ), "B": (0.12, 0.15, Z_OBJ), "C": (0.12, 0.3, Z_OBJ), "D": (0.05, 0.0, Z_OBJ)}
     places = {"A": (0.12, 0.1, Z_OBJ), "B": (0.12, 0.25, Z_OBJ), "C": (0.12, 0.4, Z_OBJ), "D": (0.05, -0.1, Z_OBJ)}
     starts = {"r0": (0.0, 0.0, Z_GRIP), "r1": (0.9, 0.0, Z_GRIP)}
-    return tree, KinematicSteps(objects, places), starts, objects, places
+    return tree, Model(starts, objects, places), starts, objects, places
 
 
 def test_the_robot_by_a_chain_takes_the_chain_not_the_nearer_short_branch():
-    tree, model, starts, objects, places = chain_case()
+    tree, bench_model, starts, objects, places = chain_case()
+    model = bench_model.steps
     a, d = tree.by_label["PickAndPlace(A)"], tree.by_label["PickAndPlace(D)"]
     # The benchmark's greedy (nearest first) does worse than the plan on this layout.
-    bench_model = Model({k: v for k, v in starts.items()}, objects, places)
     nearest_first = greedy(bench_model, tree)
     assert ("r0", "PickAndPlace(D)") in [(s[0], s[1]) for s in nearest_first.steps if s[2] == 0.0]
     mind = LookAhead("r0", tree, model, starts)

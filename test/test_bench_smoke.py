@@ -3,8 +3,9 @@
 ``bench/run_all --quick`` runs each benchmark once with the smallest sizes; the test checks that each wrote
 its JSON with the stamp (machine, date, commit) and the figures the docs quote, that the figures are
 plausible (runs complete, the paper's scheme sends more, no heuristic beats the optimum), and that the
-summary and the scale plot exist. The optimum's branch and bound is checked against brute force, and the
-decision-latency arithmetic against a hand-made timeline.
+summary and the scale plot exist. The optimum's branch and bound is checked against brute force, its
+duration model against the kinematic world's motions, and the decision-latency arithmetic against a
+hand-made timeline.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from bench.cases import random_instance  # noqa: E402
+from bench.cases import random_instance, tea_time_case  # noqa: E402
 from bench.latency import decision_latencies  # noqa: E402
 from bench.schedule import Model, allowed, auction, greedy, node_done, optimum, replay  # noqa: E402
 from multi_robot_task_tree.tree.loader import parse_task  # noqa: E402
@@ -144,8 +145,8 @@ def brute_force(model: Model, tree) -> float:
                 child = parent
             for robot in model.robots:
                 start = max(free[robot], ready)
-                end = start + model.duration(position[robot], leaf.obj)
-                visit(done | {leaf.id}, taken | {leaf.id}, {**position, robot: model.places[leaf.obj]},
+                end = start + model.duration(robot, position[robot], leaf)
+                visit(done | {leaf.id}, taken | {leaf.id}, {**position, robot: model.end_position(robot, leaf)},
                       {**free, robot: end}, {**ends, leaf.id: end}, max(span, end))
 
     visit(set(), set(), dict(model.robots), dict.fromkeys(model.robots, 0.0), {}, 0.0)
@@ -163,6 +164,47 @@ def test_optimum_matches_brute_force(seed):
     # The optimum's own plan, replayed, gives the optimum again.
     steps = [{"robot": r, "behavior": label, "start": s, "end": e} for r, label, s, e in best.steps]
     assert replay(model, tree, steps).makespan == pytest.approx(best.makespan)
+
+
+@pytest.mark.parametrize("seed", [*range(4), "tea_time"])
+def test_the_schedule_model_times_a_step_as_the_kinematic_world_runs_it(seed, tmp_path):
+    """The baselines' duration of a step is the team runs' motion: same robot, same gripper position
+    (random instances: robots r0, r1, ... in straight lines; tea time: the calibrated pr2 and baxter)."""
+    from bench.allocation import ROBOT_SPEED
+    from multi_robot_task_tree.behaviours.kinematic_world import KinematicWorld
+    from multi_robot_task_tree.behaviours.motion import MotionModel
+    from multi_robot_task_tree.instances import write_case
+    from multi_robot_task_tree.scenario import load_scenario
+
+    case = tea_time_case() if seed == "tea_time" else random_instance(4000 + seed, 2 + seed % 3, max_leaves=6)
+    tree, model = parse_task(case["task"]), Model.of_case(case, ROBOT_SPEED)
+    scenario = load_scenario(write_case(case, tmp_path)[1])  # as run_kinematic reads the case
+    leaves = tree.leaves
+    clock = [0.0]
+
+    def fresh_world() -> KinematicWorld:
+        return KinematicWorld.in_memory(scenario, lambda: clock[0], MotionModel.load(robot_speed=ROBOT_SPEED))
+
+    for robot in model.robots:
+        for i, leaf in enumerate(leaves):
+            # From home (where every motion parks the gripper) ...
+            world, clock[0] = fresh_world(), 3.0
+            plan = world.start_motion(robot, leaf.obj, scenario.objects[leaf.obj].place)
+            assert plan.end - plan.start == pytest.approx(model.duration(robot, model.robots[robot], leaf), abs=1e-9)
+            clock[0] = plan.end
+            assert world.gripper_position(robot) == pytest.approx(model.end_position(robot, leaf), abs=1e-9)
+            # ... and from wherever a motion of another object, cut short, left it.
+            other = leaves[(i + 1) % len(leaves)]
+            if other.obj == leaf.obj:
+                continue
+            world, clock[0] = fresh_world(), 0.0
+            first = world.start_motion(robot, other.obj, scenario.objects[other.obj].place)
+            clock[0] = first.start + (0.1 + 0.8 * i / len(leaves)) * (first.end - first.start)
+            world.cancel_motion(robot)
+            gripper = world.gripper_position(robot)
+            assert gripper != model.robots[robot]
+            plan = world.start_motion(robot, leaf.obj, scenario.objects[leaf.obj].place)
+            assert plan.end - plan.start == pytest.approx(model.duration(robot, gripper, leaf), abs=1e-9)
 
 
 def test_decision_latency_arithmetic():

@@ -24,8 +24,10 @@ The planner (:func:`plan`) is a list schedule refined by a bounded branch and bo
   usually exhaustive, so the plan is optimal for the model.
 
 The duration model is the robot's, not the planner's: a :class:`StepModel` says how long a robot takes
-for a step from where it is and where it is afterwards (:class:`KinematicSteps` is the kinematic
-behaviour's). Everything here is plain Python: no ROS, no sockets, no clock but the ``now`` it is given.
+for a step from where it is and where it is afterwards (the kinematic robots and the robot nodes give
+their motion model's, ``behaviours/motion.PickAndPlaceSteps``; :class:`KinematicSteps` is the plain
+straight-line model a robot built without one plans with). Everything here is plain Python: no ROS, no
+sockets, no clock but the ``now`` it is given.
 """
 
 from __future__ import annotations
@@ -58,7 +60,9 @@ class StepModel(Protocol):
 
 @dataclass(frozen=True)
 class KinematicSteps:
-    """The kinematic PickAndPlace: straight lines at ``speed`` m/s, ``grasp_s`` at each end; it stays at the place."""
+    """Straight lines at ``speed`` m/s, ``grasp_s`` at each end, and the gripper stays at the place: the step
+    model of a robot built without one (``apps/assembly.make_allocator``'s default). Not the kinematic
+    robots' motion, which parks the gripper at home after every step (``PickAndPlaceSteps``)."""
 
     objects: Mapping[str, Point]
     places: Mapping[str, Point]
