@@ -6,8 +6,9 @@ robots). Robots stand at the table's ends; objects and places lie at random on t
 
 Ours is a real team run (``run_kinematic``: one process per robot over ZeroMQ, kinematic behaviours), in
 the default allocation (``lookahead``) and, for comparison in the same run, in the paper's (``paper``:
-nearest first, the published constants). The others are computed on the same duration model
-(:mod:`bench.schedule`) with zero decision latency:
+nearest first, the published constants). The others are computed with zero decision latency on the
+duration model the team's robots move and plan with (:mod:`bench.schedule`: their motion model at
+``ROBOT_SPEED``, each step ending with the gripper back home):
 
 * ``optimum``: exhaustive search over OR choices, assignments and orders (bounded in time: an instance
   whose search does not finish within ``--optimum-timeout`` is reported and left out of the ratios);
