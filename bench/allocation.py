@@ -30,7 +30,7 @@ reached sooner (it was busy, but would have been done and there earlier).
 Aim: mean within 10% of the optimum and worst within 30%, in the team runs.
 
     ./rosenv python -m bench.allocation [--instances 24] [--large-instances 100] [--modes lookahead,paper]
-        [--sweep-instances 0] [--speed 10] [--rate 100] [--jobs 2] [--optimum-timeout 120]
+        [--sweep-instances 0] [--real-time-factor 10] [--loop-hz 100] [--jobs 2] [--optimum-timeout 120]
 """
 
 from __future__ import annotations
@@ -275,8 +275,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="small-set instances rerun per threshold/falloff pair (0: no sweep)")
     parser.add_argument("--thresholds", default="0.05,0.1,0.3", help="activation thresholds to sweep")
     parser.add_argument("--falloffs", default="0.005,0.02,0.1", help="activation falloffs to sweep")
-    parser.add_argument("--speed", type=float, default=10.0, help="simulated seconds per wall second")
-    parser.add_argument("--rate", type=float, default=100.0, help="loop rate, Hz")
+    parser.add_argument("--real-time-factor", type=float, default=10.0, help="simulated seconds per wall second")
+    parser.add_argument("--loop-hz", type=float, default=100.0, help="loop cycles per simulated second")
     parser.add_argument("--jobs", type=int, default=2, help="team runs at once (each 2-4 processes)")
     parser.add_argument("--optimum-timeout", type=float, default=120.0,
                         help="wall seconds the exhaustive search may take per instance")
@@ -328,9 +328,9 @@ def main(argv: list[str] | None = None) -> int:
         return rows
 
     with tempfile.TemporaryDirectory(prefix="mrtt_alloc_") as tmp:
-        rows = run_many([(c, base[c["name"]], Path(tmp), modes, args.speed, args.rate, defaults.threshold,
+        rows = run_many([(c, base[c["name"]], Path(tmp), modes, args.real_time_factor, args.loop_hz, defaults.threshold,
                           defaults.falloff) for c in cases])
-        sweep_rows = run_many([(c, base[c["name"]], Path(tmp), ["lookahead"], args.speed, args.rate, t, f)
+        sweep_rows = run_many([(c, base[c["name"]], Path(tmp), ["lookahead"], args.real_time_factor, args.loop_hz, t, f)
                                for t, f in sweep_points for c in sweep_cases])
     load_after = os.getloadavg()
     by_set = {name: [r for r in rows if r["instance"] in {c["name"] for c in group}]
@@ -385,7 +385,7 @@ def main(argv: list[str] | None = None) -> int:
                                "large_robots": large_robots, "large_max_leaves": args.large_max_leaves,
                                "large_seed": args.large_seed, "modes": modes,
                                "sweep_instances": args.sweep_instances, "thresholds": thresholds,
-                               "falloffs": falloffs, "speed": args.speed, "rate_hz": args.rate, "jobs": args.jobs,
+                               "falloffs": falloffs, "speed": args.real_time_factor, "rate_hz": args.loop_hz, "jobs": args.jobs,
                                "optimum_timeout_s": args.optimum_timeout,
                                "lookahead": {"budget": product_allocation.DEFAULT_BUDGET,
                                              "stall_s": product_allocation.STALL_S,

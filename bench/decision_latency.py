@@ -3,13 +3,13 @@
 Each run is ``run_kinematic`` (one robot process per robot, real ZeroMQ on loopback). From its
 executions, :mod:`bench.latency` computes each step's ready time (its THEN predecessors done, as logged,
 and the robot's previous step ended) and the latency to its logged start. Times are simulated seconds;
-dividing by the clock's speed gives wall seconds. Reported per team size and rate: median, 95th
+dividing by the real-time factor gives wall seconds. Reported per team size and loop rate: median, 95th
 percentile, mean and range, in milliseconds and in loop periods. Aim: p95 within one loop period.
 
 The published implementation, measured the same way: 0.40-0.45 s on average
 (0.19-0.58 s), at a 50 ms loop.
 
-    ./rosenv python -m bench.decision_latency [--rates 20,100] [--repeats 1] [--speed 4] [--scenarios 1,2,3]
+    ./rosenv python -m bench.decision_latency [--loop-hz 20,100] [--repeats 1] [--real-time-factor 4] [--scenarios 1,2,3]
         [--two-leaves 14] [--eight-leaves 28]
 """
 
@@ -58,9 +58,11 @@ def summarize(latencies_s: list[float], period_s: float) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bench.decision_latency", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--rates", default="20,100", help="loop rates, Hz")
-    parser.add_argument("--repeats", type=int, default=1, help="runs per case and rate")
-    parser.add_argument("--speed", type=float, default=4.0, help="simulated seconds per wall second")
+    parser.add_argument("--loop-hz", default="20,100",
+                        help="the robots' loop rates, cycles per simulated second, comma-separated (default 20,100)")
+    parser.add_argument("--repeats", type=int, default=1, help="runs per case and loop rate")
+    parser.add_argument("--real-time-factor", type=float, default=4.0,
+                        help="simulated seconds per wall second (default 4)")
     parser.add_argument("--eight-leaves", type=int, default=28, help="leaves of the 8-robot task")
     parser.add_argument("--two-leaves", type=int, default=14, help="leaves of the bigger 2-robot task (0: none)")
     parser.add_argument("--teams", default="2,8", help="which team sizes to run")
@@ -68,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out-dir", type=Path, default=None)
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
-    rates = [float(r) for r in args.rates.split(",") if r]
+    rates = [float(r) for r in args.loop_hz.split(",") if r]
     teams = {int(t) for t in args.teams.split(",") if t}
     runs, samples = [], {}
     with tempfile.TemporaryDirectory(prefix="mrtt_latency_") as tmp:
@@ -77,16 +79,16 @@ def main(argv: list[str] | None = None) -> int:
                 for k in range(args.repeats)]
         progress = Progress(len(todo), NAME, args.quiet)
         for (team, label, task, scenario), rate, _k in todo:
-            run = run_kinematic(task, scenario, real_time_factor=args.speed, loop_hz=rate, timeout=120.0)
+            run = run_kinematic(task, scenario, real_time_factor=args.real_time_factor, loop_hz=rate, timeout=120.0)
             tree = load_task(task)
             records = decision_latencies(tree, run["executions"])
-            wall = [r["latency"] / args.speed for r in records if r["waited_for"] != "run start"]
-            first = [r["latency"] / args.speed for r in records if r["waited_for"] == "run start"]
+            wall = [r["latency"] / args.real_time_factor for r in records if r["waited_for"] != "run start"]
+            first = [r["latency"] / args.real_time_factor for r in records if r["waited_for"] == "run start"]
             samples.setdefault((team, rate, "later"), []).extend(wall)
             samples.setdefault((team, rate, "first"), []).extend(first)
             runs.append({"team": team, "case": label, "rate_hz": rate, "makespan": run["makespan"],
                          "completed": run["completed"], "violations": run["violations"],
-                         "steps": [{**r, "latency_wall_s": r["latency"] / args.speed} for r in records]})
+                         "steps": [{**r, "latency_wall_s": r["latency"] / args.real_time_factor} for r in records]})
             progress.step(f"{label} @ {rate:g} Hz: median {percentile(wall, 50) * 1e3:.0f} ms over {len(wall)} steps")
     results = []
     for team in sorted(teams):
@@ -108,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     rows.append(["2 (published)", 20.0, "-", "-", "-", "400-450", "190-580", "-", "-", "-", "-"])
     if not args.quiet:
         print(table(headers, rows))
-    path = write_result(NAME, {"rates": rates, "repeats": args.repeats, "speed": args.speed,
+    path = write_result(NAME, {"rates": rates, "repeats": args.repeats, "speed": args.real_time_factor,
                                "eight_leaves": args.eight_leaves,
                                "two_leaves": args.two_leaves}, results, args.out_dir, argv=argv,
                         extra={"published": PUBLISHED, "runs": runs, "table_md": table(headers, rows, markdown=True)})

@@ -1,7 +1,8 @@
 """Update-loop cost: CPU share, cycles, whether the loop keeps its rate, and memory per robot, by loop rate,
 tree size and team size.
 
-Each configuration runs a team of bench robot processes (:mod:`bench.robot`: the product's robot over
+Loop rates here are cycles per wall second (``--wall-loop-hz``; the robots run that over the real-time
+factor per simulated second). Each configuration runs a team of bench robot processes (:mod:`bench.robot`: the product's robot over
 real ZeroMQ on loopback) for a measured window in the middle of a run, and reports per robot:
 
 * ``cycles/s``: cycles run per wall second. The loop cycles at its rate only while it has something to
@@ -20,7 +21,7 @@ Aims: 200 Hz on the tea-time tree at under 5% of a core per robot, with no more 
 1,000 nodes with 8 robots at 20 Hz (capacity at least 20 Hz, no more than 1% late) in at most half the
 2 cores. How soon the loop decides is ``bench.decision_latency``'s figure.
 
-    ./rosenv python -m bench.loop_cost [--rates 20,100,200] [--trees tea_time,100,1000] [--teams 2,4,8]
+    ./rosenv python -m bench.loop_cost [--wall-loop-hz 20,100,200] [--trees tea_time,100,1000] [--teams 2,4,8]
         [--window 3] [--profile]
 """
 
@@ -37,19 +38,19 @@ from .common import Progress, mean, table, write_result
 from .team import robot_figures, run_team
 
 NAME = "loop_cost"
-SPEED = 2.0  # simulated seconds per wall second: leaves end and new claims are made inside the window
+REAL_TIME_FACTOR = 2.0  # simulated seconds per wall second: leaves end and new claims are made inside the window
 
 
-def measure(tree: str, robots: int, rate: float, window: float, warmup: float) -> dict:
+def measure(tree: str, robots: int, wall_loop_hz: float, window: float, warmup: float) -> dict:
     case = case_for(tree, robots)
-    run = run_team(case, rate=rate, mode="window", warmup=warmup, window=window, speed=SPEED,
-                   timeout=warmup + window + 30)
+    run = run_team(case, wall_loop_hz=wall_loop_hz, mode="window", warmup=warmup, window=window,
+                   real_time_factor=REAL_TIME_FACTOR, timeout=warmup + window + 30)
     per_robot = robot_figures(run, "window")
     rates = [f["rate_hz"] for f in per_robot.values()]
     cpus = [f["cpu_share"] for f in per_robot.values()]
     p95 = max(f["step_cpu_p95_ms"] or 0.0 for f in per_robot.values())
     return {
-        "tree": tree, "nodes": run["nodes"], "leaves": run["leaves"], "robots": robots, "target_hz": rate,
+        "tree": tree, "nodes": run["nodes"], "leaves": run["leaves"], "robots": robots, "target_hz": wall_loop_hz,
         "rate_hz_mean": mean(rates), "rate_hz_min": min(rates),
         "ticks_per_s_mean": mean(f["ticks_per_s"] for f in per_robot.values()),
         "late_tick_share_max": max(f["late_tick_share"] for f in per_robot.values()),
@@ -66,12 +67,12 @@ def measure(tree: str, robots: int, rate: float, window: float, warmup: float) -
     }
 
 
-def profile(tree: str, robots: int, rate: float, window: float, top: int = 25) -> dict:
+def profile(tree: str, robots: int, wall_loop_hz: float, window: float, top: int = 25) -> dict:
     """cProfile one robot process of a run; the functions with the most own time, and cumulative."""
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp, "robot.prof")
-        run_team(case_for(tree, robots), rate=rate, mode="window", warmup=0.25, window=window, speed=SPEED,
-                 timeout=window + 30, profile=path)
+        run_team(case_for(tree, robots), wall_loop_hz=wall_loop_hz, mode="window", warmup=0.25, window=window,
+                 real_time_factor=REAL_TIME_FACTOR, timeout=window + 30, profile=path)
         stats = pstats.Stats(str(path))
     total = stats.total_tt
     rows = []
@@ -80,7 +81,7 @@ def profile(tree: str, robots: int, rate: float, window: float, top: int = 25) -
                      "cum_s": cumtime, "own_share": tottime / total if total else 0.0})
     by_own = sorted(rows, key=lambda r: -r["own_s"])[:top]
     by_cum = sorted(rows, key=lambda r: -r["cum_s"])[:top]
-    return {"tree": tree, "robots": robots, "target_hz": rate, "total_s": total, "by_own_time": by_own,
+    return {"tree": tree, "robots": robots, "target_hz": wall_loop_hz, "total_s": total, "by_own_time": by_own,
             "by_cumulative": by_cum}
 
 
@@ -90,7 +91,9 @@ def parse_list(text: str, kind=float) -> list:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bench.loop_cost", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--rates", default="20,100,200", help="target loop rates, Hz")
+    parser.add_argument("--wall-loop-hz", default="20,100,200",
+                        help="target loop rates, cycles per wall second, comma-separated (the robots' --loop-hz is "
+                             f"this over the real-time factor, {REAL_TIME_FACTOR:g}; default 20,100,200)")
     parser.add_argument("--trees", default="tea_time,100,1000", help="tea_time or node counts")
     parser.add_argument("--teams", default="2,4,8", help="team sizes (robot processes; at most 8)")
     parser.add_argument("--window", type=float, default=3.0, help="measured wall seconds per configuration")
@@ -100,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out-dir", type=Path, default=None, help="results directory (default bench/results)")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
-    rates = parse_list(args.rates)
+    rates = parse_list(args.wall_loop_hz)
     trees = parse_list(args.trees, str)
     teams = parse_list(args.teams, int)
     configs = [(t, n, r) for t in trees for n in teams for r in rates]
@@ -133,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
                         [[p["function"], p["calls"], p["own_s"], f"{p['own_share'] * 100:.1f}%"]
                          for p in prof["by_own_time"][:12]]))
     path = write_result(NAME, {"rates": rates, "trees": trees, "teams": teams, "window_s": args.window,
-                               "warmup_s": args.warmup, "speed": SPEED},
+                               "warmup_s": args.warmup, "speed": REAL_TIME_FACTOR},
                         results, args.out_dir, argv=argv, extra={"aims": aims, "profile": prof,
                                                       "table_md": table(headers, rows, markdown=True)})
     if not args.quiet:

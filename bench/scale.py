@@ -14,7 +14,7 @@ At most 8 processes run at once: a team of 16 runs two robots per process, stepp
 The log-log slopes name the growth order. A PNG (matplotlib, Agg) shows the four curves.
 
     ./rosenv python -m bench.scale [--robots 2,4,8,16] [--leaves 10,30,100,300,1000] [--fixed-leaves 30]
-        [--fixed-robots 4] [--rate 20] [--window 3]
+        [--fixed-robots 4] [--wall-loop-hz 20] [--window 3]
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from .team import robot_figures, run_team
 
 NAME = "scale"
 MODES = ("changes", "paper")
-SPEED = 2.0
+REAL_TIME_FACTOR = 2.0  # simulated seconds per wall second
 
 
 def thin_leaves(task: dict, params: ActivationParams | None = None) -> dict:
@@ -59,13 +59,13 @@ def thin_leaves(task: dict, params: ActivationParams | None = None) -> dict:
     return {"thin_leaves": never, "cycles_to_cross_slowest": math.ceil(slowest)}
 
 
-def point(robots: int, leaves: int, mode: str, rate: float, window: float, warmup: float) -> dict:
+def point(robots: int, leaves: int, mode: str, wall_loop_hz: float, window: float, warmup: float) -> dict:
     case = sized_case(n_leaves=leaves, n_robots=robots, seed=leaves)
-    run = run_team(case, rate=rate, traffic=mode, mode="window", warmup=warmup, window=window, speed=SPEED,
-                   timeout=window + 30)
+    run = run_team(case, wall_loop_hz=wall_loop_hz, traffic=mode, mode="window", warmup=warmup, window=window,
+                   real_time_factor=REAL_TIME_FACTOR, timeout=window + 30)
     figures = robot_figures(run, "window")
     census = list(run["robots"].values())
-    return {"robots": robots, "leaves": run["leaves"], "nodes": run["nodes"], "mode": mode, "target_hz": rate,
+    return {"robots": robots, "leaves": run["leaves"], "nodes": run["nodes"], "mode": mode, "target_hz": wall_loop_hz,
             "processes": len(run["processes"]),
             "step_cpu_ms": mean(f["step_cpu_ms"] for f in figures.values()),
             "rate_hz": mean(f["rate_hz"] for f in figures.values()),
@@ -133,7 +133,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--leaves", default="10,30,100,300,1000", help="tree sizes (team of --fixed-robots)")
     parser.add_argument("--fixed-leaves", type=int, default=30)
     parser.add_argument("--fixed-robots", type=int, default=4)
-    parser.add_argument("--rate", type=float, default=20.0)
+    parser.add_argument("--wall-loop-hz", type=float, default=20.0,
+                        help="loop cycles per wall second (the robots' --loop-hz is this over the real-time factor, "
+                             f"{REAL_TIME_FACTOR:g}; default 20)")
     parser.add_argument("--window", type=float, default=3.0, help="measured wall seconds per point")
     parser.add_argument("--warmup", type=float, default=0.5, help="wall seconds before the window")
     parser.add_argument("--out-dir", type=Path, default=None)
@@ -146,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     progress = Progress(len(jobs), NAME, args.quiet)
     by_robots, by_leaves = [], []
     for axis, robots, leaves, mode in jobs:
-        p = point(robots, leaves, mode, args.rate, args.window, args.warmup)
+        p = point(robots, leaves, mode, args.wall_loop_hz, args.window, args.warmup)
         (by_robots if axis == "robots" else by_leaves).append(p)
         progress.step(f"{robots} robots, {leaves} leaves, {mode}: {p['step_cpu_ms']:.2f} ms/step, "
                       f"{p['bytes_sent_per_s']:.0f} B/s")
@@ -168,8 +170,8 @@ def main(argv: list[str] | None = None) -> int:
         print(table(growth_headers, growth_rows))
     growth_md = table(growth_headers, growth_rows, markdown=True)
     path = write_result(NAME, {"robots": team_sizes, "leaves": tree_sizes, "fixed_leaves": args.fixed_leaves,
-                               "fixed_robots": args.fixed_robots, "rate_hz": args.rate, "window_s": args.window,
-                               "warmup_s": args.warmup, "speed": SPEED},
+                               "fixed_robots": args.fixed_robots, "rate_hz": args.wall_loop_hz, "window_s": args.window,
+                               "warmup_s": args.warmup, "speed": REAL_TIME_FACTOR},
                         {"by_robots": by_robots, "by_leaves": by_leaves, "growth": growth}, out_dir, argv=argv,
                         extra={"png": png.name, "table_md": table(headers, rows, markdown=True),
                                "growth_md": growth_md})

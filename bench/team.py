@@ -35,30 +35,31 @@ def groups_of(names: list[str], max_processes: int) -> list[list[str]]:
     return [names[i::n] for i in range(n)]
 
 
-def run_team(case: dict, *, rate: float = 20.0, traffic: str = "changes", speed: float = 1.0,
+def run_team(case: dict, *, wall_loop_hz: float = 20.0, traffic: str = "changes", real_time_factor: float = 1.0,
              mode: str = "window", warmup: float = 0.25, window: float = 3.0, idle: float = 2.0,
              timeout: float = 120.0, threshold: float | None = None, falloff: float | None = None,
              max_processes: int = MAX_PROCESSES, profile: Path | None = None,
              profile_scope: str = "controller") -> dict:
     """Run ``case`` once; returns the processes' reports merged (see :func:`merge`).
 
-    ``rate`` is the loop's target in cycles per *wall* second, as the figures report it: the robots run
-    ``loop_hz = rate / speed`` cycles per simulated second on a clock ``speed`` times real time.
+    ``wall_loop_hz`` is the loop's target in cycles per *wall* second, as the figures report it: the robots
+    run ``loop_hz = wall_loop_hz / real_time_factor`` cycles per simulated second on a clock
+    ``real_time_factor`` times real time.
     """
     names = list(case["robots"])
     groups = groups_of(names, max_processes)
     ports = free_ports(len(names), HOST)
     team = ",".join(f"{name}@{HOST}:{port}" for name, port in zip(names, ports, strict=True))
     startup = 0.8 + 0.15 * len(groups)
-    clock = ScaledClock(time.time() + startup, speed)
+    clock = ScaledClock(time.time() + startup, real_time_factor)
     with tempfile.TemporaryDirectory(prefix="mrtt_bench_") as tmp:
         case_file = Path(tmp, "case.json")
         case_file.write_text(json.dumps(case))
         members = []
         for i, group in enumerate(groups):
             cmd = [sys.executable, "-m", "bench.robot", "--case", str(case_file), "--robots", ",".join(group),
-                   "--team", team, "--t0", repr(clock.t0), "--real-time-factor", str(speed),
-                   "--loop-hz", repr(rate / speed), "--traffic", traffic, "--mode", mode, "--warmup", str(warmup),
+                   "--team", team, "--t0", repr(clock.t0), "--real-time-factor", str(real_time_factor),
+                   "--loop-hz", repr(wall_loop_hz / real_time_factor), "--traffic", traffic, "--mode", mode, "--warmup", str(warmup),
                    "--window", str(window), "--idle", str(idle), "--timeout", str(timeout),
                    "--out", str(Path(tmp, f"p{i}.json"))]
             if threshold is not None:
@@ -77,10 +78,10 @@ def run_team(case: dict, *, rate: float = 20.0, traffic: str = "changes", speed:
                 raise TeamError(f"bench robot process {member.name} exited with {member.proc.returncode}:\n"
                                 f"{member.stderr_tail()}")
             reports.append(report)
-    return merge(case, reports, speed=speed)
+    return merge(case, reports, real_time_factor=real_time_factor)
 
 
-def merge(case: dict, reports: list[dict], speed: float) -> dict:
+def merge(case: dict, reports: list[dict], real_time_factor: float) -> dict:
     """One document: per process (CPU, memory), per robot (cycles, steps, traffic), the merged timeline."""
     robots, executions = {}, []
     for report in reports:
@@ -92,7 +93,8 @@ def merge(case: dict, reports: list[dict], speed: float) -> dict:
     completed = all(robot["completed"] for robot in robots.values())
     tree = parse_task(case["task"])
     return {
-        "case": case["name"], "nodes": len(tree.nodes), "leaves": len(tree.leaves), "speed": speed,
+        "case": case["name"], "nodes": len(tree.nodes), "leaves": len(tree.leaves),
+        "real_time_factor": real_time_factor,
         "processes": [{k: r[k] for k in ("pid", "robots", "rss_kb", "peak_rss_kb", "phases", "completed_at_s")}
                       for r in reports],
         "robots": robots,

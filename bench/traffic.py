@@ -13,7 +13,7 @@ two modes are compared as sets of (robot, behaviour). Aim: at least 10 times few
 The published implementation: about 320 pickled messages/s, about 69 kB/s each way
 across its ZeroMQ bridge, at a 20 Hz loop, tea-time tree, two robots.
 
-    ./rosenv python -m bench.traffic [--rate 20] [--speed 2] [--scenarios 1,2,3] [--idle 3]
+    ./rosenv python -m bench.traffic [--wall-loop-hz 20] [--real-time-factor 2] [--scenarios 1,2,3] [--idle 3]
 """
 
 from __future__ import annotations
@@ -61,8 +61,11 @@ def _types(figures: dict) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bench.traffic", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--rate", type=float, default=20.0, help="loop rate, Hz (both modes)")
-    parser.add_argument("--speed", type=float, default=2.0, help="simulated seconds per wall second")
+    parser.add_argument("--wall-loop-hz", type=float, default=20.0,
+                        help="loop cycles per wall second, both modes (the robots' --loop-hz is this over the "
+                             "real-time factor; default 20, the published rate)")
+    parser.add_argument("--real-time-factor", type=float, default=2.0,
+                        help="simulated seconds per wall second (default 2)")
     parser.add_argument("--scenarios", default="1,2,3", help="tea_time_N scenarios to run")
     parser.add_argument("--idle", type=float, default=3.0, help="idle seconds measured after the run")
     parser.add_argument("--out-dir", type=Path, default=None)
@@ -75,8 +78,8 @@ def main(argv: list[str] | None = None) -> int:
         case = scenario_case(number)
         by_mode = {}
         for mode in MODES:
-            run = run_team(case, rate=args.rate, traffic=mode, speed=args.speed, mode="complete", idle=args.idle,
-                           timeout=120.0)
+            run = run_team(case, wall_loop_hz=args.wall_loop_hz, traffic=mode, real_time_factor=args.real_time_factor,
+                           mode="complete", idle=args.idle, timeout=120.0)
             by_mode[mode] = {"run": phase_means(run, "run"), "idle": phase_means(run, "idle"),
                              "makespan": run["makespan"], "completed": run["completed"],
                              "violations": run["violations"], "allocation": allocation(run)}
@@ -113,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
         for r in results:
             if not r["same_allocation"]:
                 print(f"{r['case']}: allocations differ: {', '.join(r['allocation_difference'])}")
-    path = write_result(NAME, {"rate_hz": args.rate, "speed": args.speed, "scenarios": scenarios,
+    path = write_result(NAME, {"rate_hz": args.wall_loop_hz, "speed": args.real_time_factor, "scenarios": scenarios,
                                "idle_s": args.idle}, results, args.out_dir, argv=argv,
                         extra={"aims": [aim], "published": PUBLISHED, "table_md": table(headers, rows, markdown=True)})
     if not args.quiet:
