@@ -79,7 +79,7 @@ def load_files(config: RobotConfig) -> tuple[TaskTree, Scenario]:
     return tree, scenario
 
 
-def parse_team(text: str, path: str = "--team") -> list[Endpoint]:
+def parse_endpoints(text: str, path: str = "--team") -> list[Endpoint]:
     """``pr2@127.0.0.1:5601,baxter@127.0.0.1:5602`` -> endpoints."""
     team = [Endpoint.parse(item, path=path) for item in filter(None, (part.strip() for part in text.split(",")))]
     if not team:
@@ -92,7 +92,7 @@ def team_links(config: RobotConfig) -> tuple[list[Endpoint], CurveConfig | None]
     if config.plain:
         if config.team_file:
             return load_team(config.team_file).endpoints(), None
-        return parse_team(config.team), None
+        return parse_endpoints(config.team), None
     team = load_team(config.team_file)
     return team.endpoints(), curve_for(team, config.robot, config.key or None)
 

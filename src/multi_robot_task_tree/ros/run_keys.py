@@ -21,7 +21,7 @@ from pathlib import Path
 
 import rospy
 
-from ..apps.assembly import parse_team
+from ..apps.assembly import parse_endpoints
 from ..errors import InputError
 from ..peers.team import TEAM_FILE, write_team
 from .cli import init_node, start_node
@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     start_node(PROG, __doc__, argv)
     init_node("run_keys")
     try:
-        team = parse_team(str(rospy.get_param("~team", "")), path="~team")
+        team = parse_endpoints(str(rospy.get_param("~team", "")), path="~team")
     except InputError as err:
         print(f"{PROG}: error: {err}", file=sys.stderr)
         return 2
