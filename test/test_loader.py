@@ -53,7 +53,7 @@ def test_simple_tasks_are_one_goal_over_the_sandwich_in_order(name, kind):
     assert all(isinstance(child, Behaviour) for child in tree.root.children)
 
 
-def test_tea_sandwich_and_tea_time_are_the_trees_of_the_issue():
+def test_tea_and_sandwich_trees_have_their_shapes():
     tea = {"THEN": ["PickAndPlace(Cup)", {"AND": ["PickAndPlace(Sugar)", "PickAndPlace(Tea)"]}]}
     sandwich = {
         "THEN": [

@@ -98,7 +98,7 @@ def test_simple_scenarios_run_the_simple_tasks(name):
         check_task_against_scenario(load_task(str(TASKS / f"{task}.yaml")), scn)
 
 
-def test_simple_1_and_2_put_the_pairs_near_the_robots_the_issue_names():
+def test_simple_1_and_2_put_each_pair_of_objects_near_its_robot():
     assert nearest_by_object(scenario("simple_1")) == {
         "Left_Bread": "baxter",
         "Meat": "baxter",
