@@ -12,6 +12,7 @@ import pytest
 from multi_robot_task_tree.errors import InputError
 from multi_robot_task_tree.scenario import (
     MAX_ROBOTS,
+    TABLE_LENGTH_X,
     ObjectSpec,
     RobotSpec,
     Scenario,
@@ -53,7 +54,7 @@ def test_all_expected_scenarios_ship():
 
 
 CENTRE_ROW = {"simple_3"}  # objects halfway between the robots by design: no robot is nearest
-SIM_HALF_X = 0.43  # sim/table.py: the pybullet table is 0.9 m along x; objects stay 2 cm inside its edge
+SIM_HALF_X = TABLE_LENGTH_X / 2 - 0.02  # the pybullet table's half length along x; objects stay 2 cm inside its edge
 
 
 @pytest.mark.parametrize("name", ALL)

@@ -1,8 +1,9 @@
 """The floor and the table between the robots.
 
 Scenario frame: table centre at the origin, table top at z = 0.62 m. The table is 0.9 m deep (along x,
-between the robots, whose bases stand at x = -/+0.75) and 1.2 m wide; only the top collides (the legs
-are drawn, they never meet anything). Its grey differs from every object's colour, and from the floor,
+between the robots, whose bases stand at x = -/+0.75) and 1.2 m wide: :mod:`multi_robot_task_tree.scenario`
+defines these sizes, and checks scenario files against them. Only the top collides (the legs are drawn,
+they never meet anything). Its grey differs from every object's colour, and from the floor,
 so the vision node's background model of the empty table is easy to learn.
 """
 
@@ -10,8 +11,9 @@ from __future__ import annotations
 
 import pybullet as p
 
-TABLE_TOP_Z = 0.62
-TABLE_SIZE = (0.9, 1.2)  # x (between the robots), y
+from multi_robot_task_tree.scenario import TABLE_LENGTH_X, TABLE_TOP_Z, TABLE_WIDTH_Y
+
+TABLE_SIZE = (TABLE_LENGTH_X, TABLE_WIDTH_Y)  # x (between the robots), y
 TABLE_THICKNESS = 0.04
 TABLE_COLOUR = (0.50, 0.50, 0.52, 1.0)
 FLOOR_COLOUR = (0.30, 0.27, 0.24, 1.0)
