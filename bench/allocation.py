@@ -29,7 +29,7 @@ reached sooner (it was busy, but would have been done and there earlier).
 
 Aim: mean within 10% of the optimum and worst within 30%, in the team runs.
 
-    ./rosenv python -m bench.allocation [--instances 24] [--large-instances 100] [--modes lookahead,paper]
+    ./rosenv python -m bench.allocation [--instances 24] [--large-instances 100] [--allocations lookahead,paper]
         [--sweep-instances 0] [--real-time-factor 10] [--loop-hz 100] [--jobs 2] [--optimum-timeout 120]
 """
 
@@ -269,8 +269,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--large-robots", default="2,3,4", help="team sizes of the large set, in turn")
     parser.add_argument("--large-max-leaves", type=int, default=12)
     parser.add_argument("--large-seed", type=int, default=2000)
-    parser.add_argument("--modes", default="lookahead,paper",
-                        help="allocation modes of the team runs (lookahead is 'ours'; paper for comparison)")
+    parser.add_argument("--allocations", default="lookahead,paper",
+                        help="the robots' allocation rules (--allocation) of the team runs (lookahead is 'ours'; paper for comparison)")
     parser.add_argument("--sweep-instances", type=int, default=0,
                         help="small-set instances rerun per threshold/falloff pair (0: no sweep)")
     parser.add_argument("--thresholds", default="0.05,0.1,0.3", help="activation thresholds to sweep")
@@ -283,9 +283,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out-dir", type=Path, default=None)
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
-    modes = [m for m in args.modes.split(",") if m]
+    modes = [m for m in args.allocations.split(",") if m]
     if "lookahead" not in modes or any(m not in TEAM_MODES for m in modes):
-        parser.error(f"--modes: lookahead and any of {', '.join(TEAM_MODES)}, got {args.modes!r}")
+        parser.error(f"--allocations: lookahead and any of {', '.join(TEAM_MODES)}, got {args.allocations!r}")
     defaults = ActivationParams()
     thresholds = [float(x) for x in args.thresholds.split(",") if x]
     falloffs = [float(x) for x in args.falloffs.split(",") if x]
