@@ -30,8 +30,8 @@ reached sooner (it was busy, but would have been done and there earlier).
 
 Aim: mean within 10% of the optimum and worst within 30%, in the team runs.
 
-    ./rosenv python -m bench.allocation [--instances 24] [--large-instances 100] [--modes lookahead,paper]
-        [--sweep-instances 0] [--speed 10] [--rate 100] [--jobs 2] [--optimum-timeout 120]
+    ./rosenv python -m bench.allocation [--instances 24] [--large-instances 100] [--allocations lookahead,paper]
+        [--sweep-instances 0] [--real-time-factor 10] [--loop-hz 100] [--jobs 2] [--optimum-timeout 120]
 """
 
 from __future__ import annotations
@@ -275,23 +275,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--large-robots", default="2,3,4", help="team sizes of the large set, in turn")
     parser.add_argument("--large-max-leaves", type=int, default=12)
     parser.add_argument("--large-seed", type=int, default=2000)
-    parser.add_argument("--modes", default="lookahead,paper",
-                        help="allocation modes of the team runs (lookahead is 'ours'; paper for comparison)")
+    parser.add_argument("--allocations", default="lookahead,paper",
+                        help="the robots' allocation rules (--allocation) of the team runs (lookahead is 'ours'; paper for comparison)")
     parser.add_argument("--sweep-instances", type=int, default=0,
                         help="small-set instances rerun per threshold/falloff pair (0: no sweep)")
     parser.add_argument("--thresholds", default="0.05,0.1,0.3", help="activation thresholds to sweep")
     parser.add_argument("--falloffs", default="0.005,0.02,0.1", help="activation falloffs to sweep")
-    parser.add_argument("--speed", type=float, default=10.0, help="simulated seconds per wall second")
-    parser.add_argument("--rate", type=float, default=100.0, help="loop rate, Hz")
+    parser.add_argument("--real-time-factor", type=float, default=10.0, help="simulated seconds per wall second")
+    parser.add_argument("--loop-hz", type=float, default=100.0, help="loop cycles per simulated second")
     parser.add_argument("--jobs", type=int, default=2, help="team runs at once (each 2-4 processes)")
     parser.add_argument("--optimum-timeout", type=float, default=120.0,
                         help="wall seconds the exhaustive search may take per instance")
     parser.add_argument("--out-dir", type=Path, default=None)
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
-    modes = [m for m in args.modes.split(",") if m]
+    modes = [m for m in args.allocations.split(",") if m]
     if "lookahead" not in modes or any(m not in TEAM_MODES for m in modes):
-        parser.error(f"--modes: lookahead and any of {', '.join(TEAM_MODES)}, got {args.modes!r}")
+        parser.error(f"--allocations: lookahead and any of {', '.join(TEAM_MODES)}, got {args.allocations!r}")
     defaults = ActivationParams()
     thresholds = [float(x) for x in args.thresholds.split(",") if x]
     falloffs = [float(x) for x in args.falloffs.split(",") if x]
@@ -334,9 +334,9 @@ def main(argv: list[str] | None = None) -> int:
         return rows
 
     with tempfile.TemporaryDirectory(prefix="mrtt_alloc_") as tmp:
-        rows = run_many([(c, base[c["name"]], Path(tmp), modes, args.speed, args.rate, defaults.threshold,
+        rows = run_many([(c, base[c["name"]], Path(tmp), modes, args.real_time_factor, args.loop_hz, defaults.threshold,
                           defaults.falloff) for c in cases])
-        sweep_rows = run_many([(c, base[c["name"]], Path(tmp), ["lookahead"], args.speed, args.rate, t, f)
+        sweep_rows = run_many([(c, base[c["name"]], Path(tmp), ["lookahead"], args.real_time_factor, args.loop_hz, t, f)
                                for t, f in sweep_points for c in sweep_cases])
     load_after = os.getloadavg()
     by_set = {name: [r for r in rows if r["instance"] in {c["name"] for c in group}]
@@ -391,7 +391,7 @@ def main(argv: list[str] | None = None) -> int:
                                "large_robots": large_robots, "large_max_leaves": args.large_max_leaves,
                                "large_seed": args.large_seed, "modes": modes,
                                "sweep_instances": args.sweep_instances, "thresholds": thresholds,
-                               "falloffs": falloffs, "speed": args.speed, "rate_hz": args.rate, "jobs": args.jobs,
+                               "falloffs": falloffs, "speed": args.real_time_factor, "rate_hz": args.loop_hz, "jobs": args.jobs,
                                "optimum_timeout_s": args.optimum_timeout,
                                "lookahead": {"budget": product_allocation.DEFAULT_BUDGET,
                                              "stall_s": product_allocation.STALL_S,

@@ -12,6 +12,7 @@ import pytest
 from multi_robot_task_tree.errors import InputError
 from multi_robot_task_tree.scenario import (
     MAX_ROBOTS,
+    TABLE_LENGTH_X,
     ObjectSpec,
     RobotSpec,
     Scenario,
@@ -53,7 +54,7 @@ def test_all_expected_scenarios_ship():
 
 
 CENTRE_ROW = {"simple_3"}  # objects halfway between the robots by design: no robot is nearest
-SIM_HALF_X = 0.43  # sim/table.py: the pybullet table is 0.9 m along x; objects stay 2 cm inside its edge
+SIM_HALF_X = TABLE_LENGTH_X / 2 - 0.02  # the pybullet table's half length along x; objects stay 2 cm inside its edge
 
 
 @pytest.mark.parametrize("name", ALL)
@@ -98,7 +99,7 @@ def test_simple_scenarios_run_the_simple_tasks(name):
         check_task_against_scenario(load_task(str(TASKS / f"{task}.yaml")), scn)
 
 
-def test_simple_1_and_2_put_the_pairs_near_the_robots_the_issue_names():
+def test_simple_1_and_2_put_each_pair_of_objects_near_its_robot():
     assert nearest_by_object(scenario("simple_1")) == {
         "Left_Bread": "baxter",
         "Meat": "baxter",
