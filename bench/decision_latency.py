@@ -93,7 +93,9 @@ def main(argv: list[str] | None = None) -> int:
     results = []
     for team in sorted(teams):
         for rate in rates:
-            period = 1.0 / rate
+            # The loop's period in wall seconds, as the latencies are: loop_hz counts cycles per simulated
+            # second, and simulated time runs real_time_factor times faster than the wall.
+            period = 1.0 / (rate * args.real_time_factor)
             later = summarize(samples.get((team, rate, "later"), []), period)
             first = summarize(samples.get((team, rate, "first"), []), period)
             results.append({"robots": team, "rate_hz": rate, "period_ms": period * 1e3,
