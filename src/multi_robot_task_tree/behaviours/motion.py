@@ -320,6 +320,9 @@ class MotionModel:
                    RobotTiming.from_dict(data["generic"], file, "model.generic"), str(data.get("source", "")))
 
 
+MAX_KNOWN_DURATIONS = 4096
+
+
 class PickAndPlaceSteps:
     """The motion model as a planner's step model: how long a robot's PickAndPlace of a leaf takes from a
     given gripper position, and where it leaves the gripper (home: every motion parks there).
@@ -333,6 +336,9 @@ class PickAndPlaceSteps:
         self.robots = dict(robots)
         self.objects = dict(objects)
         self.places = dict(places)
+        # A planner asks for the same few durations thousands of times per plan (every robot from where
+        # it is or from home, every open leaf): a phase-by-phase duration costs ten times a lookup.
+        self._durations: dict[tuple[str, Point, str], float] = {}
 
     @classmethod
     def for_scenario(cls, model: MotionModel, scenario) -> PickAndPlaceSteps:
@@ -341,8 +347,16 @@ class PickAndPlaceSteps:
                    {name: o.place for name, o in scenario.objects.items()})
 
     def duration(self, robot: str, position: Point, leaf) -> float:
+        key = (robot, tuple(position), leaf.obj)
+        known = self._durations.get(key)
+        if known is not None:
+            return known
+        if len(self._durations) >= MAX_KNOWN_DURATIONS:  # positions of cut motions vary: stay bounded
+            self._durations.clear()
         base, home = self.robots[robot]
-        return self.model.duration(robot, base, position, self.objects[leaf.obj], self.places[leaf.obj], home)
+        value = self._durations[key] = self.model.duration(robot, base, position, self.objects[leaf.obj],
+                                                           self.places[leaf.obj], home)
+        return value
 
     def end_position(self, robot: str, leaf) -> Point:
         return self.robots[robot][1]
