@@ -49,7 +49,7 @@ from multi_robot_task_tree.apps.assembly import Layout, Robot, build_robot, run_
 from multi_robot_task_tree.apps.params import PROCESS, RobotConfig
 from multi_robot_task_tree.behaviours.kinematic import KinematicExecutor
 from multi_robot_task_tree.behaviours.kinematic_world import KinematicWorld
-from multi_robot_task_tree.behaviours.motion import MotionModel
+from multi_robot_task_tree.behaviours.motion import MotionModel, PickAndPlaceSteps
 from multi_robot_task_tree.robot.clocks import ScaledClock
 from multi_robot_task_tree.robot.controller import Controller
 from multi_robot_task_tree.tree import activation
@@ -250,6 +250,9 @@ def build_robots(args: argparse.Namespace, case: dict) -> tuple[list[Robot], Sca
     world = KinematicWorld.for_points({n: tuple(r["gripper_start"]) for n, r in case["robots"].items()}, objects,
                                       clock.now, MotionModel.load(robot_speed=base.robot_speed), places,
                                       {n: tuple(r["base"]) for n, r in case["robots"].items() if "base" in r})
+    # The look-ahead plans with the durations the world moves the robots by, as in the product's robots.
+    steps = PickAndPlaceSteps(world.model, {n: (world.arm(n).base, world.arm(n).home) for n in case["robots"]},
+                              objects, places)
     robots = []
     for name in filter(None, args.robots.split(",")):
         config = dataclasses.replace(base, robot=name)
@@ -258,7 +261,7 @@ def build_robots(args: argparse.Namespace, case: dict) -> tuple[list[Robot], Sca
         executor = KinematicExecutor(name, world)
         tree = parse_task(case["task"], file=args.case)  # every robot its own copy, as on separate machines
         robots.append(build_robot(config, tree=tree, layout=layout, executor=executor, world=world,
-                                  team_clock=clock))
+                                  team_clock=clock, steps=steps))
     return robots, clock
 
 
