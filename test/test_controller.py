@@ -21,6 +21,7 @@ K = EventKind
 ONE_CUP = {"name": "one", "root": {"AND": ["PickAndPlace(Cup)"]}}
 TWO = {"name": "two", "root": {"AND": ["PickAndPlace(Cup)", "PickAndPlace(Tea)"]}}
 CHAIN = {"name": "chain", "root": {"THEN": ["PickAndPlace(Cup)", "PickAndPlace(Tea)"]}}
+EITHER = {"name": "either", "root": {"OR": ["PickAndPlace(Cup)", "PickAndPlace(Tea)"]}}
 
 
 class FakeNet:
@@ -485,6 +486,10 @@ class FakeWorld:
         where = self.where[leaf.obj]
         return Answer(where == "place", f"{leaf.obj} is {where}")
 
+    def under_way(self, leaf):
+        where = self.where[leaf.obj]
+        return Answer(where.startswith("held by"), f"{leaf.obj} is {where}")
+
 
 class WorldExecutor(FakeExecutor):
     """A behaviour that moves its object in the fake world: held while it runs, at its place when done."""
@@ -611,3 +616,21 @@ def test_a_start_the_world_refuses_on_the_spot_is_no_attempt_on_record_and_is_tr
     assert lost.reason == "the world refused the start: Cup is being picked by baxter"
     assert len(team.of("pr2", K.START)) == 1 and team.of("pr2", K.CLAIM)[0].claim == lost.claim
     assert team.robots["pr2"].stats["world_blocked"] == 1 and team.robots["pr2"].failures == {"0.0": 1}
+
+
+def test_across_a_long_partition_the_world_keeps_an_or_to_one_branch():
+    """Cut off for longer than the lease, each robot presumes the other gone; without the world each
+    would take its own branch of the OR. The world shows pr2 at work on the Cup (one branch), so baxter
+    leaves the Tea (the other) alone, and once the Cup is placed baxter learns the OR is decided."""
+    team, world = world_team(EITHER, {"pr2": {"Cup": 2.0, "Tea": 0.0}, "baxter": {"Cup": 0.0, "Tea": 1.0}})
+    team.start()
+    run_until(team, lambda: team.executors["pr2"].running)
+    team.net.lose = lambda sender, to, msg: True
+    run_until(team, lambda: team.of("baxter", K.PEER_GONE))
+    team.cycle(40)
+    assert team.executors["baxter"].started == []  # the Tea is free in the world, but its OR is taken
+    assert team.robots["baxter"].stats["world_blocked"] >= 1
+    team.executors["pr2"].finish()
+    run_until(team, lambda: team.robots["baxter"].complete)
+    (found,) = team.of("baxter", K.WORLD_DONE)
+    assert found.label == "PickAndPlace(Cup)" and team.executors["baxter"].started == []

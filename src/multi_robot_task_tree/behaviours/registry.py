@@ -51,6 +51,10 @@ class BehaviourType:
         """Is the leaf's effect on ``obj`` there (so the leaf is done, whoever did it)?"""
         return Check(False, f"{self.name} has no effect the world can check")
 
+    def under_way(self, obj: str, world: World) -> Check:
+        """Is someone at work on ``obj`` for this behaviour now, as far as the world can tell?"""
+        return Check(False, f"{self.name} has no work the world can see")
+
     def kinematic_start(self, world: KinematicWorld, robot: str, obj: str, target: Point) -> MotionPlan | str:
         """Start the leaf in the kinematic world: its motion plan, or the reason it cannot start."""
         return f"{self.name} has no kinematic model"
@@ -137,6 +141,12 @@ class PickAndPlace(BehaviourType):
             return Check(False, f"{obj} is at its place and {picker}'s arm is still at work on it")
         return HOLDS
 
+    def under_way(self, obj: str, world: World) -> Check:
+        """An arm is at work on the object (from its approach to the end of its retreat)."""
+        picker = world.picking(obj)
+        return Check(True, f"{obj} is being picked by {picker}") if picker is not None else \
+            Check(False, f"no arm is at work on {obj}")
+
     def kinematic_start(self, world: KinematicWorld, robot: str, obj: str, target: Point) -> MotionPlan | str:
         return world.start_motion(robot, obj, target)
 
@@ -163,6 +173,9 @@ class LeafChecks:
 
     def is_done(self, leaf: Behaviour) -> Check:
         return behaviour_for(leaf).effect(leaf.obj, self.world)
+
+    def under_way(self, leaf: Behaviour) -> Check:
+        return behaviour_for(leaf).under_way(leaf.obj, self.world)
 
 
 if names() != frozenset(BEHAVIOURS):

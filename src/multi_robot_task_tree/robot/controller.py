@@ -73,6 +73,10 @@ class WorldCheck(Protocol):
 
     def is_done(self, leaf: Behaviour) -> object: ...
 
+    def under_way(self, leaf: Behaviour) -> object:
+        """Someone is at work on the leaf's effect now (PickAndPlace: an arm is on the object)."""
+        ...
+
 
 @dataclass
 class ControllerParams:
@@ -632,22 +636,50 @@ class Controller:
             return True
         answer = self.world.may_start(leaf)
         if answer:
-            return True
+            return self._no_rival_branch_in_the_world(leaf)
         reason = getattr(answer, "reason", "") or "the world says it may not start"
         if self.world.is_done(leaf):
-            self.stats["world_done"] += 1
-            log.warning("%s: %s is already done in the world (%s); not doing it again", self.robot, leaf.label,
-                        reason)
-            self._emit(EventKind.WORLD_DONE, leaf, reason=reason)
-            leaf.state.done = True
-            self.claims.finish(leaf.id, self.robot)
-            self._claim_counter += 1
-            self.link.send({"type": "done", "node": leaf.id, "claim": self.incarnation * 1000 + self._claim_counter})
-            self._refresh_tree()
+            self._done_in_the_world(leaf, reason)
             return False
         log.info("%s: %s may not start now: %s", self.robot, leaf.label, reason)
         self._hold_back(leaf)
         return False
+
+    def _no_rival_branch_in_the_world(self, leaf: Behaviour) -> bool:
+        """No leaf of another branch of an OR above ``leaf`` is done or under way in the world.
+
+        The claim rule keeps two OR branches apart among robots that hear each other; across a partition
+        longer than the lease each side may pick its own branch. The world shows the other side's choice:
+        a rival leaf done there is done (WORLD_DONE, so the OR is decided), one under way holds ``leaf``
+        back, and either way ``leaf`` does not start.
+        """
+        for other_id in sorted(self.claims.conflicts[leaf.id] - {leaf.id}):
+            other = self.leaves[other_id]
+            if other.state.done or other_id in self.claims.done:
+                continue
+            done = self.world.is_done(other)
+            if done:
+                self._done_in_the_world(other, getattr(done, "reason", "") or "its effect is there")
+                self._hold_back(leaf)
+                return False
+            busy = self.world.under_way(other)
+            if busy:
+                log.info("%s: %s may not start now: %s, of another branch, is under way (%s)", self.robot,
+                         leaf.label, other.label, getattr(busy, "reason", ""))
+                self._hold_back(leaf)
+                return False
+        return True
+
+    def _done_in_the_world(self, leaf: Behaviour, reason: str) -> None:
+        """The world shows ``leaf``'s effect: it is done, by whoever did it; the team hears so."""
+        self.stats["world_done"] += 1
+        log.warning("%s: %s is already done in the world (%s); not doing it again", self.robot, leaf.label, reason)
+        self._emit(EventKind.WORLD_DONE, leaf, reason=reason)
+        leaf.state.done = True
+        self.claims.finish(leaf.id, self.robot)
+        self._claim_counter += 1
+        self.link.send({"type": "done", "node": leaf.id, "claim": self.incarnation * 1000 + self._claim_counter})
+        self._refresh_tree()
 
     def _hold_back(self, leaf: Behaviour) -> None:
         """Not claimed again for ``world_retry_s``: the world said no, so look elsewhere meanwhile."""
