@@ -405,6 +405,12 @@ def test_the_good_example_parses():
             "objects.Tea.place",
             "the place of Tea is 3.0 cm from the place of Cup: place poses must be at least 6 cm apart",
         ),
+        (
+            "objects.Cup.position",
+            [-0.36, -0.06, 0.65],
+            "objects.Cup.position",
+            "Cup starts 1.4 cm from its place, so it is already there (within 2 cm)",
+        ),
     ],
 )
 def test_each_bad_field_is_named_with_the_reason(path, value, where, reason):

@@ -22,6 +22,7 @@ from multi_robot_task_tree.tree.goals import GOAL_KINDS
 # Objects lie inside the table with a few cm to spare; grippers start above the table's ends.
 OBJECT_X, OBJECT_Y = round(TABLE_LENGTH_X / 2 - 0.03, 3), round(TABLE_WIDTH_Y / 2 - 0.05, 3)
 OBJECT_Z, GRIPPER_Z = 0.65, 0.85
+MIN_START_TO_PLACE_M = 0.1
 MAX_WIDTH = 4  # children of one goal
 
 
@@ -122,12 +123,17 @@ def place_grid(n: int, rng: random.Random) -> list[tuple[float, float]]:
 
 
 def random_objects(names: list[str], rng: random.Random) -> dict[str, dict]:
-    """Each object somewhere on the table, each place on the grid."""
+    """Each object somewhere on the table at least :data:`MIN_START_TO_PLACE_M` from its place (one
+    nearer would be at its place already, its step done before it starts), each place on the grid."""
     places = place_grid(len(names), rng)
-    return {name: {"position": [round(rng.uniform(-OBJECT_X, OBJECT_X), 3),
-                                round(rng.uniform(-OBJECT_Y, OBJECT_Y), 3), OBJECT_Z],
-                   "place": [place[0], place[1], OBJECT_Z]}
-            for name, place in zip(names, places, strict=True)}
+    objects = {}
+    for name, place in zip(names, places, strict=True):
+        while True:  # redrawn only when too near: instances that never were keep their layout
+            x, y = round(rng.uniform(-OBJECT_X, OBJECT_X), 3), round(rng.uniform(-OBJECT_Y, OBJECT_Y), 3)
+            if math.hypot(x - place[0], y - place[1]) >= MIN_START_TO_PLACE_M:
+                break
+        objects[name] = {"position": [x, y, OBJECT_Z], "place": [place[0], place[1], OBJECT_Z]}
+    return objects
 
 
 # --- cases -----------------------------------------------------------------------------------------------

@@ -17,6 +17,7 @@ import math
 import re
 from dataclasses import dataclass, field
 
+from multi_robot_task_tree.behaviours.world import PLACE_TOLERANCE_M
 from multi_robot_task_tree.errors import InputError
 from multi_robot_task_tree.tree.loader import BEHAVIOURS, node_path
 from multi_robot_task_tree.tree.nodes import Behaviour, Node, TaskTree
@@ -171,6 +172,12 @@ def _parse_objects(data: object, file: str | None) -> dict[str, ObjectSpec]:
         check_keys(spec, file, path, OBJECT_REQUIRED)
         position = _on_table(_vector(spec["position"], file, f"{path}.position"), file, f"{path}.position")
         place = _on_table(_vector(spec["place"], file, f"{path}.place"), file, f"{path}.place")
+        start_gap = math.hypot(position[0] - place[0], position[1] - place[1])
+        if start_gap <= PLACE_TOLERANCE_M:
+            # The world would call its PickAndPlace done before anyone moved it.
+            raise InputError(file, f"{path}.position",
+                             f"{name} starts {start_gap * 100:.1f} cm from its place, so it is already there "
+                             f"(within {PLACE_TOLERANCE_M * 100:.0f} cm): put it farther from its place")
         objects[name] = ObjectSpec(name, position, place)
     _check_places_apart(objects, file)
     return objects
