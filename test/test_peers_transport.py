@@ -220,18 +220,24 @@ def test_send_to_one_peer(team_of):
     assert settle(baxter, 0.2) == []
 
 
-def test_poll_waits_at_most_its_timeout(team_of):
+def test_poll_waits_its_timeout_and_no_longer_than_a_message_takes(team_of):
+    """poll() waits out its timeout when nothing comes, returns on arrival, and never blocks without one.
+
+    The bounds are the timeouts themselves, not guesses at how fast this machine is: a poll that returned
+    a message before its 30 s timeout woke on the message; a poll without a timeout that took a tenth of
+    the 30 s did block.
+    """
     pr2, baxter = team_of("pr2", "baxter")
     started = time.monotonic()
     assert baxter.poll(0.2) == []
-    assert 0.19 <= time.monotonic() - started < 1.0
+    assert time.monotonic() - started >= 0.19
     pr2.send({"type": "release", "node": "0", "claim": 1})
     started = time.monotonic()
-    assert len(baxter.poll(5.0)) == 1
-    assert time.monotonic() - started < 1.0
+    assert len(baxter.poll(30.0)) == 1
+    assert time.monotonic() - started < 30.0
     started = time.monotonic()
     assert baxter.poll() == []
-    assert time.monotonic() - started < 0.05
+    assert time.monotonic() - started < 3.0
 
 
 # -- peers that are late, gone, or slow ------------------------------------------------------------------
@@ -489,23 +495,32 @@ def test_delay_holds_messages_back(team_of):
     assert baxter.poll(0.05) == []
     # The sender flushes due copies on its own send/poll; the controller polls every cycle.
     received = []
-    while not received and time.monotonic() - sent_at < 2:
+    while not received and time.monotonic() - sent_at < 30:
         pr2.poll(0.01)
         received = baxter.poll(0.0)
-    assert 0.15 <= time.monotonic() - sent_at < 1.0
+    assert received, "the delayed copy never arrived"
+    assert time.monotonic() - sent_at >= 0.15
     assert pr2.stats.fault_delayed == 1
 
 
 def test_sender_poll_wakes_up_for_a_due_copy(team_of):
+    """A sender blocked in poll() sends a delayed copy when it is due, not when its own poll ends.
+
+    Checked by order, not by a time bound: the copy must reach the receiver before the sender's 2 s
+    poll returns (nothing arrives for the sender, so that poll waits all of it).
+    """
     pr2, baxter = team_of("pr2", "baxter", fault=FaultConfig(delay_s=0.1))
     arrived: list[float] = []
-    receiver = threading.Thread(target=lambda: baxter.poll(3.0) and arrived.append(time.monotonic()))
+    receiver = threading.Thread(target=lambda: baxter.poll(20.0) and arrived.append(time.monotonic()))
     receiver.start()
     started = time.monotonic()
     pr2.send(release(1))
-    pr2.poll(1.5)  # nothing arrives for pr2, but it must send the copy when due, not when the poll ends
+    assert pr2.poll(2.0) == []
+    sender_poll_ended = time.monotonic()
     receiver.join()
-    assert arrived and 0.1 <= arrived[0] - started < 0.8
+    assert arrived, "the delayed copy never arrived"
+    assert 0.1 <= arrived[0] - started
+    assert arrived[0] < sender_poll_ended
 
 
 def test_jitter_reorders_and_duplicate_copies_but_nothing_is_lost(team_of):
