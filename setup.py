@@ -1,7 +1,6 @@
 """Python package set-up, driven by catkin (catkin_python_setup in CMakeLists.txt)."""
-from setuptools import setup
-
 from catkin_pkg.python_setup import generate_distutils_setup
+from setuptools import setup
 
 setup(**generate_distutils_setup(
     packages=[

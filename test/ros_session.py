@@ -47,6 +47,18 @@ class RosSession:
         for robot in robots:
             self.start([RSP, f"__ns:=/{robot}", f"_tf_prefix:={robot}"], f"rsp_{robot}")
 
+    def start_sim(self, scenario, real_time_factor: float, vision_rate: float,
+                  ready_topic: str = "/pr2/joint_states") -> subprocess.Popen:
+        """The sim side as the launch file starts it: sim time, both robots' descriptions and
+        robot_state_publishers, then ``sim_node`` on ``scenario``; returns once ``ready_topic`` is up."""
+        self.set_param("/use_sim_time", True)
+        self.robot_descriptions()
+        self.robot_state_publishers()
+        sim = self.start(["rosrun", "multi_robot_task_tree", "sim_node", f"_scenario:={scenario}",
+                          f"_real_time_factor:={real_time_factor}", f"_vision_rate:={vision_rate}"], "sim")
+        self.wait_for_topic(ready_topic, proc=sim, name="sim")
+        return sim
+
     def wait_for_topic(self, topic: str, timeout: float = 60.0, proc: subprocess.Popen | None = None,
                        name: str = "") -> None:
         deadline = time.time() + timeout

@@ -158,14 +158,9 @@ print(json.dumps(out))
 def session(tmp_path_factory):
     ros = RosSession(tmp_path_factory.mktemp("ros_tf"))
     try:
-        ros.set_param("/use_sim_time", True)
-        ros.robot_descriptions()
-        ros.robot_state_publishers()
         # a slow clock: the stray goals (rostopic starts in seconds on a busy machine) must come while the
         # step runs
-        sim = ros.start(["rosrun", "multi_robot_task_tree", "sim_node", f"_scenario:={SCENARIO}",
-                         "_real_time_factor:=0.5", "_vision_rate:=4"], "sim")
-        ros.wait_for_topic("/pr2/joint_states", proc=sim, name="sim")
+        ros.start_sim(SCENARIO, real_time_factor=0.5, vision_rate=4)
         yield ros
     finally:
         ros.close()

@@ -69,12 +69,7 @@ def test_the_vision_node_finds_the_objects_from_the_camera_topics_alone(tmp_path
     scenario.write_text(SCENARIO)
     ros = RosSession(tmp_path)
     try:
-        ros.set_param("/use_sim_time", True)
-        ros.robot_descriptions()
-        ros.robot_state_publishers()
-        sim = ros.start(["rosrun", "multi_robot_task_tree", "sim_node", f"_scenario:={scenario}",
-                         "_real_time_factor:=1", "_vision_rate:=4"], "sim")
-        ros.wait_for_topic("/sim/object_poses", proc=sim, name="sim")
+        ros.start_sim(scenario, real_time_factor=1, vision_rate=4, ready_topic="/sim/object_poses")
         truth_msg = echo_once(ros, "/sim/object_poses")
         truth = {name: (p["position"]["x"], p["position"]["y"], p["position"]["z"])
                  for name, p in zip(truth_msg["names"], truth_msg["poses"], strict=True)}
