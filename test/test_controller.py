@@ -335,6 +335,35 @@ def test_a_free_robot_that_ranks_higher_denies_a_claim_on_its_own_best_step_and_
 
 
 # --- digests ----------------------------------------------------------------------------------------
+def test_a_free_robot_that_ranks_higher_denies_a_claim_on_a_rival_or_branch_and_takes_its_own():
+    """Which branch of an OR the team takes is the claims' priorities' choice, not whose claim left first."""
+    team = Team(EITHER, {"pr2": {"Cup": 5.0, "Tea": 0.0}, "baxter": {"Cup": 0.0, "Tea": 1.0}})
+    team.start()
+    pr2, baxter = team.robots["pr2"], team.robots["baxter"]
+    baxter.step()  # baxter claims the Tea first; pr2 has not cycled yet this period
+    assert baxter.claims.own is not None and baxter.claims.own.node == "0.1"
+    pr2.handle(pr2.link.poll())  # pr2 brings its activation up to the clock, and its Cup outranks the Tea
+    deny = team.of("pr2", K.DENY)
+    assert deny and deny[0].peer == "baxter" and "free and closer" in deny[0].reason
+    assert team.of("pr2", K.CLAIM)[-1].label == "PickAndPlace(Cup)"
+    team.deliver()
+    run_until(team, lambda: team.executors["pr2"].running)
+    assert team.executors["baxter"].started == []
+    assert pr2.stats["closer"] == 1
+
+
+def test_a_robot_that_ranks_lower_grants_a_claim_on_a_rival_or_branch():
+    team = Team(EITHER, {"pr2": {"Cup": 1.0, "Tea": 0.0}, "baxter": {"Cup": 0.0, "Tea": 5.0}})
+    team.start()
+    baxter, pr2 = team.robots["baxter"], team.robots["pr2"]
+    baxter.step()
+    pr2.handle(pr2.link.poll())
+    assert team.of("pr2", K.DENY) == [] and len(team.of("pr2", K.GRANT)) == 1
+    team.deliver()
+    run_until(team, lambda: team.executors["baxter"].running)
+    assert team.executors["pr2"].started == []
+
+
 def test_a_lost_done_is_repaired_by_the_next_digest():
     team = Team(TWO, {"pr2": {"Cup": 2.0, "Tea": 0.0}, "baxter": {"Cup": 0.0, "Tea": 0.0}})
     team.start()
@@ -445,7 +474,7 @@ def test_a_busy_robot_sleeps_until_its_behaviour_ends_and_decides_at_that_moment
     net, wall, sim = FakeNet(), FakeClock(100.0), FakeClock(0.0)
     net.queues["pr2"], net.up["pr2"] = [], True
     link = SleepingLink(net, "pr2", [], [wall, sim])
-    executor = TimedExecutor(sim, length_s=2.0)
+    executor = TimedExecutor(sim, length_s=2.0 + 0.4 / 200)  # it ends between two ticks
     events: list[Event] = []
     controller = Controller("pr2", parse_task(CHAIN), ["pr2"], link, executor,
                             potential=lambda leaf, gripper: 1.0, place_of=lambda leaf: (0.0, 0.0, 0.65),
@@ -455,8 +484,10 @@ def test_a_busy_robot_sleeps_until_its_behaviour_ends_and_decides_at_that_moment
     done = [e for e in events if e.kind is K.DONE]
     starts = [e for e in events if e.kind is K.START]
     assert [e.label for e in done] == ["PickAndPlace(Cup)", "PickAndPlace(Tea)"]
-    assert done[0].time == pytest.approx(starts[0].time + 2.0, abs=1e-9)  # woken at the end, not a tick later
-    assert starts[1].time - done[0].time < 4 / 200  # the next step a few periods later (threshold)
+    assert done[0].time == pytest.approx(starts[0].time + 2.0 + 0.4 / 200, abs=1e-9)  # woken at the end, not a tick later
+    # The next step, which the first one's end allowed, starts at that same moment: the period under way
+    # is spread at once (not at its end), and one spread takes it over the threshold.
+    assert starts[1].time == pytest.approx(done[0].time, abs=1e-9)
     # 6 s at 200 Hz would be 1,200 cycles; sleeping, it is the heartbeats (4/s), digests (1/s) and the
     # few cycles in which a leaf's level rose to the threshold.
     assert controller.cycle < 60, controller.cycle

@@ -123,10 +123,15 @@ class FileStore:
         return self._doc
 
     def _load(self) -> dict:
+        return self._parse(self._text())
+
+    def _text(self) -> str:
         try:
-            text = self.path.read_text()
+            return self.path.read_text()
         except OSError as err:
             raise InputError(str(self.path), "", f"cannot read the kinematic world ({err.strerror})") from None
+
+    def _parse(self, text: str) -> dict:
         try:
             doc = json.loads(text)
         except json.JSONDecodeError as err:
@@ -139,19 +144,22 @@ class FileStore:
         with open(self._lock_path, "a") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)  # released by the kernel if this process dies holding it
             try:
-                doc = self._load()
+                text = self._text()
+                doc = self._parse(text)
                 change(doc)
-                self._write(doc)
+                new_text = json.dumps(doc)
+                if new_text != text:  # a refused start changes nothing: no write, no new file for readers
+                    self._write(new_text)
             finally:
                 fcntl.flock(lock, fcntl.LOCK_UN)
         self._doc, self._signature = doc, None
         return doc
 
-    def _write(self, doc: dict) -> None:
+    def _write(self, text: str) -> None:
         fd, tmp = tempfile.mkstemp(prefix=self.path.name + ".", dir=self.path.parent)
         try:
             with os.fdopen(fd, "w") as f:
-                json.dump(doc, f)
+                f.write(text)  # json.dumps, not json.dump: dump encodes in pure Python, ~5x slower
             os.replace(tmp, self.path)  # atomic: a reader sees the old document or the new one
         except BaseException:
             try:
@@ -164,7 +172,7 @@ class FileStore:
     def create(path: str | Path, doc: dict) -> FileStore:
         store = FileStore(path)
         store.path.parent.mkdir(parents=True, exist_ok=True)
-        store._write(doc)
+        store._write(json.dumps(doc))
         return store
 
 

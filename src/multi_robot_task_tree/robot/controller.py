@@ -192,6 +192,7 @@ class Controller:
         self._spread_at: float | None = None  # team time up to which activation has been spread
         self._detours_key: tuple | None = None  # the team flags the OR detours were computed for
         self._allowed: set[str] = set()  # leaves every goal above allows now (potentials only for these)
+        self._allowed_at_spread: set[str] = set()  # the allowed leaves when activation last spread
         self._denied: set[tuple[str, int]] = set()  # (claimant, claim) already denied: one DENY event each
         self._world_blocked: dict[str, float] = {}  # leaf id -> wall time before which it is not claimed
         self._unconfirmed: dict[str, tuple[str, float, bool]] = {}  # leaf -> (robot, wall since, refused)
@@ -558,13 +559,22 @@ class Controller:
         return {name for name, mate in self.team.items() if mate.alive}
 
     def _closer_for(self, node: str, claimant: str, potential: float) -> bool:
-        """Free, synced, claiming nothing, and ``node`` is what our allocation rule would claim, outranking the claimant."""
+        """Free, synced, claiming nothing, and what our allocation rule would claim is ``node`` or a rival
+        of it (another branch of an OR above both), with a priority that outranks the claimant's.
+
+        So which of two free robots gets a step, or an OR's branch, is decided by the claims' priorities
+        and not by whose claim went out first: the activation is first brought up to the team clock, so
+        a robot whose loop has not yet cycled this period judges with the levels its cycle would have.
+        """
         if self.busy or self.claims.own is not None or self.complete or not self._synced():
             return False
-        if self.claims.blocked(node) is not None:
-            return False
+        if self._spread_at is None or self.claims.blocked(node) is not None:
+            return False  # not begun: it takes nothing yet, so it stands in no one's way
+        due = self._due_cycles()
+        if due:
+            self._refresh_tree(cycles=due)
         choice = self._choose()
-        return choice is not None and choice.leaf.id == node and (
+        return choice is not None and node in self.claims.conflicts[choice.leaf.id] and (
             Priority.of(choice.potential, self.robot) > Priority.of(potential, claimant))
 
     def _held(self) -> dict[str, str]:
@@ -827,7 +837,24 @@ class Controller:
                 if key != self._detours_key:
                     self._detours, self._detours_key = activation.or_detours(self.tree, self.work), key
             activation.update_potentials(self.tree, self._leaf_potential)
+            if not cycles and self._allowed - self._allowed_at_spread:
+                cycles = self._period_in_progress()
         self._spread(cycles)
+        if cycles:
+            self._allowed_at_spread = self._allowed
+
+    def _period_in_progress(self) -> int:
+        """The spread of the period under way, taken now rather than at its end (1), or 0 if taken already.
+
+        A step that a 'done' has just allowed gets activation only from the next spread; waiting for the
+        period's end to spread would add up to a period to every decision that follows a finished step.
+        A free robot spreads the period under way at once instead, and its end spreads nothing, so the
+        levels keep to one spread per period of team time, at most one period ahead.
+        """
+        if self._spread_at is None or self._spread_at > self.team_clock.now():
+            return 0
+        self._spread_at += 1.0 / self.params.loop_hz
+        return 1
 
     def _allowed_leaves(self) -> set[str]:
         """Ids of the leaves whose every goal above allows them now (their precondition holds)."""
