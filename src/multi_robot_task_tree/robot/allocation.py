@@ -181,6 +181,43 @@ def _predecessors(tree: TaskTree, leaves: frozenset[str]) -> dict[str, frozenset
 
 
 # --- the planner ------------------------------------------------------------------------------------------
+class _Durations:
+    """Each robot's step durations from each gripper position it can be at, for one plan.
+
+    Computed once per (robot, position) over every leaf the plan's resolutions share, so the searches of
+    the resolutions (one per OR choice) only index into rows: a robot whose steps all end at one place
+    (PickAndPlace parks the arm at home) has two rows, from where it is and from home, not one per leaf.
+    ``inf`` where the robot cannot do the leaf.
+    """
+
+    def __init__(self, tree: TaskTree, robots: list[RobotAt], model: StepModel,
+                 can_do: Callable[[str, Behaviour], bool]):
+        self.tree, self.robots, self.model = tree, robots, model
+        self._can_do = can_do
+        self._rows: dict[tuple[int, Point], dict[str, float]] = {}
+        self._ends: dict[tuple[int, str], Point] = {}
+
+    def end_of(self, r: int, leaf_id: str) -> Point:
+        key = (r, leaf_id)
+        end = self._ends.get(key)
+        if end is None:
+            end = self._ends[key] = tuple(self.model.end_position(self.robots[r].name, self.tree.by_id[leaf_id]))
+        return end
+
+    def row(self, r: int, position: Point, leaves: list[str]) -> list[float]:
+        """Robot ``r``'s duration for each of ``leaves`` from ``position``."""
+        known = self._rows.setdefault((r, tuple(position)), {})
+        out = []
+        for leaf_id in leaves:
+            value = known.get(leaf_id)
+            if value is None:
+                name, leaf = self.robots[r].name, self.tree.by_id[leaf_id]
+                value = known[leaf_id] = (self.model.duration(name, position, leaf) if self._can_do(name, leaf)
+                                          else math.inf)
+            out.append(value)
+        return out
+
+
 class _Search:
     """One resolution's scheduling problem: open leaves with THEN precedence, robots with free times.
 
@@ -190,25 +227,27 @@ class _Search:
     """
 
     def __init__(self, tree: TaskTree, leaves: list[str], running: Mapping[str, float], robots: list[RobotAt],
-                 model: StepModel, can_do: Callable[[str, Behaviour], bool], preds: Mapping[str, frozenset[str]]):
+                 durations: _Durations, preds: Mapping[str, frozenset[str]]):
         self.tree, self.ids, self.robots = tree, leaves, robots
         n, k = len(leaves), len(robots)
         self.n, self.k = n, k
         index = {leaf_id: u for u, leaf_id in enumerate(leaves)}
-        nodes = [tree.by_id[i] for i in leaves]
         inf = math.inf
-        self.allowed = [[can_do(r.name, leaf) for leaf in nodes] for r in robots]
         # dur[r][p + 1][u]: robot r doing leaf u after leaf p (p = -1: from where it is now).
         self.dur = []
         for r, robot in enumerate(robots):
-            rows = [[model.duration(robot.name, robot.position, leaf) if self.allowed[r][u] else inf
-                     for u, leaf in enumerate(nodes)]]
-            for p, prev in enumerate(nodes):
-                after = model.end_position(robot.name, prev)
-                rows.append([model.duration(robot.name, after, leaf) if self.allowed[r][u] and u != p else inf
-                             for u, leaf in enumerate(nodes)])
+            row_at: dict[Point, list[float]] = {}
+            for position in [tuple(robot.position)] + [durations.end_of(r, prev) for prev in leaves]:
+                if position not in row_at:
+                    row_at[position] = durations.row(r, position, leaves)
+            rows = [row_at[tuple(robot.position)]]
+            for p, prev in enumerate(leaves):
+                after = list(row_at[durations.end_of(r, prev)])
+                after[p] = inf  # a leaf is not done twice in a row
+                rows.append(after)
             self.dur.append(rows)
-        self.min_dur = [min(self.dur[r][p][u] for r in range(k) for p in range(n + 1)) for u in range(n)]
+        every_row = [row for rows in self.dur for row in rows]
+        self.min_dur = [min(column) for column in zip(*every_row, strict=True)] if n else []
         self.preds = [[index[p] for p in preds[i] if p in index] for i in leaves]
         self.pred_mask = [sum(1 << p for p in ps) for ps in self.preds]
         self.release = [max([0.0] + [running[p] for p in preds[i] if p in running]) for i in leaves]
@@ -314,11 +353,13 @@ class _Search:
 
 
 def _least_durations(tree: TaskTree, done: frozenset[str], robots: list[RobotAt], model: StepModel) -> dict[str, float]:
-    """Each open leaf's shortest duration, from any robot's position or any leaf's end: ranks OR choices."""
+    """Each open leaf's shortest duration, by any robot from where it is or from where one of its steps
+    ends (a robot never starts from a teammate's position): ranks OR choices."""
     open_leaves = [leaf for leaf in tree.leaves if leaf.id not in done]
-    positions = list(dict.fromkeys([r.position for r in robots] + [model.end_position(r.name, leaf)
-                                                                  for r in robots for leaf in open_leaves]))
-    return {leaf.id: min(model.duration(r.name, p, leaf) for r in robots for p in positions) for leaf in open_leaves}
+    starts = {r.name: list(dict.fromkeys([tuple(r.position)] + [tuple(model.end_position(r.name, leaf))
+                                                                for leaf in open_leaves])) for r in robots}
+    return {leaf.id: min(model.duration(r.name, p, leaf) for r in robots for p in starts[r.name])
+            for leaf in open_leaves}
 
 
 def plan(tree: TaskTree, done: Iterable[str], running: Mapping[str, tuple[str, float]], robots: list[RobotAt],
@@ -340,10 +381,11 @@ def plan(tree: TaskTree, done: Iterable[str], running: Mapping[str, tuple[str, f
     truncated: list[bool] = []
     options = _resolutions(tree.root, done, done | frozenset(running), MAX_RESOLUTIONS, least, truncated)
     searches = []
+    durations = _Durations(tree, robots, model, can_do)
     for leaves in options:
         open_ids = sorted((i for i in leaves if i not in running), key=lambda i: tree.by_id[i].index)
-        search = _Search(tree, open_ids, {i: running[i][1] for i in leaves if i in running}, robots, model,
-                         can_do, _predecessors(tree, leaves))
+        search = _Search(tree, open_ids, {i: running[i][1] for i in leaves if i in running}, robots, durations,
+                         _predecessors(tree, leaves))
         search.list_schedule()
         searches.append(search)
     # Search the resolutions best list schedule first, sharing the incumbent and the budget.
