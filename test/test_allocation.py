@@ -204,3 +204,48 @@ def test_a_team_run_gives_the_chain_to_the_robot_by_it_and_the_paper_rule_does_n
     assert who["lookahead"] == {"PickAndPlace(A)": "r0", "PickAndPlace(B)": "r0", "PickAndPlace(C)": "r0",
                                 "PickAndPlace(D)": "r1"}
     assert who["paper"]["PickAndPlace(D)"] == "r0" and who["paper"]["PickAndPlace(A)"] == "r1"
+
+
+def test_a_robot_the_plan_leaves_idle_takes_a_later_step_it_can_finish_in_time_and_the_plan_does_not_end_later():
+    """Seed 5229: r0 holds O0, and the plan's own first step for free r1 is half a minute away, while
+    O6 (planned for a teammate later) could be done now. r1 takes it; r1 and r2, from the same view, do
+    not go for one step; and the team's plan with r1 on O6 ends no later than before."""
+    from multi_robot_task_tree.tree import activation
+
+    case = random_instance(5229, 3, 8)
+    tree, steps = parse_task(case["task"]), steps_of(case)
+    starts = {name: tuple(r["gripper_start"]) for name, r in case["robots"].items()}
+    first = tree.leaves[0]
+    held = {first.id: "r0"}
+    first.state.peer_active = True
+    activation.refresh_goals(tree)
+    allowed, todo = set(), [tree.root]
+    while todo:
+        node = todo.pop()
+        if node.is_leaf:
+            allowed.add(node.id)
+        else:
+            todo.extend(activation.allowed_children(node))
+    candidates = tuple(leaf for leaf in tree.leaves if leaf.id in allowed and leaf.id not in held)
+    able = frozenset(leaf.id for leaf in tree.leaves if leaf.id not in held)
+
+    def choice_of(robot):
+        mind = LookAhead(robot, tree, steps, starts)
+        mind.observe(0.0, {}, held)
+        choice = mind.choose(View(0.5, 0.5, starts[robot], tuple(r for r in starts if r != robot), {}, held,
+                                  candidates, able))
+        return mind, choice
+
+    r1, fill = choice_of("r1")
+    planned = r1._plan.first_step_of("r1")
+    assert fill is not None and fill.leaf.label == "PickAndPlace(O6)"
+    assert planned is None or planned.leaf != fill.leaf.id  # not the plan's own step for r1: a gap filled
+    _, other = choice_of("r2")
+    assert other is None or other.leaf is not fill.leaf
+    robots, running = r1._team(View(0.5, 0.5, starts["r1"], ("r0", "r2"), {}, held, candidates, able))
+    before = allocation.plan(tree, set(), running, robots, steps).makespan
+    end = 0.5 + steps.duration("r1", starts["r1"], fill.leaf)
+    after_robots = [RobotAt(r.name, steps.end_position("r1", fill.leaf), end) if r.name == "r1" else r
+                    for r in robots]
+    after = allocation.plan(tree, set(), {**running, fill.leaf.id: ("r1", end)}, after_robots, steps).makespan
+    assert after <= before + 1e-6

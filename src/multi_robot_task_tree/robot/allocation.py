@@ -585,6 +585,9 @@ class LookAhead:
             if leaf in view.candidates:
                 return Choice(leaf, plan_priority(self._plan.makespan))
             return None  # not over the threshold yet: next cycle
+        filler = self._gap_filler(view)
+        if filler is not None:
+            return Choice(filler, plan_priority(self._plan.makespan))
         due = any(s.start <= view.now + 1e-6 and s.robot != self.robot for s in self._plan.steps)
         if not due:
             return None
@@ -593,6 +596,48 @@ class LookAhead:
         if view.wall - self._due_since <= self.stall_s:
             return None
         return self._fallback(view)
+
+    def _gap_filler(self, view: View) -> Behaviour | None:
+        """A step the plan gives a teammate later that this robot, idle now, can do at once and finish no
+        later than the plan has it end, with its own next step still ending on time; None if there is none.
+
+        Many schedules end the team's work at the same time, and the planner, which minimises only that
+        time, may pick one that leaves a free robot standing by a step it could do now (the step goes to a
+        teammate after its current one). Taking such a step changes no end the plan counts on: its
+        successors may start when planned, the robot's own next step ends when planned, and the teammate
+        has one step less (under the robots' motion model every step ends with the arm at home, so the
+        teammate's later steps keep their durations). Every idle robot is given such a step in turn, in
+        name order, each the earliest-planned one left: every robot works the same assignment out from the
+        same plan, so no two of them go for one step.
+        """
+        plan, now = self._plan, view.now
+        robots, _running = self._team(view)
+        can_do = self._abilities(view.able)
+        first = {r.name: plan.first_step_of(r.name) for r in robots}
+        later = sorted((s for s in plan.steps if s.start > now + 1e-6 and self.tree.by_id[s.leaf] in view.candidates),
+                       key=lambda s: (s.start, s.leaf))
+        taken: set[str] = set()
+        for robot in robots:  # sorted by name (see _team)
+            own = first[robot.name]
+            if robot.free_at > now + 1e-6 or (own is not None and own.start <= now + 1e-6):
+                continue  # busy, or its own step is due now
+            for step in later:
+                leaf = self.tree.by_id[step.leaf]
+                if step.leaf in taken or step.robot == robot.name or not can_do(robot.name, leaf):
+                    continue
+                end = now + self.model.duration(robot.name, robot.position, leaf)
+                if end > step.end + EPS:
+                    continue
+                if own is not None:
+                    after = self.model.duration(robot.name, self.model.end_position(robot.name, leaf),
+                                                self.tree.by_id[own.leaf])
+                    if max(end, own.start) + after > own.end + EPS:
+                        continue
+                if robot.name == self.robot:
+                    return leaf
+                taken.add(step.leaf)
+                break
+        return None
 
     def _fallback(self, view: View) -> Choice | None:
         leaf = activation.best_candidate(list(view.candidates))
