@@ -5,8 +5,9 @@ world) and ``run_pybullet`` (roslaunch on a master of its own, the sim node, two
 same real-time factor and loop rate, and compares the tables in the paper's form (rounds of concurrent
 work, each ``robot:object``). Before the kinematic motion followed the pybullet one (phases, reach,
 the retreat home), THEN on simple_1 and simple_2 went to one robot alone in kinematic mode and to both
-in pybullet. The three cases here are the ones whose allocation does not hang on which robot begins
-first (a start race both modes have; bench/paper_experiments runs all twelve and reports it).
+in pybullet. OR on simple_1 went to whichever robot's first claim left first until a free robot came
+to deny a claim on a rival branch it ranks higher for (it is here for that); bench/paper_experiments
+runs all twelve and reports each.
 """
 
 import pytest
@@ -16,7 +17,7 @@ from multi_robot_task_tree.experiment import run_kinematic, run_pybullet
 
 pytest.importorskip("rospy")
 
-CASES = [("then", "simple_1"), ("then", "simple_2"), ("tea_time", "tea_time_1")]
+CASES = [("then", "simple_1"), ("then", "simple_2"), ("or", "simple_1"), ("tea_time", "tea_time_1")]
 
 
 @pytest.mark.slow
@@ -33,4 +34,5 @@ def test_both_modes_give_the_same_execution_table(task, scenario):
     assert tables["kinematic"] == tables["pybullet"], f"kinematic:\n{tables['kinematic']}\npybullet:\n{tables['pybullet']}"
     robots = {cell.split(":")[0] for line in tables["pybullet"].splitlines()
               for cell in line.split(" | ", 1)[1].split(", ")}
-    assert robots == {"pr2", "baxter"}  # the point of the case: the team shares the work in both modes
+    if task != "or":  # the point of these cases: the team shares the work in both modes
+        assert robots == {"pr2", "baxter"}
