@@ -7,12 +7,16 @@ dividing by the real-time factor gives wall seconds. Reported per team size, loo
 factor: median, 95th percentile, mean and range, in wall milliseconds and in loop periods (a period is
 ``1 / (loop_hz * real_time_factor)`` wall seconds). Aim: p95 within one loop period. At a real-time
 factor of 1 a period is what it is on a robot (50 ms at 20 Hz); at 4 the same loop has a quarter of
-that in wall time for the same messages and processes, a stress case.
+that in wall time for the same messages and processes, a stress case. Both allocation rules: with the
+paper's (nearest first) a free robot claims the best step at once, so the figure is the protocol's
+latency; with the look-ahead it also holds the waits its plan makes on purpose (a robot kept free for
+the next step of a chain), which are allocation, not latency, and its plan's CPU time.
 
 The published implementation, measured the same way: 0.40-0.45 s on average
 (0.19-0.58 s), at a 50 ms loop.
 
-    ./rosenv python -m bench.decision_latency [--loop-hz 20,100] [--real-time-factors 1,4] [--repeats 1] [--scenarios 1,2,3]
+    ./rosenv python -m bench.decision_latency [--loop-hz 20,100] [--real-time-factors 1,4] [--allocations paper,lookahead]
+        [--repeats 1] [--scenarios 1,2,3]
         [--two-leaves 14] [--eight-leaves 28]
 """
 
@@ -66,6 +70,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=1, help="runs per case and loop rate")
     parser.add_argument("--real-time-factors", default="1,4",
                         help="simulated seconds per wall second, comma-separated (default 1,4)")
+    parser.add_argument("--allocations", default="paper,lookahead",
+                        help="allocation rules, comma-separated (default paper,lookahead)")
     parser.add_argument("--eight-leaves", type=int, default=28, help="leaves of the 8-robot task")
     parser.add_argument("--two-leaves", type=int, default=14, help="leaves of the bigger 2-robot task (0: none)")
     parser.add_argument("--teams", default="2,8", help="which team sizes to run")
@@ -77,51 +83,58 @@ def main(argv: list[str] | None = None) -> int:
     factors = [float(f) for f in args.real_time_factors.split(",") if f]
     if not factors or any(f <= 0 for f in factors):
         parser.error(f"--real-time-factors: expected positive numbers, got {args.real_time_factors!r}")
+    allocations = [a for a in args.allocations.split(",") if a]
+    if not allocations or any(a not in ("paper", "lookahead") for a in allocations):
+        parser.error(f"--allocations: expected paper and/or lookahead, got {args.allocations!r}")
     teams = {int(t) for t in args.teams.split(",") if t}
     runs, samples = [], {}
     with tempfile.TemporaryDirectory(prefix="mrtt_latency_") as tmp:
-        todo = [(c, f, r, k) for c in cases(Path(tmp), args.eight_leaves, args.two_leaves,
+        todo = [(c, a, f, r, k) for c in cases(Path(tmp), args.eight_leaves, args.two_leaves,
                                       [int(x) for x in args.scenarios.split(",") if x]) if c[0] in teams
-                for f in factors for r in rates for k in range(args.repeats)]
+                for a in allocations for f in factors for r in rates for k in range(args.repeats)]
         progress = Progress(len(todo), NAME, args.quiet)
-        for (team, label, task, scenario), factor, rate, _k in todo:
-            run = run_kinematic(task, scenario, real_time_factor=factor, loop_hz=rate, timeout=240.0)
+        for (team, label, task, scenario), alloc, factor, rate, _k in todo:
+            run = run_kinematic(task, scenario, real_time_factor=factor, loop_hz=rate, timeout=240.0,
+                                allocation=alloc)
             tree = load_task(task)
             records = decision_latencies(tree, run["executions"])
             wall = [r["latency"] / factor for r in records if r["waited_for"] != "run start"]
             first = [r["latency"] / factor for r in records if r["waited_for"] == "run start"]
-            samples.setdefault((team, factor, rate, "later"), []).extend(wall)
-            samples.setdefault((team, factor, rate, "first"), []).extend(first)
-            runs.append({"team": team, "case": label, "rate_hz": rate, "real_time_factor": factor,
+            samples.setdefault((team, alloc, factor, rate, "later"), []).extend(wall)
+            samples.setdefault((team, alloc, factor, rate, "first"), []).extend(first)
+            runs.append({"team": team, "case": label, "allocation": alloc, "rate_hz": rate, "real_time_factor": factor,
                          "makespan": run["makespan"], "completed": run["completed"], "violations": run["violations"],
                          "steps": [{**r, "latency_wall_s": r["latency"] / factor} for r in records]})
-            progress.step(f"{label} @ {rate:g} Hz, {factor:g}x: median {percentile(wall, 50) * 1e3:.0f} ms "
+            progress.step(f"{label}, {alloc} @ {rate:g} Hz, {factor:g}x: median {percentile(wall, 50) * 1e3:.0f} ms "
                           f"over {len(wall)} steps")
     results = []
     for team in sorted(teams):
-        for factor in factors:
-            for rate in rates:
-                # The loop's period in wall seconds, as the latencies are: loop_hz counts cycles per simulated
-                # second, and simulated time runs real_time_factor times faster than the wall.
-                period = 1.0 / (rate * factor)
-                later = summarize(samples.get((team, factor, rate, "later"), []), period)
-                first = summarize(samples.get((team, factor, rate, "first"), []), period)
-                results.append({"robots": team, "rate_hz": rate, "real_time_factor": factor,
-                                "period_ms": period * 1e3, "after_a_predecessor_or_previous_step": later,
-                                "first_steps": first, "aim_met": later["p95_periods"] <= 1.0})
-    headers = ["robots", "rate Hz", "real-time factor", "period ms", "steps", "median ms", "p95 ms", "mean ms",
-               "range ms", "median periods", "p95 periods", "aim (p95 <= 1 period)", "first steps median ms"]
+        for alloc in allocations:
+            for factor in factors:
+                for rate in rates:
+                    # The loop's period in wall seconds, as the latencies are: loop_hz counts cycles per
+                    # simulated second, and simulated time runs real_time_factor times faster than the wall.
+                    period = 1.0 / (rate * factor)
+                    later = summarize(samples.get((team, alloc, factor, rate, "later"), []), period)
+                    first = summarize(samples.get((team, alloc, factor, rate, "first"), []), period)
+                    results.append({"robots": team, "allocation": alloc, "rate_hz": rate, "real_time_factor": factor,
+                                    "period_ms": period * 1e3, "after_a_predecessor_or_previous_step": later,
+                                    "first_steps": first, "aim_met": later["p95_periods"] <= 1.0})
+    headers = ["robots", "allocation", "rate Hz", "real-time factor", "period ms", "steps", "median ms", "p95 ms",
+               "mean ms", "range ms", "median periods", "p95 periods", "aim (p95 <= 1 period)",
+               "first steps median ms"]
     rows = []
     for r in results:
         later = r["after_a_predecessor_or_previous_step"]
-        rows.append([r["robots"], r["rate_hz"], r["real_time_factor"], r["period_ms"], later["n"], later["median_ms"],
-                     later["p95_ms"], later["mean_ms"], f"{later['min_ms']:.0f}-{later['max_ms']:.0f}",
+        rows.append([r["robots"], r["allocation"], r["rate_hz"], r["real_time_factor"], r["period_ms"], later["n"],
+                     later["median_ms"], later["p95_ms"], later["mean_ms"], f"{later['min_ms']:.0f}-{later['max_ms']:.0f}",
                      later["median_periods"], later["p95_periods"], "met" if r["aim_met"] else "NOT met",
                      r["first_steps"]["median_ms"]])
-    rows.append(["2 (published)", 20.0, 1.0, 50.0, "-", "-", "-", "400-450", "190-580", "-", "-", "-", "-"])
+    rows.append(["2 (published)", "paper", 20.0, 1.0, 50.0, "-", "-", "-", "400-450", "190-580", "-", "-", "-", "-"])
     if not args.quiet:
         print(table(headers, rows))
     path = write_result(NAME, {"rates": rates, "repeats": args.repeats, "real_time_factors": factors,
+                               "allocations": allocations,
                                "eight_leaves": args.eight_leaves,
                                "two_leaves": args.two_leaves}, results, args.out_dir, argv=argv,
                         extra={"published": PUBLISHED, "runs": runs, "table_md": table(headers, rows, markdown=True)})

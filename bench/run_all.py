@@ -23,7 +23,8 @@ BENCHMARKS = {
                   ["--wall-loop-hz", "50", "--trees", "tea_time", "--teams", "2", "--window", "0.5", "--warmup", "0.2",
                    "--profile"]),
     "decision_latency": (decision_latency.main, ["--loop-hz", "20,100", "--real-time-factors", "1,4"],
-                         ["--loop-hz", "50", "--teams", "2", "--real-time-factors", "10", "--eight-leaves", "8",
+                         ["--loop-hz", "50", "--teams", "2", "--real-time-factors", "10", "--allocations", "lookahead",
+                          "--eight-leaves", "8",
                           "--two-leaves", "0", "--scenarios", "1"]),
     "traffic": (traffic.main, ["--scenarios", "1,2,3"],
                 ["--scenarios", "1", "--real-time-factor", "10", "--idle", "0.5"]),
@@ -76,7 +77,8 @@ def summary_rows(out_dir: Path) -> list[list[str]]:
         for r in dl["results"]:
             s = r["after_a_predecessor_or_previous_step"]
             factor = r.get("real_time_factor", dl["params"].get("speed", 1.0))
-            rows.append([f"decision latency: {r['robots']} robots, {r['rate_hz']:g} Hz loop, {factor:g}x real time",
+            alloc = r.get("allocation", "lookahead")
+            rows.append([f"decision latency: {r['robots']} robots, {alloc}, {r['rate_hz']:g} Hz loop, {factor:g}x real time",
                          f"median {_fmt(s['median_ms'], ' ms', 0)}, p95 {_fmt(s['p95_ms'], ' ms', 0)} "
                          f"({_fmt(s['p95_periods'], ' periods', 2)}; published: 400-450 ms mean)",
                          "p95 <= 1 loop period", "yes" if r["aim_met"] else "no"])
