@@ -608,7 +608,8 @@ class LookAhead:
         has one step less (under the robots' motion model every step ends with the arm at home, so the
         teammate's later steps keep their durations). Every idle robot is given such a step in turn, in
         name order, each the earliest-planned one left: every robot works the same assignment out from the
-        same plan, so no two of them go for one step.
+        same plan and view, so no two of them go for one step (where their views differ, the claim rule
+        settles it, as it does every conflict).
         """
         plan, now = self._plan, view.now
         robots, _running = self._team(view)

@@ -568,8 +568,10 @@ class Controller:
         """
         if self.busy or self.claims.own is not None or self.complete or not self._synced():
             return False
-        if self._spread_at is None or self.claims.blocked(node) is not None:
+        if self._spread_at is None:
             return False  # not begun: it takes nothing yet, so it stands in no one's way
+        if self.claims.blocked(node) is not None:
+            return False
         due = self._due_cycles()
         if due:
             self._refresh_tree(cycles=due)
