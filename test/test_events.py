@@ -8,11 +8,11 @@ from multi_robot_task_tree.errors import InputError
 from multi_robot_task_tree.robot.events import Event, EventKind
 
 K = EventKind
-CUP, TEA = "PickAndPlace(Cup)", "PickAndPlace(Tea)"
+CUP, TEA, MEAT = "PickAndPlace(Cup)", "PickAndPlace(Tea)", "PickAndPlace(Meat)"
 
 
 def ev(t, robot, kind, label="", claim=0, **kw):
-    node = {"": "", CUP: "0.0", TEA: "0.1"}[label]
+    node = {"": "", CUP: "0.0", TEA: "0.1", MEAT: "0.2"}[label]
     return Event(t, robot, kind, node=node, label=label, claim=claim, **kw)
 
 
@@ -128,3 +128,19 @@ def test_a_step_cut_short_that_the_world_later_shows_done_is_done_by_its_robot()
     runs = {e.behavior: e for e in executions_from_events(events)}
     assert (runs[CUP].robot, runs[CUP].outcome, runs[CUP].end) == ("pr2", "done", 6.0)
     assert runs[TEA].outcome == "interrupted"  # nobody found the Tea done
+
+
+def test_a_step_finished_in_the_world_ends_no_later_than_its_robots_next_start():
+    """A restarted robot whose killed process began the Meat, which its arm finished, takes the Tea; the
+    Meat is found done in the world only later: it ended before the Tea began (one motion at a time)."""
+    events = [
+        ev(0.0, "pr2", K.BEGIN), ev(0.0, "baxter", K.BEGIN),
+        ev(1.0, "baxter", K.START, MEAT, claim=11), ev(1.5, "baxter", K.END, reason="killed"),
+        ev(4.0, "baxter", K.BEGIN),
+        ev(5.0, "baxter", K.START, TEA, claim=21), ev(9.0, "baxter", K.DONE, TEA, claim=21),
+        ev(12.0, "pr2", K.WORLD_DONE, MEAT, reason="Meat is already at its place"),
+    ]
+    runs = {e.behavior: e for e in executions_from_events(events)}
+    assert (runs[MEAT].outcome, runs[MEAT].end) == ("done", 5.0)
+    assert runs[TEA].start >= runs[MEAT].end
+

@@ -13,7 +13,9 @@ A teammate's PEER_GONE is not such proof: a robot presumed gone may only be cut 
 An arm can finish what its robot's process began: the sim's action server carries on a goal whose
 client died, a kinematic motion runs to its end in the shared world. A START cut short so (interrupted,
 or running) whose leaf a teammate later finds done in the world (its WORLD_DONE) is ``done``: nobody
-else worked on it; its end is when the world was seen to show it (the arm finished by then).
+else worked on it; its end is when the world was seen to show it (the arm finished by then), or the
+robot's next START if that came first: an arm runs one motion at a time (the sim's action server and
+the kinematic world refuse a new one while one runs), so it had finished before it began the next.
 """
 
 from __future__ import annotations
@@ -62,12 +64,13 @@ def executions_from_events(events: Iterable[Event], run_start: float | None = No
                                  None if end is None else end - start_at, outcome))
             started.append(event)
     for found in (e for e in ordered if e.kind is EventKind.WORLD_DONE):
-        _finished_in_the_world(out, started, found, start_at)
+        _finished_in_the_world(out, started, found, start_at, by_robot)
     out.sort(key=lambda e: (e.start, e.robot))
     return out
 
 
-def _finished_in_the_world(out: list[Execution], started: list[Event], found: Event, start_at: float) -> None:
+def _finished_in_the_world(out: list[Execution], started: list[Event], found: Event, start_at: float,
+                           by_robot: dict[str, list[Event]]) -> None:
     """The latest attempt at ``found``'s leaf cut short before ``found`` becomes done, unless one is done."""
     node, seen = found.node, found.time - start_at
     attempts = [i for i, start in enumerate(started) if start.node == node and out[i].start <= seen]
@@ -76,7 +79,10 @@ def _finished_in_the_world(out: list[Execution], started: list[Event], found: Ev
     cut = [i for i in attempts if out[i].outcome in ("interrupted", "running")]
     if cut:
         last = max(cut, key=lambda i: out[i].start)
-        out[last] = dataclasses.replace(out[last], outcome="done", end=seen)
+        start = started[last]
+        next_start = min((e.time - start_at for e in by_robot[start.robot]
+                          if e.kind is EventKind.START and e.time > start.time), default=seen)
+        out[last] = dataclasses.replace(out[last], outcome="done", end=min(seen, next_start))
 
 
 def _same_attempt(start: Event, end: Event) -> bool:
