@@ -219,13 +219,7 @@ def test_a_robot_the_plan_leaves_idle_takes_a_later_step_it_can_finish_in_time_a
     held = {first.id: "r0"}
     first.state.peer_active = True
     activation.refresh_goals(tree)
-    allowed, todo = set(), [tree.root]
-    while todo:
-        node = todo.pop()
-        if node.is_leaf:
-            allowed.add(node.id)
-        else:
-            todo.extend(activation.allowed_children(node))
+    allowed = activation.allowed_leaves(tree)
     candidates = tuple(leaf for leaf in tree.leaves if leaf.id in allowed and leaf.id not in held)
     able = frozenset(leaf.id for leaf in tree.leaves if leaf.id not in held)
 

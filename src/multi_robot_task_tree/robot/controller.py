@@ -833,7 +833,7 @@ class Controller:
             state.owner = done_by or holder or ""
         activation.refresh_goals(self.tree)
         if not self.busy:
-            self._allowed = self._allowed_leaves()
+            self._allowed = activation.allowed_leaves(self.tree)
             if self.work is not None:
                 key = tuple((leaf.state.peer_done, leaf.state.peer_active) for leaf in self.tree.leaves)
                 if key != self._detours_key:
@@ -857,17 +857,6 @@ class Controller:
             return 0
         self._spread_at += 1.0 / self.params.loop_hz
         return 1
-
-    def _allowed_leaves(self) -> set[str]:
-        """Ids of the leaves whose every goal above allows them now (their precondition holds)."""
-        allowed, todo = set(), [self.tree.root]
-        while todo:
-            node = todo.pop()
-            if node.is_leaf:
-                allowed.add(node.id)
-            else:
-                todo.extend(activation.allowed_children(node))
-        return allowed
 
     # --- outgoing -------------------------------------------------------------------------------
     def _hello(self) -> dict:

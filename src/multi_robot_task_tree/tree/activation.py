@@ -96,6 +96,19 @@ def allowed_children(node: Node) -> list[Node]:
     return [] if node.is_leaf else node.allowed_children()
 
 
+def allowed_leaves(tree: TaskTree) -> set[str]:
+    """Ids of the leaves whose every goal above allows them now (their precondition holds), in one walk
+    down from the root rather than a :func:`precondition` per leaf."""
+    allowed, todo = set(), [tree.root]
+    while todo:
+        node = todo.pop()
+        if node.is_leaf:
+            allowed.add(node.id)
+        else:
+            todo.extend(allowed_children(node))
+    return allowed
+
+
 def precondition(leaf: Node) -> bool:
     """True when every goal above ``leaf`` allows the path down to it right now."""
     child = leaf
