@@ -396,6 +396,41 @@ def test_a_restarted_teammate_voids_what_its_old_process_held():
     assert baxter.claims.holder_of(cup) is None  # the old process's claim is void
 
 
+def test_a_robot_synced_first_waits_for_every_teammate_to_say_it_is_synced_too():
+    """Processes come up at different times: one that has every digest must not begin (and claim)
+    while a teammate still waits for one (its grants would come late). Heartbeats say who is formed."""
+    team = Team(TWO, {"pr2": {"Cup": 2.0}, "baxter": {"Cup": 1.0}, "nao": {"Cup": 0.5}})
+    team.net.lose = lambda sender, to, msg: sender == "baxter" and to == "nao" and msg["type"] == "digest"
+    pr2, baxter, nao = (team.robots[n] for n in ("pr2", "baxter", "nao"))
+
+    def round_of_heartbeats() -> None:
+        team.wall.advance(0.3)
+        for robot in team.robots.values():
+            robot.keep_alive()
+        team.deliver()
+
+    team.deliver()
+    round_of_heartbeats()
+    assert pr2.formed and baxter.formed and not nao.formed  # nao lacks baxter's digest
+    assert not pr2.team_formed and not baxter.team_formed and not nao.team_formed
+    assert [m["formed"] for s, to, m in team.net.sent if s == "nao" and m["type"] == "heartbeat"][-1] is False
+    team.net.lose = lambda sender, to, msg: False
+    round_of_heartbeats()  # nao asks baxter again (its heartbeat showed it unsynced) and gets the digest
+    round_of_heartbeats()  # and says so
+    assert all(robot.team_formed for robot in team.robots.values())
+
+
+def test_a_restarted_robot_rejoins_on_its_teammates_next_heartbeat():
+    team = Team(TWO, {"pr2": {"Cup": 2.0, "Tea": 0.1}, "baxter": {"Cup": 1.0, "Tea": 0.5}})
+    team.start()
+    run_until(team, lambda: team.executors["pr2"].running)
+    new = team.add("pr2", TWO, {"Cup": 2.0, "Tea": 0.1}, ["pr2", "baxter"], incarnation=2)
+    team.deliver()
+    assert new.formed and not new.team_formed  # baxter's digest is in; that baxter is formed, not yet
+    team.cycle(n=6)  # 0.3 s: baxter, in the run, says in its heartbeat that it is formed
+    assert new.team_formed
+
+
 def test_a_robot_restarted_with_its_journal_keeps_its_done_steps_done():
     team = Team(TWO, {"pr2": {"Cup": 2.0, "Tea": 1.0}})
     team.robots["pr2"].remember_done({"PickAndPlace(Cup)"})

@@ -42,7 +42,7 @@ field_names = st.sampled_from(
 def near_valid_messages(draw) -> dict:
     """A message that gets past the first checks often, so the field checks are exercised too."""
     msg = {
-        "v": draw(st.sampled_from([WIRE_VERSION, WIRE_VERSION, 0, 2, "1", 1.0])),
+        "v": draw(st.sampled_from([WIRE_VERSION, WIRE_VERSION, 0, WIRE_VERSION + 1, str(WIRE_VERSION), float(WIRE_VERSION)])),
         "type": draw(st.sampled_from([*SCHEMA, "nope", ""])),
         "robot": draw(st.sampled_from(["pr2", "baxter", "", "x" * 40, "a b"]) | st.text(max_size=40)),
         "seq": draw(st.integers(min_value=-3, max_value=2**60) | json_scalars),
@@ -67,7 +67,7 @@ def check_outcome(data: bytes) -> None:
 @FUZZ
 @given(st.binary(max_size=2000))
 @example(b"\x00")
-@example(b'{"v":1,"type":"claim"' + b"," * 3000)
+@example(b'{"v":2,"type":"claim"' + b"," * 3000)
 @example(b"[" * 60000)
 @example(b"-" + b"9" * 70000)
 def test_arbitrary_bytes(data):
@@ -108,7 +108,8 @@ def valid_messages(draw) -> dict:
     digest = st.from_regex(r"[0-9a-f]{1,128}", fullmatch=True)
     fields = {
         "hello": {"tree": digest, "incarnation": count},
-        "heartbeat": {"tree": digest, "incarnation": count, "busy": st.booleans(), "complete": st.booleans()},
+        "heartbeat": {"tree": digest, "incarnation": count, "busy": st.booleans(), "complete": st.booleans(),
+                      "formed": st.booleans()},
         "claim": {"node": node, "claim": count, "potential": finite},
         "grant": {"node": node, "claim": count, "to": robot},
         "deny": {"node": node, "claim": count, "to": robot,

@@ -21,7 +21,7 @@ import zmq
 
 from multi_robot_task_tree.peers.team import curve_for, load_key_pair, load_team, write_team
 from multi_robot_task_tree.peers.transport import Endpoint, PeerTransport, free_ports
-from multi_robot_task_tree.peers.wire import encode
+from multi_robot_task_tree.peers.wire import WIRE_VERSION, encode
 
 pytestmark = pytest.mark.slow  # real ZeroMQ links and impostors
 
@@ -105,7 +105,7 @@ def test_a_teammates_key_with_another_robots_routing_id_cannot_take_over_its_lin
             while not attacker.stop.is_set():
                 sock = attacker.socket(b"baxter")
                 for seq in range(20):
-                    msg = {"v": 1, "type": "done", "robot": "baxter", "seq": seq, "time": 1.0, "node": "0.1",
+                    msg = {"v": WIRE_VERSION, "type": "done", "robot": "baxter", "seq": seq, "time": 1.0, "node": "0.1",
                            "claim": 1}
                     sock.send(json.dumps(msg).encode(), zmq.NOBLOCK)
                     attacker.sent += 1
@@ -210,7 +210,7 @@ def test_forged_dones_from_a_connection_that_then_vanishes_do_not_abort_the_rece
         time.sleep(0.3)
         sent = 0
         for seq in range(5000):
-            msg = {"v": 1, "type": "done", "robot": "pr2", "seq": seq, "time": 1.0, "node": f"0.{seq % 9}",
+            msg = {"v": WIRE_VERSION, "type": "done", "robot": "pr2", "seq": seq, "time": 1.0, "node": f"0.{seq % 9}",
                    "claim": 1}
             try:
                 sock.send(encode(msg), zmq.NOBLOCK)
@@ -235,7 +235,7 @@ def test_forged_dones_from_a_connection_that_then_vanishes_do_not_abort_the_rece
 PINGING_ATTACKER = textwrap.dedent("""
     import os, sys, time, zmq
     from multi_robot_task_tree.peers.team import load_team, load_key_pair
-    from multi_robot_task_tree.peers.wire import encode
+    from multi_robot_task_tree.peers.wire import WIRE_VERSION, encode
     team = load_team(sys.argv[1])
     public, secret = load_key_pair(sys.argv[2])
     sock = zmq.Context().socket(zmq.DEALER)
@@ -245,7 +245,7 @@ PINGING_ATTACKER = textwrap.dedent("""
     sock.connect(team.member("baxter").endpoint.url)
     time.sleep(0.3)
     for seq in range(3000):
-        msg = {"v": 1, "type": "done", "robot": "pr2", "seq": seq, "time": 1.0, "node": "0.1", "claim": 1}
+        msg = {"v": WIRE_VERSION, "type": "done", "robot": "pr2", "seq": seq, "time": 1.0, "node": "0.1", "claim": 1}
         try:
             sock.send(encode(msg), zmq.NOBLOCK)
         except zmq.Again:

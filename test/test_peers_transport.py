@@ -20,7 +20,7 @@ from multi_robot_task_tree.errors import InputError
 from multi_robot_task_tree.peers.faults import FaultConfig
 from multi_robot_task_tree.peers.team import curve_for, load_key_pair, load_team, write_team
 from multi_robot_task_tree.peers.transport import Endpoint, PeerTransport, TransportError, free_ports
-from multi_robot_task_tree.peers.wire import WireError, encode
+from multi_robot_task_tree.peers.wire import WIRE_VERSION, WireError, encode
 
 pytestmark = pytest.mark.slow  # real ZeroMQ sockets and timeouts
 
@@ -306,7 +306,7 @@ def test_send_never_blocks_on_a_peer_that_does_not_read():
             assert pr2.wait_connected(LINK_UP_S)
             big = {"type": "states", "nodes": [{"node": f"0.{i}", "level": 0.1, "potential": 0.2,
                                                 "active": False, "done": False, "owner": ""} for i in range(500)]}
-            assert 30_000 < len(encode({"v": 1, "robot": "pr2", "seq": 0, "time": 0.0, **big})) < 65536
+            assert 30_000 < len(encode({"v": WIRE_VERSION, "robot": "pr2", "seq": 0, "time": 0.0, **big})) < 65536
             for _ in range(1000):  # ~40 MB: far more than the queues and socket buffers hold
                 pr2.send(big)
             assert pr2.stats.send_dropped > 0
@@ -344,7 +344,7 @@ def target(team_of):
 
 
 def valid(robot: str, seq: int = 0) -> bytes:
-    return encode({"v": 1, "type": "release", "robot": robot, "seq": seq, "time": 1.0, "node": "0.1", "claim": 3})
+    return encode({"v": WIRE_VERSION, "type": "release", "robot": robot, "seq": seq, "time": 1.0, "node": "0.1", "claim": 3})
 
 
 def wait_for(transport: PeerTransport, condition, timeout_s: float = 3.0) -> list[dict]:
@@ -361,7 +361,7 @@ def test_garbage_is_dropped_and_counted_and_the_receiver_keeps_working(target):
     garbage = [
         os.urandom(200),
         b"\xff\xfe\x00",
-        json.dumps({"v": 1, "type": "claim", "robot": "baxter"}).encode(),  # valid JSON, wrong schema
+        json.dumps({"v": WIRE_VERSION, "type": "claim", "robot": "baxter"}).encode(),  # valid JSON, wrong schema
         json.dumps([1, 2, 3]).encode(),
         json.dumps({"v": 9, "type": "hello"}).encode(),
         b"[" * 60_000,  # under the wire limit, far too deep
@@ -583,7 +583,8 @@ def test_curve_team_talks_all_to_all(curve_team, caplog):
     for transport in transports.values():
         assert transport.wait_connected(LINK_UP_S)
     for transport in transports.values():
-        transport.send({"type": "heartbeat", "tree": "ab", "incarnation": 1, "busy": False, "complete": False})
+        transport.send({"type": "heartbeat", "tree": "ab", "incarnation": 1, "busy": False, "complete": False,
+                        "formed": True})
     for name, transport in transports.items():
         assert sorted(m["robot"] for m in poll_until(transport, 2)) == sorted(set(transports) - {name})
         assert transport.stats.rejected == 0 and transport.stats.auth_refused == 0
@@ -609,7 +610,7 @@ deadline = time.time() + float(sys.argv[4])
 seq = 0
 while time.time() < deadline:
     for node in ("0", "0.0", "0.1"):
-        msg = {"v": 1, "type": "done", "robot": name, "seq": seq, "time": time.time(), "node": node, "claim": 1}
+        msg = {"v": WIRE_VERSION, "type": "done", "robot": name, "seq": seq, "time": time.time(), "node": node, "claim": 1}
         try:
             sock.send(json.dumps(msg).encode(), zmq.NOBLOCK)
         except zmq.Again:

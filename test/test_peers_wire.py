@@ -15,7 +15,7 @@ STATUS = {"node": "0.1", "level": 0.5, "potential": 2.0, "active": True, "done":
 # One valid example of every message type (the test below fails when a type is added without one).
 EXAMPLES: dict[str, dict] = {
     "hello": {"tree": DIGEST, "incarnation": 3},
-    "heartbeat": {"tree": DIGEST, "incarnation": 3, "busy": False, "complete": False},
+    "heartbeat": {"tree": DIGEST, "incarnation": 3, "busy": False, "complete": False, "formed": True},
     "claim": {"node": "0.1.0", "claim": 17, "potential": 1.25},
     "grant": {"node": "0.1.0", "claim": 17, "to": "baxter"},
     "deny": {"node": "0.1.0", "claim": 17, "to": "baxter", "reason": "pr2 holds it (potential 2.0 > 1.25)"},
@@ -82,13 +82,13 @@ def test_node_status_is_small():
         (b"[1, 2]", "must be a JSON object"),
         (b'"hello"', "must be a JSON object"),
         (b"{}", "missing field v"),
-        (raw({"v": 2, "type": "hello"}), "unsupported wire version 2"),
-        (raw({"v": "1", "type": "hello"}), "unsupported wire version"),
+        (raw({"v": WIRE_VERSION - 1, "type": "hello"}), f"unsupported wire version {WIRE_VERSION - 1}"),
+        (raw({"v": str(WIRE_VERSION), "type": "hello"}), "unsupported wire version"),
         (raw({"v": True, "type": "hello"}), "unsupported wire version"),
-        (raw({"v": 1}), "missing field type"),
-        (raw({"v": 1, "type": "steal"}), "unknown message type 'steal'"),
-        (raw({"v": 1, "type": 7}), "unknown message type 7"),
-        (b'{"v":1,"v":1,"type":"hello"}', "duplicate key 'v'"),
+        (raw({"v": WIRE_VERSION}), "missing field type"),
+        (raw({"v": WIRE_VERSION, "type": "steal"}), "unknown message type 'steal'"),
+        (raw({"v": WIRE_VERSION, "type": 7}), "unknown message type 7"),
+        (b'{"v":2,"v":2,"type":"hello"}', "duplicate key 'v'"),
         (b"[" * 70000, "over the 65536-byte limit"),
         (b"[" * 60000, "nested too deeply"),
         (b"1" * 5000, "not JSON"),
@@ -167,7 +167,7 @@ def test_oversize_encode_is_refused():
 
 
 def test_lone_surrogate_in_text():
-    assert "UTF-8" in refused(b'{"v":1,"type":"deny","robot":"pr2","seq":1,"time":0,"node":"0","claim":1,'
+    assert "UTF-8" in refused(b'{"v":2,"type":"deny","robot":"pr2","seq":1,"time":0,"node":"0","claim":1,'
                               b'"to":"baxter","reason":"\\ud800"}')
 
 

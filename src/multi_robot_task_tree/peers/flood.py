@@ -29,7 +29,7 @@ import zmq
 
 from ..errors import InputError, exit_on_input_error
 from .team import SECRET_SUFFIX, load_key_pair, load_team
-from .wire import encode
+from .wire import WIRE_VERSION, encode
 
 KINDS = ("junk", "costly", "spoof", "done", "silent")
 
@@ -60,7 +60,7 @@ def costly_frame(robot: str) -> bytes:
     """A digest that checks out until its very last entry (about 60 KB): the dearest frame to refuse."""
     entry = ["0.1.2", robot]
     done = [entry] * (60_000 // len(json.dumps(entry, separators=(",", ":")))) + [["0.1", 5]]
-    return json.dumps({"v": 1, "type": "digest", "robot": robot, "seq": 0, "time": 0.0, "done": done, "held": [],
+    return json.dumps({"v": WIRE_VERSION, "type": "digest", "robot": robot, "seq": 0, "time": 0.0, "done": done, "held": [],
                        "last_claim": 0, "tree": "ab"}, separators=(",", ":")).encode()
 
 
@@ -99,7 +99,7 @@ def flood(url: str, curve: tuple[bytes, bytes, bytes] | None, kind: str, seconds
             else:
                 sender = name if kind == "spoof" else robot
                 mtype = "release" if kind == "spoof" else "done"
-                frames = [encode({"v": 1, "type": mtype, "robot": sender, "seq": seq, "time": 0.0, "node": node,
+                frames = [encode({"v": WIRE_VERSION, "type": mtype, "robot": sender, "seq": seq, "time": 0.0, "node": node,
                                   "claim": 1}) for seq, node in enumerate(node_ids())]
             seq = 0
             batch = 100 if rate <= 0 else max(1, int(rate / 100))

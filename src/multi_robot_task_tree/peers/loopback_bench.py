@@ -18,7 +18,7 @@ from ..errors import InputError, exit_on_input_error
 from ..tree.loader import load_task
 from .curve import CurveConfig
 from .transport import Endpoint, PeerTransport, ReceiveLimits, free_ports
-from .wire import encode
+from .wire import WIRE_VERSION, encode
 
 TASK = "config/tasks/tea_time.yaml"
 
@@ -29,11 +29,11 @@ def node_status(node_id: str) -> dict:
 
 
 def message_sizes(node_ids: list[str], digest: str) -> dict[str, int]:
-    common = {"v": 1, "robot": "baxter", "seq": 123456, "time": time.time()}
+    common = {"v": WIRE_VERSION, "robot": "baxter", "seq": 123456, "time": time.time()}
     return {
         "claim": len(encode({**common, "type": "claim", "node": node_ids[-1], "claim": 42, "potential": 1 / 3})),
         "heartbeat": len(encode({**common, "type": "heartbeat", "tree": digest, "incarnation": 1712345678901,
-                                 "busy": True, "complete": False})),
+                                 "busy": True, "complete": False, "formed": True})),
         f"states ({len(node_ids)} nodes)": len(encode({**common, "type": "states",
                                                        "nodes": [node_status(n) for n in node_ids]})),
     }

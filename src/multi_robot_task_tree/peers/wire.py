@@ -21,7 +21,7 @@ import re
 from collections.abc import Callable, Mapping
 from typing import Any
 
-WIRE_VERSION = 1
+WIRE_VERSION = 2
 MAX_MESSAGE_BYTES = 64 * 1024
 MAX_NODE_ID_CHARS = 64
 MAX_ROBOT_CHARS = 32
@@ -210,7 +210,7 @@ COMMON: dict[str, Check] = {
 # The message types and their own fields: the single definition of the wire format.
 SCHEMA: dict[str, dict[str, Check]] = {
     "hello": {"tree": tree_digest, "incarnation": count},
-    "heartbeat": {"tree": tree_digest, "incarnation": count, "busy": flag, "complete": flag},
+    "heartbeat": {"tree": tree_digest, "incarnation": count, "busy": flag, "complete": flag, "formed": flag},
     "claim": {"node": node_id, "claim": count, "potential": number},
     "grant": {"node": node_id, "claim": count, "to": robot_name},
     "deny": {"node": node_id, "claim": count, "to": robot_name, "reason": reason},

@@ -47,6 +47,7 @@ log = logging.getLogger("multi_robot_task_tree.robot")
 
 TRAFFIC_MODES = ("changes", "paper")
 SILENCE_POLICIES = ("takeover", "wait")
+FORMING_HEARTBEAT_S = 0.05  # wall seconds between heartbeats of a formed robot waiting for its team
 STATES_PER_MESSAGE = 200  # a node's status is ~110 bytes of JSON: 200 stay well under the 64 KiB limit
 # Periods of spreading done one by one; beyond this many, in closed form (the same levels, in one pass).
 SPREAD_ONE_BY_ONE = 3
@@ -135,6 +136,7 @@ class Teammate:
     busy: bool = False
     complete: bool = False  # it knows the whole task is done
     synced: bool = False  # we have its digest: we know what it knows is done
+    formed: bool = False  # it says it has every teammate's digest, or is in the run: it may begin
     other_tree: bool = False  # it runs a different task tree: everything it says is ignored
 
 
@@ -189,7 +191,7 @@ class Controller:
         self.running: Behaviour | None = None  # holding the work mutex
         self.running_claim: OwnClaim | None = None
         self.failures: dict[str, int] = {}
-        self._spread_at: float | None = None  # team time up to which activation has been spread
+        self._spread_at: float | None = None  # team time up to which activation has been spread (None: not begun)
         self._detours_key: tuple | None = None  # the team flags the OR detours were computed for
         self._allowed: set[str] = set()  # leaves every goal above allows now (potentials only for these)
         self._allowed_at_spread: set[str] = set()  # the allowed leaves when activation last spread
@@ -270,18 +272,39 @@ class Controller:
             self._last_heartbeat = now
             self.link.send(self._heartbeat())
 
-    def form_team(self, timeout_s: float) -> bool:
-        """Before the run: exchange hellos and digests until every teammate is heard and synced.
+    @property
+    def formed(self) -> bool:
+        """This robot has every teammate's digest, or is in the run already (what its heartbeat says)."""
+        return self._spread_at is not None or all(mate.synced for mate in self.team.values())
 
-        Returns False if some teammate did not answer within ``timeout_s`` (the run may still start:
-        a teammate that never answers is presumed gone after the lease).
+    @property
+    def team_formed(self) -> bool:
+        """This robot and every teammate say they are formed: the team may begin."""
+        return self.formed and all(mate.formed for mate in self.team.values())
+
+    def form_team(self, timeout_s: float) -> bool:
+        """Before the run: exchange hellos and digests until every teammate is heard and synced, and
+        every teammate says the same of itself.
+
+        The second half is what makes a team begin together: processes that came up at different
+        times on a loaded machine are synced at different times, and a robot that began as soon as it
+        had its own digests would claim while a teammate was still starting up (its grants late, the
+        first step late). A teammate in the run already says it is formed, so a restarted robot rejoins
+        at once. Returns False if some teammate did not get there within ``timeout_s`` (the run may
+        still start: a teammate that never answers is presumed gone after the lease).
         """
         deadline = self.wall_clock() + timeout_s
-        while not all(mate.synced for mate in self.team.values()):
+        said_formed = False
+        while not self.team_formed:
             if self.wall_clock() > deadline:
                 return False
+            if self.formed and (not said_formed or self.wall_clock() - self._last_heartbeat >= FORMING_HEARTBEAT_S):
+                # Say so at once, and often while teammates wait for it: a message to a teammate whose
+                # socket is not connected yet is lost, and the regular heartbeat is a quarter second away.
+                said_formed, self._last_heartbeat = True, -1e9
             self.keep_alive(0.02)
-            self._last_digest = -1e9  # answer fast while forming: digests repair any lost hello
+            if not self.formed:
+                self._last_digest = -1e9  # answer fast while forming: digests repair any lost hello
             self._send_digest_if_due()
         return True
 
@@ -439,12 +462,15 @@ class Controller:
 
     def _on_hello(self, sender: str, msg: dict) -> None:
         # Answer with our digest so a (re)joining robot learns what is done before it takes anything.
+        # (Not with a heartbeat too: a robot that lacks our digest answers a heartbeat with a hello, so
+        # with the digest lost the two would ping-pong; the periodic heartbeat says we are formed.)
         self.link.send(self._digest(), to=sender)
 
     def _on_heartbeat(self, sender: str, msg: dict) -> None:
         mate = self.team[sender]
         mate.busy = bool(msg.get("busy"))
         mate.complete = bool(msg.get("complete"))
+        mate.formed = bool(msg.get("formed"))
         if not mate.synced:
             # Our hello may have gone out before its socket was up: ask again, it answers with a digest.
             self.link.send(self._hello(), to=sender)
@@ -864,7 +890,7 @@ class Controller:
 
     def _heartbeat(self) -> dict:
         return {"type": "heartbeat", "tree": self.tree_digest, "incarnation": self.incarnation,
-                "busy": self.busy, "complete": self.complete}
+                "busy": self.busy, "complete": self.complete, "formed": self.formed}
 
     def _digest(self) -> dict:
         own = self.claims.own
