@@ -334,6 +334,29 @@ def test_a_free_robot_that_ranks_higher_denies_a_claim_on_its_own_best_step_and_
     assert "denied by pr2" in team.of("baxter", K.LOST)[0].reason
 
 
+def test_a_claim_that_follows_its_robots_done_in_one_batch_is_judged_with_that_done():
+    """The claimant finishes a step and claims the next at once: the 'done' and the claim reach a free
+    teammate together, and the teammate must judge the claim on the tree the 'done' leaves (the next
+    step allowed, its activation spread), as the claimant did, not on the tree before it."""
+    team = Team(CHAIN, {"pr2": {"Cup": 0.0, "Tea": 5.0}, "baxter": {"Cup": 1.0, "Tea": 1.0}})
+    team.start()
+    pr2, baxter = team.robots["pr2"], team.robots["baxter"]
+    run_until(team, lambda: team.executors["baxter"].running)
+    team.cycle(n=3)
+    pr2.step()  # pr2 has spread this period already: nothing is due when the batch comes
+    team.executors["baxter"].finish()
+    baxter.step()  # the Cup is done; the Tea, allowed now, is claimed in the same cycle
+    tea = baxter.tree.by_label["PickAndPlace(Tea)"].id
+    assert baxter.claims.own is not None and baxter.claims.own.node == tea
+    assert [m["type"] for m in pr2.link.net.queues["pr2"]][-2:] == ["done", "claim"]
+    pr2.handle(pr2.link.poll())  # no period of team time has passed since pr2's last spread
+    deny = team.of("pr2", K.DENY)
+    assert deny and deny[0].peer == "baxter" and "free and closer" in deny[0].reason
+    team.deliver()
+    run_until(team, lambda: team.executors["pr2"].running)
+    assert team.executors["pr2"].started == ["PickAndPlace(Tea)"]
+
+
 # --- digests ----------------------------------------------------------------------------------------
 def test_a_free_robot_that_ranks_higher_denies_a_claim_on_a_rival_or_branch_and_takes_its_own():
     """Which branch of an OR the team takes is the claims' priorities' choice, not whose claim left first."""

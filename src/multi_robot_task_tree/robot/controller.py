@@ -598,9 +598,10 @@ class Controller:
             return False  # not begun: it takes nothing yet, so it stands in no one's way
         if self.claims.blocked(node) is not None:
             return False
-        due = self._due_cycles()
-        if due:
-            self._refresh_tree(cycles=due)
+        # Always refreshed, not only when a period is due: a 'done' handled in the same batch as this
+        # claim (the claimant finished the step before, and claims the next at once) must be in the
+        # tree's flags, and the step it allowed spread the period under way, as the claimant's was.
+        self._refresh_tree(cycles=self._due_cycles())
         choice = self._choose()
         return choice is not None and node in self.claims.conflicts[choice.leaf.id] and (
             Priority.of(choice.potential, self.robot) > Priority.of(potential, claimant))
