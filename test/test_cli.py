@@ -197,3 +197,17 @@ def test_signal_ends_every_robot_and_removes_the_run_keys(tmp_path, signum):
     assert len(robots) == 2, robots
     assert processes_with(tmpdir) == [], "robot processes outlived the run"
     assert list(tmpdir.iterdir()) == [], "the run's keys and journals should be removed"
+
+
+def test_rospys_teardown_race_warning_is_a_debug_line_and_other_warnings_stay(caplog):
+    import logging
+
+    from multi_robot_task_tree.ros.cli import TeardownRace
+
+    logger = logging.getLogger("test_teardown_race")
+    logger.addFilter(TeardownRace())
+    with caplog.at_level(logging.DEBUG, logger="test_teardown_race"):
+        logger.warning("Inbound TCP/IP connection failed: %s",
+                       "connection from sender terminated before handshake header received. 0 bytes were received.")
+        logger.warning("Inbound TCP/IP connection failed: [Errno 104] Connection reset by peer")
+    assert [r.levelname for r in caplog.records] == ["DEBUG", "WARNING"]

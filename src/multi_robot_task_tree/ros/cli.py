@@ -16,12 +16,14 @@ handler. rospy's own handler runs the shutdown hooks on the main thread wherever
 a node caught holding a lock that a hook or a thread the hooks wait for needs then hangs until
 roslaunch kills it. Run from a thread, the shutdown closes the node's topics while its main loop may
 still be publishing: rospy then raises "publish() to a closed topic", which :func:`run_node` (the
-scripts' wrapper around ``main``) takes for what it is, the end of the node, not an error.
+scripts' wrapper around ``main``) takes for what it is, the end of the node, not an error. And one
+message of rospy's is not a warning here (:class:`TeardownRace`).
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import signal
 import sys
 import threading
@@ -115,11 +117,31 @@ def run_node(main: Callable[[], int]) -> int:
         raise
 
 
+class TeardownRace(logging.Filter):
+    """rospy's WARN for a connection that closed before it said who it was, made a DEBUG line.
+
+    At the end of a launch roslaunch stops the nodes one by one; a node still up may then accept a
+    connection from one being killed, which closes before its handshake header, and rospy warns
+    "Inbound TCP/IP connection failed: connection from sender terminated before handshake header
+    received" (rospy/impl/tcpros_base.py; it skips the warning only once the receiving node itself is
+    shutting down). Nothing was lost and nothing can be done about it, so on a clean run it is not a
+    warning; rospy still writes the traceback to the node's log file.
+    """
+
+    MESSAGE = "Inbound TCP/IP connection failed: connection from sender terminated before handshake header"
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if record.levelno == logging.WARNING and record.getMessage().startswith(self.MESSAGE):
+            record.levelno, record.levelname = logging.DEBUG, "DEBUG"
+        return True
+
+
 def init_node(name: str, **kwargs) -> None:
     """``rospy.init_node(name, **kwargs)``; SIGINT and SIGTERM then shut rospy down from a thread."""
     import rospy
 
     rospy.init_node(name, disable_signals=True, **kwargs)
+    logging.getLogger("rosout").addFilter(TeardownRace())  # the logger rospy.logwarn writes to
     caught: list[int] = []
     wake = threading.Event()
 
