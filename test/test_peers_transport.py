@@ -155,7 +155,7 @@ def test_every_type_round_trips_over_sockets(team_of):
     assert [m["type"] for m in received] == list(EXAMPLES)
     for msg in received:
         assert {k: msg[k] for k in EXAMPLES[msg["type"]]} == EXAMPLES[msg["type"]]
-        assert msg["robot"] == "pr2" and msg["v"] == 1
+        assert msg["robot"] == "pr2" and msg["v"] == WIRE_VERSION
     assert [m["seq"] for m in received] == list(range(len(EXAMPLES)))
     assert baxter.stats.messages_received == len(EXAMPLES)
     assert baxter.stats.received_by_type == {kind: 1 for kind in EXAMPLES}
@@ -597,7 +597,7 @@ def test_curve_team_talks_all_to_all(curve_team, caplog):
 
 INTRUDER = r"""
 import sys, time, json, zmq
-url, server_key, name = sys.argv[1], sys.argv[2].encode(), sys.argv[3]
+url, server_key, name, version = sys.argv[1], sys.argv[2].encode(), sys.argv[3], int(sys.argv[5])
 public, secret = zmq.curve_keypair()           # a key of its own: not on the team
 context = zmq.Context()
 sock = context.socket(zmq.DEALER)
@@ -610,7 +610,7 @@ deadline = time.time() + float(sys.argv[4])
 seq = 0
 while time.time() < deadline:
     for node in ("0", "0.0", "0.1"):
-        msg = {"v": WIRE_VERSION, "type": "done", "robot": name, "seq": seq, "time": time.time(), "node": node, "claim": 1}
+        msg = {"v": version, "type": "done", "robot": name, "seq": seq, "time": time.time(), "node": node, "claim": 1}
         try:
             sock.send(json.dumps(msg).encode(), zmq.NOBLOCK)
         except zmq.Again:
@@ -627,7 +627,8 @@ def test_an_intruder_gets_nothing_through(curve_team, with_curve):
     pr2, baxter = transports["pr2"], transports["baxter"]
     assert baxter.wait_connected(LINK_UP_S)
     server_key = team.public_keys["pr2"].decode() if with_curve else ""
-    intruder = subprocess.Popen([sys.executable, "-c", INTRUDER, pr2.me.url, server_key, "baxter", "1.0"],
+    intruder = subprocess.Popen([sys.executable, "-c", INTRUDER, pr2.me.url, server_key, "baxter", "1.0",
+                                 str(WIRE_VERSION)],
                                 stdout=subprocess.PIPE, text=True)
     received = []
     while intruder.poll() is None:
