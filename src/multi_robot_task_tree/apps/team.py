@@ -38,6 +38,22 @@ STARTUP_S = 1.0
 """Wall time the robot processes get to import and bind before the run's clock starts."""
 EXTRA_WAIT_S = 10.0
 """After a run's timeout, how long processes get to write their reports before they are killed."""
+RAM_DIR = Path("/dev/shm")
+
+
+def run_dir_base() -> str | None:
+    """Where a kinematic run's directory goes (None: the temp directory, ``TMPDIR`` or ``/tmp``).
+
+    The directory holds the world every robot writes at each start of a step (``world.json``, under
+    its lock), the robots' journals and the run's keys, and none of it outlives the run. On a RAM file
+    system the world's write (lock, read, write, rename) costs half what it does on disk, and it is on
+    the path of every decision: 0.24 against 0.57 ms for a 14-object world, 0.42 against 0.91 ms for 28
+    objects (median of 300 starts, this machine's ext4 /tmp against /dev/shm, quiet). So /dev/shm when
+    it is there and writable, unless ``TMPDIR`` says where temporary files go.
+    """
+    if os.environ.get("TMPDIR"):
+        return None
+    return str(RAM_DIR) if RAM_DIR.is_dir() and os.access(RAM_DIR, os.W_OK | os.X_OK) else None
 
 
 @dataclass
@@ -278,7 +294,7 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real
     reach = sim_reach(scenario)  # the sim's IK for the robots it has: about a second, before the clock starts
     check_reach_covers(tree, scenario, reach)
     clock = ScaledClock(time.time() + STARTUP_S, real_time_factor)
-    with tempfile.TemporaryDirectory(prefix="mrtt_run_") as tmp:
+    with tempfile.TemporaryDirectory(prefix="mrtt_run_", dir=run_dir_base()) as tmp:
         # The team's one world, in which their behaviours move the objects (behaviours/kinematic_world.py).
         world = Path(tmp, "world.json")
         KinematicWorld.create(world, scenario, t0=clock.t0, real_time_factor=real_time_factor,

@@ -195,6 +195,7 @@ class Controller:
         self._detours_key: tuple | None = None  # the team flags the OR detours were computed for
         self._allowed: set[str] = set()  # leaves every goal above allows now (potentials only for these)
         self._allowed_at_spread: set[str] = set()  # the allowed leaves when activation last spread
+        self._refreshed_for: tuple | None = None  # the claim book's _book_key at the last _refresh_tree
         self._denied: set[tuple[str, int]] = set()  # (claimant, claim) already denied: one DENY event each
         self._world_blocked: dict[str, float] = {}  # leaf id -> wall time before which it is not claimed
         self._unconfirmed: dict[str, tuple[str, float, bool]] = {}  # leaf -> (robot, wall since, refused)
@@ -598,10 +599,14 @@ class Controller:
             return False  # not begun: it takes nothing yet, so it stands in no one's way
         if self.claims.blocked(node) is not None:
             return False
-        # Always refreshed, not only when a period is due: a 'done' handled in the same batch as this
-        # claim (the claimant finished the step before, and claims the next at once) must be in the
-        # tree's flags, and the step it allowed spread the period under way, as the claimant's was.
-        self._refresh_tree(cycles=self._due_cycles())
+        # Refreshed when a period is due *or the claim book changed since the last refresh*: a 'done'
+        # handled in the same batch as this claim (the claimant finished the step before, and claims
+        # the next at once) must be in the tree's flags, and the step it allowed spread the period under
+        # way, as the claimant's was. (Otherwise the tree is as fresh as it can be: skip the work, since
+        # every free teammate does this for every claim.)
+        due = self._due_cycles()
+        if due or self._book_key() != self._refreshed_for:
+            self._refresh_tree(cycles=due)
         choice = self._choose()
         return choice is not None and node in self.claims.conflicts[choice.leaf.id] and (
             Priority.of(choice.potential, self.robot) > Priority.of(potential, claimant))
@@ -843,6 +848,10 @@ class Controller:
         for node, level in zip(nodes, before, strict=True):
             node.state.activation_level = level * kept + node.state.activation_level * gained
 
+    def _book_key(self) -> tuple:
+        """What of the claim book the tree's flags are made from: what is done, and the holds."""
+        return len(self.claims.done), frozenset(self.claims.holds), self.claims.own is not None
+
     def _refresh_tree(self, cycles: int = 0) -> None:
         """Team flags from the claim book, goals, potentials; then ``cycles`` periods of spreading.
 
@@ -851,6 +860,7 @@ class Controller:
         the leaves every goal above allows now; the OR detours only when the team's flags changed.
         """
         book = self.claims
+        self._refreshed_for = self._book_key()
         for leaf in self.tree.leaves:
             state = leaf.state
             done_by = book.done.get(leaf.id)
