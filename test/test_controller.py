@@ -357,6 +357,34 @@ def test_a_claim_that_follows_its_robots_done_in_one_batch_is_judged_with_that_d
     assert team.executors["pr2"].started == ["PickAndPlace(Tea)"]
 
 
+def test_a_claim_that_comes_before_the_robot_began_is_judged_when_it_begins():
+    """Teammates begin milliseconds apart: one that is formed but has not begun answers a claim when it
+    begins, on its own activation then, so which of two free robots takes a step (or an OR's branch)
+    does not depend on which began first."""
+    team = Team(EITHER, {"pr2": {"Cup": 1.0, "Tea": 0.0}, "baxter": {"Cup": 0.0, "Tea": 5.0}})
+    team.deliver()
+    for robot in team.robots.values():
+        robot.keep_alive()
+    team.deliver()
+    pr2, baxter = team.robots["pr2"], team.robots["baxter"]
+    assert baxter.formed
+    pr2.begin()
+    for _ in range(5):
+        if pr2.claims.own is not None:
+            break
+        pr2.step()
+        team.sim.advance(0.05)
+    assert pr2.claims.own is not None and pr2.claims.own.node == "0.0"  # pr2 claims the Cup
+    baxter.handle(baxter.link.poll())
+    assert team.of("baxter", K.GRANT) == [] and team.of("baxter", K.DENY) == []  # not answered yet
+    baxter.begin()  # and now judged: baxter's Tea (another branch of the OR) outranks pr2's Cup
+    deny = team.of("baxter", K.DENY)
+    assert deny and deny[0].peer == "pr2" and "free and closer" in deny[0].reason
+    team.deliver()
+    run_until(team, lambda: team.executors["baxter"].running)
+    assert team.executors["pr2"].started == []
+
+
 # --- digests ----------------------------------------------------------------------------------------
 def test_a_free_robot_that_ranks_higher_denies_a_claim_on_a_rival_or_branch_and_takes_its_own():
     """Which branch of an OR the team takes is the claims' priorities' choice, not whose claim left first."""

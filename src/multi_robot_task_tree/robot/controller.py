@@ -196,6 +196,7 @@ class Controller:
         self._allowed: set[str] = set()  # leaves every goal above allows now (potentials only for these)
         self._allowed_at_spread: set[str] = set()  # the allowed leaves when activation last spread
         self._refreshed_for: tuple | None = None  # the claim book's _book_key at the last _refresh_tree
+        self._claims_before_begin: list[tuple[str, dict]] = []  # teammates' claims that came while formed
         self._denied: set[tuple[str, int]] = set()  # (claimant, claim) already denied: one DENY event each
         self._world_blocked: dict[str, float] = {}  # leaf id -> wall time before which it is not claimed
         self._unconfirmed: dict[str, tuple[str, float, bool]] = {}  # leaf -> (robot, wall since, refused)
@@ -336,6 +337,9 @@ class Controller:
             mate.last_heard = max(mate.last_heard, now)
         self._spread_at = self.team_clock.now() - 1.0 / self.params.loop_hz  # the first step spreads once
         self._emit(EventKind.BEGIN)
+        waiting, self._claims_before_begin = self._claims_before_begin, []
+        for sender, msg in waiting:
+            self._on_claim(sender, msg)
 
     def run(self, should_stop: Callable[[], bool], after_step: Callable[[], None] | None = None, *,
             every_period: bool = False) -> None:
@@ -477,6 +481,13 @@ class Controller:
             self.link.send(self._hello(), to=sender)
 
     def _on_claim(self, sender: str, msg: dict) -> None:
+        if self._spread_at is None and self.formed:
+            # Formed and about to begin (teammates begin within milliseconds of each other, not at one
+            # instant): answer when this robot begins, on the activation it begins with. Answered now,
+            # before it could judge the claim, it would grant it whatever its own priority, and which
+            # of two free robots takes a step would depend on which began first.
+            self._claims_before_begin.append((sender, msg))
+            return
         node, claim = msg["node"], msg["claim"]
         if self._closer_for(node, sender, msg["potential"]):
             # We are free and this is our own best step, and we rank higher for it: the claimant
@@ -513,6 +524,8 @@ class Controller:
 
     def _on_release(self, sender: str, msg: dict) -> None:
         self.claims.on_release(sender, msg["claim"])
+        self._claims_before_begin = [(s, m) for s, m in self._claims_before_begin
+                                     if not (s == sender and m["claim"] == msg["claim"])]
 
     def _on_done(self, sender: str, msg: dict) -> None:
         self._peer_done(sender, msg["node"])
