@@ -57,7 +57,8 @@ def machine() -> dict:
 def git_commit() -> dict:
     """The commit the figures were measured on, and whether the working tree had changes.
 
-    ``MRTT_BENCH_COMMIT`` names the commit when the measured code is a clean export of it (e.g. a
+    Changes under ``bench/results`` do not count: they are figures, not measured code, and
+    ``bench/run_all`` rewrites them one benchmark after another. ``MRTT_BENCH_COMMIT`` names the commit when the measured code is a clean export of it (e.g. a
     ``git archive`` on ``PYTHONPATH``) rather than this working tree.
     """
     exported = os.environ.get("MRTT_BENCH_COMMIT")
@@ -71,7 +72,7 @@ def git_commit() -> dict:
             return ""
 
     return {"commit": git("rev-parse", "HEAD") or "unknown",
-            "dirty": bool(git("status", "--porcelain", "--untracked-files=no"))}
+            "dirty": bool(git("status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)bench/results"))}
 
 
 def stamp() -> dict:
