@@ -275,9 +275,14 @@ class Controller:
             self.link.send(self._heartbeat())
 
     @property
+    def begun(self) -> bool:
+        """In the run: :meth:`begin` was called (it starts the spreading of activation)."""
+        return self._spread_at is not None
+
+    @property
     def formed(self) -> bool:
         """This robot has every teammate's digest, or is in the run already (what its heartbeat says)."""
-        return self._spread_at is not None or all(mate.synced for mate in self.team.values())
+        return self.begun or all(mate.synced for mate in self.team.values())
 
     @property
     def team_formed(self) -> bool:
@@ -481,7 +486,7 @@ class Controller:
             self.link.send(self._hello(), to=sender)
 
     def _on_claim(self, sender: str, msg: dict) -> None:
-        if self._spread_at is None and self.formed:
+        if not self.begun and self.formed:
             # Formed and about to begin (teammates begin within milliseconds of each other, not at one
             # instant): answer when this robot begins, on the activation it begins with. Answered now,
             # before it could judge the claim, it would grant it whatever its own priority, and which
@@ -608,7 +613,7 @@ class Controller:
         """
         if self.busy or self.claims.own is not None or self.complete or not self._synced():
             return False
-        if self._spread_at is None:
+        if not self.begun:
             return False  # not begun: it takes nothing yet, so it stands in no one's way
         if self.claims.blocked(node) is not None:
             return False
