@@ -58,7 +58,9 @@ def git_commit() -> dict:
     """The commit the figures were measured on, and whether the working tree had changes.
 
     Changes under ``bench/results`` do not count: they are figures, not measured code, and
-    ``bench/run_all`` rewrites them one benchmark after another. ``MRTT_BENCH_COMMIT`` names the commit when the measured code is a clean export of it (e.g. a
+    ``bench/run_all`` rewrites them one benchmark after another.
+
+    ``MRTT_BENCH_COMMIT`` names the commit when the measured code is a clean export of it (e.g. a
     ``git archive`` on ``PYTHONPATH``) rather than this working tree.
     """
     exported = os.environ.get("MRTT_BENCH_COMMIT")
