@@ -2,7 +2,7 @@
 
 import pytest
 
-from multi_robot_task_tree.analysis.executions import executions_from_events, run_start_of
+from multi_robot_task_tree.analysis.executions import ArmMotion, arm_motions, executions_from_events, run_start_of
 from multi_robot_task_tree.apps.journal import Journal
 from multi_robot_task_tree.errors import InputError
 from multi_robot_task_tree.robot.events import Event, EventKind
@@ -144,3 +144,32 @@ def test_a_step_finished_in_the_world_ends_no_later_than_its_robots_next_start()
     assert (runs[MEAT].outcome, runs[MEAT].end) == ("done", 5.0)
     assert runs[TEA].start >= runs[MEAT].end
 
+
+
+def test_arm_motions_run_from_the_first_sample_showing_them_to_the_first_that_does_not():
+    samples = [(1.0, {"Cup": "pr2"}), (2.0, {"Cup": "pr2", "Tea": "baxter"}), (4.0, {"Tea": "baxter"}),
+               (5.0, {"Tea": "baxter", "Cup": "baxter"})]
+    assert arm_motions(samples) == [
+        ArmMotion("pr2", "Cup", 1.0, 4.0), ArmMotion("baxter", "Tea", 2.0, None),
+        ArmMotion("baxter", "Cup", 5.0, None)]
+
+
+def test_a_leaf_done_in_the_world_with_no_start_on_record_is_the_world_s_motion():
+    """A robot killed just after its arm began took its START with it; the world saw its arm do it."""
+    events = [
+        ev(0.0, "pr2", K.BEGIN), ev(0.0, "baxter", K.BEGIN),
+        ev(1.0, "baxter", K.START, TEA, claim=21), ev(5.0, "baxter", K.DONE, TEA, claim=21),
+        ev(6.0, "baxter", K.WORLD_DONE, CUP, reason="Cup is already at its place"),
+        ev(6.5, "pr2", K.WORLD_DONE, CUP, reason="Cup is already at its place"),
+    ]
+    motions = [ArmMotion("baxter", "Tea", 1.0, 5.0), ArmMotion("pr2", "Cup", 0.5, 6.2),
+               ArmMotion("pr2", "Cup", 9.0, None)]  # one begun after it was seen done: not this one
+    runs = executions_from_events(events, motions=motions)
+    (cup,) = [e for e in runs if e.behavior == CUP]
+    assert (cup.robot, cup.outcome, cup.start, cup.end) == ("pr2", "done", 0.5, 6.2)
+    assert len(runs) == 2
+    assert executions_from_events(events) == [e for e in runs if e.behavior == TEA]  # no world record: no row
+    # a START on record decides, whatever the world's record
+    with_start = [*events, ev(0.6, "pr2", K.START, CUP, claim=11), ev(0.7, "pr2", K.END, reason="node gone")]
+    (cup,) = [e for e in executions_from_events(with_start, motions=motions) if e.behavior == CUP]
+    assert (cup.robot, cup.start, cup.end) == ("pr2", 0.6, 6.0)

@@ -1,6 +1,7 @@
 """A robot node killed mid-step: the run monitor ends the run when the live robot completes the task,
 and the dead robot's attempt is interrupted (not running, not a success), or, when the sim's arm
-finished the goal the dead node had sent, done, and not done again.
+finished the goal the dead node had sent, done, and not done again: on record even when the kill came
+before the node's START left it (the world's record of the arm is the witness then).
 
 Real master, real sim node, two robot nodes, the run monitor; the PR2's node gets SIGKILL as soon as
 its journal shows it started a step (an event, not a time: the same moment however loaded the
@@ -61,10 +62,15 @@ def test_a_killed_robot_node_does_not_hold_the_run_up_and_its_step_is_interrupte
     assert monitor.wait(timeout=300) == 0, (tmp_path / "monitor.log").read_text()[-3000:]
     run = json.loads(out.read_text())
     assert run["completed"] and run["violations"] == [], run
-    (cut,) = [e for e in run["executions"] if e["robot"] == "pr2"]
+    by_pr2 = [e for e in run["executions"] if e["robot"] == "pr2"]
     done_by_baxter = {e["behavior"] for e in run["executions"] if e["robot"] == "baxter" and "outcome" not in e}
-    if cut.get("outcome") == "interrupted":  # the sim had not begun the goal: the Baxter took the step over
-        assert cut["behavior"] in done_by_baxter and len(done_by_baxter) == 4, run["executions"]
-    else:  # the sim's PR2 arm finished the goal its dead node had sent; the Baxter found it done
-        assert "outcome" not in cut and cut["behavior"] not in done_by_baxter, run["executions"]
-        assert len(done_by_baxter) == 3, run["executions"]
+    assert len(by_pr2) <= 1, run["executions"]
+    if by_pr2 and "outcome" not in by_pr2[0]:
+        # the sim's PR2 arm finished the goal its dead node had sent and the Baxter found it done; the
+        # row is there whether the START reached the monitor or only the world's record of the arm did
+        assert by_pr2[0]["behavior"] not in done_by_baxter and len(done_by_baxter) == 3, run["executions"]
+    else:
+        # the sim had not begun the goal: the Baxter took the step over (the START on record is then
+        # interrupted; or the kill took both the goal and the START with it: nothing to record)
+        assert not by_pr2 or by_pr2[0]["outcome"] == "interrupted", run["executions"]
+        assert len(done_by_baxter) == 4, run["executions"]

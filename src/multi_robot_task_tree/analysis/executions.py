@@ -16,12 +16,18 @@ or running) whose leaf a teammate later finds done in the world (its WORLD_DONE)
 else worked on it; its end is when the world was seen to show it (the arm finished by then), or the
 robot's next START if that came first: an arm runs one motion at a time (the sim's action server and
 the kinematic world refuse a new one while one runs), so it had finished before it began the next.
+
+A robot killed just after its arm began may also take its START with it (the journal has it, the
+topic's send queue died with the process). Its leaf, found done in the world, then has no attempt on
+record at all; the world itself saw whose arm did it (the sim's ``picking`` list, read into
+:class:`ArmMotion` records by :func:`arm_motions`), and that motion is the execution, from the world's
+times. Without such a record (a kinematic run, an older bag) the leaf stays without an execution.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 
 from ..robot.events import EXECUTION_ENDS, Event, EventKind
 from .timeline import Execution, object_of
@@ -29,16 +35,51 @@ from .timeline import Execution, object_of
 _OUTCOME = {EventKind.DONE: "done", EventKind.FAILED: "failed", EventKind.INTERRUPTED: "interrupted"}
 
 
+@dataclasses.dataclass(frozen=True)
+class ArmMotion:
+    """A robot's arm at work on an object, as the world saw it: ``end`` None while still at work.
+
+    Times are on the events' clock (the team clock, simulated seconds), as the sim stamps them.
+    """
+
+    robot: str
+    object: str
+    start: float
+    end: float | None
+
+
+def arm_motions(samples: Iterable[tuple[float, Mapping[str, str]]]) -> list[ArmMotion]:
+    """Motions from time-ordered samples ``(time, {object: robot whose arm is on it})``.
+
+    A motion runs from the first sample that shows the pair to the first that does not (the world's
+    sampling: within one sample period of the truth). Samples need only be given when they change.
+    """
+    out: list[ArmMotion] = []
+    since: dict[tuple[str, str], float] = {}
+    for time, picking in samples:
+        now = {(obj, robot) for obj, robot in picking.items()}
+        for pair in [p for p in since if p not in now]:
+            out.append(ArmMotion(pair[1], pair[0], since.pop(pair), time))
+        for pair in now:
+            since.setdefault(pair, time)
+    out += [ArmMotion(robot, obj, start, None) for (obj, robot), start in since.items()]
+    out.sort(key=lambda m: (m.start, m.robot))
+    return out
+
+
 def run_start_of(events: Iterable[Event]) -> float:
     """Time 0 of a run's tables: the team's earliest BEGIN (0.0 when no robot began)."""
     return min((e.time for e in events if e.kind is EventKind.BEGIN), default=0.0)
 
 
-def executions_from_events(events: Iterable[Event], run_start: float | None = None) -> list[Execution]:
+def executions_from_events(events: Iterable[Event], run_start: float | None = None,
+                           motions: Iterable[ArmMotion] = ()) -> list[Execution]:
     """One :class:`Execution` per START, times relative to ``run_start`` (default: the earliest BEGIN).
 
     ``events`` may come from several robots and in any order; each robot's own events are taken in
-    time order (ties keep their given order, which is the order the robot emitted them).
+    time order (ties keep their given order, which is the order the robot emitted them). ``motions``,
+    on the events' clock, are what the world saw the arms do: they give an execution only to a leaf
+    found done in the world that no START on record was for.
     """
     ordered = sorted(events, key=lambda e: e.time)
     start_at = run_start_of(ordered) if run_start is None else run_start
@@ -63,19 +104,26 @@ def executions_from_events(events: Iterable[Event], run_start: float | None = No
             out.append(Execution(robot, label, object_of(label), event.time - start_at,
                                  None if end is None else end - start_at, outcome))
             started.append(event)
+    motions = list(motions)
     for found in (e for e in ordered if e.kind is EventKind.WORLD_DONE):
-        _finished_in_the_world(out, started, found, start_at, by_robot)
+        if not _finished_in_the_world(out, started, found, start_at, by_robot):
+            _seen_by_the_world(out, started, found, start_at, motions)
     out.sort(key=lambda e: (e.start, e.robot))
     return out
 
 
 def _finished_in_the_world(out: list[Execution], started: list[Event], found: Event, start_at: float,
-                           by_robot: dict[str, list[Event]]) -> None:
-    """The latest attempt at ``found``'s leaf cut short before ``found`` becomes done, unless one is done."""
+                           by_robot: dict[str, list[Event]]) -> bool:
+    """The latest attempt at ``found``'s leaf cut short before ``found`` becomes done, unless one is done.
+
+    False when no attempt on record was at the leaf by then.
+    """
     node, seen = found.node, found.time - start_at
     attempts = [i for i, start in enumerate(started) if start.node == node and out[i].start <= seen]
+    if not attempts:
+        return False
     if any(out[i].outcome == "done" for i in attempts):
-        return
+        return True
     cut = [i for i in attempts if out[i].outcome in ("interrupted", "running")]
     if cut:
         last = max(cut, key=lambda i: out[i].start)
@@ -83,6 +131,25 @@ def _finished_in_the_world(out: list[Execution], started: list[Event], found: Ev
         next_start = min((e.time - start_at for e in by_robot[start.robot]
                           if e.kind is EventKind.START and e.time > start.time), default=seen)
         out[last] = dataclasses.replace(out[last], outcome="done", end=min(seen, next_start))
+    return True
+
+
+def _seen_by_the_world(out: list[Execution], started: list[Event], found: Event, start_at: float,
+                       motions: list[ArmMotion]) -> None:
+    """The world's last motion on ``found``'s object begun by then is its execution, if there is one.
+
+    Its end is the world's (the arm's retreat may end after the leaf was seen done), or when the
+    leaf was seen done if the record stops first.
+    """
+    label = found.label or found.node
+    obj, seen = object_of(label), found.time - start_at
+    begun = [m for m in motions if m.object == obj and m.start - start_at <= seen]
+    if not begun:
+        return
+    motion = max(begun, key=lambda m: m.start)
+    end = seen if motion.end is None else motion.end - start_at
+    out.append(Execution(motion.robot, label, obj, motion.start - start_at, end, "done"))
+    started.append(dataclasses.replace(found, robot=motion.robot, kind=EventKind.START, time=motion.start))
 
 
 def _same_attempt(start: Event, end: Event) -> bool:

@@ -28,11 +28,11 @@ from pathlib import Path
 
 import rospy
 
-from ..analysis.executions import executions_from_events
+from ..analysis.executions import arm_motions, executions_from_events
 from ..analysis.snapshot import TreeSnapshot
 from ..analysis.timeline import check_executions, execution_table, executions_from_dicts, makespan_of
 from ..errors import InputError
-from ..msg import ObjectPoses, TaskEvent, TreeState
+from ..msg import ObjectHolders, ObjectPoses, TaskEvent, TreeState
 from ..robot.events import Event, EventKind
 from ..scenario import load_scenario
 from ..tree.loader import load_task
@@ -51,6 +51,8 @@ class RunMonitor:
     team's earliest BEGIN. The tree states say when the task is done. A robot whose node is gone (its
     publishers vanished from the monitor's subscriptions after having been there: on one machine, the
     process died) gets an END on its behalf, so a step it had under way is interrupted, not running.
+    The sim's ``/sim/object_holders`` say whose arm was at work on which object: the witness for a
+    step whose robot died before its START left the process.
     """
 
     def __init__(self, robots: list[str], task_file: str, scenario_file: str):
@@ -62,6 +64,7 @@ class RunMonitor:
         self.bad_events = 0
         self.latest: dict[str, TreeSnapshot] = {}
         self.final_poses: dict[str, tuple[float, float, float]] = {}
+        self.picking: list[tuple[float, dict[str, str]]] = []  # (sim time, {object: robot}), on change
         self._seen_publisher: set[str] = set()
         self.gone: set[str] = set()  # robots whose node is gone
         self._subs = [rospy.Subscriber(f"/{r}/task_tree/state", TreeState, self._on_state, callback_args=r,
@@ -69,6 +72,7 @@ class RunMonitor:
         self._event_subs = {r: rospy.Subscriber(f"/{r}/task_tree/events", TaskEvent, self._on_event,
                                                 callback_args=r, queue_size=1000) for r in robots}
         self._pose_sub = rospy.Subscriber("/sim/object_poses", ObjectPoses, self._on_poses, queue_size=1)
+        self._holder_sub = rospy.Subscriber("/sim/object_holders", ObjectHolders, self._on_holders, queue_size=100)
 
     def _on_state(self, msg: TreeState, robot: str) -> None:
         snapshot = TreeSnapshot.from_msg(msg)
@@ -90,6 +94,12 @@ class RunMonitor:
         with self._lock:
             for name, pose in zip(msg.names, msg.poses, strict=False):
                 self.final_poses[name] = (pose.position.x, pose.position.y, pose.position.z)
+
+    def _on_holders(self, msg: ObjectHolders) -> None:
+        picking = dict(zip(msg.picked_objects, msg.picking_robots, strict=False))
+        with self._lock:
+            if not self.picking or self.picking[-1][1] != picking:
+                self.picking.append((msg.header.stamp.to_sec(), picking))
 
     def _check_nodes(self) -> None:
         """Note robots whose event publisher was there and is gone (the node died or ended)."""
@@ -126,7 +136,7 @@ class RunMonitor:
 
     def report(self, completed: bool) -> dict:
         with self._lock:
-            records = executions_from_events(self.events)
+            records = executions_from_events(self.events, motions=arm_motions(self.picking))
             poses = dict(self.final_poses)
         return {
             "task": self.tree.name,
