@@ -2,7 +2,12 @@
 
 import pytest
 
-from multi_robot_task_tree.analysis.executions import ArmMotion, arm_motions, executions_from_events, run_start_of
+from multi_robot_task_tree.analysis.executions import (
+    ArmMotion,
+    arm_motions,
+    executions_from_events,
+    run_start_of,
+)
 from multi_robot_task_tree.apps.journal import Journal
 from multi_robot_task_tree.errors import InputError
 from multi_robot_task_tree.robot.events import Event, EventKind
