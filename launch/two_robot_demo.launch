@@ -122,7 +122,7 @@
   </node>
 
   <!-- The recorder starts once /clock ticks, so its first message has a simulated time. -->
-  <arg name="run_topics" value="/clock /pr2/task_tree/state /baxter/task_tree/state /pr2/task_tree/events /baxter/task_tree/events /pr2/gripper_pose /baxter/gripper_pose /sim/object_poses /vision/object_poses /pr2/pick_and_place/status /baxter/pick_and_place/status /pr2/pick_and_place/feedback /baxter/pick_and_place/feedback"/>
+  <arg name="run_topics" value="/clock /pr2/task_tree/state /baxter/task_tree/state /pr2/task_tree/events /baxter/task_tree/events /pr2/gripper_pose /baxter/gripper_pose /sim/object_poses /sim/object_holders /vision/object_poses /pr2/pick_and_place/status /baxter/pick_and_place/status /pr2/pick_and_place/feedback /baxter/pick_and_place/feedback"/>
   <arg name="camera_topics" value="/pr2/head_camera/rgb/image_raw /pr2/head_camera/depth/image_raw /pr2/head_camera/rgb/camera_info /vision/detections /tf /tf_static"/>
   <node if="$(eval arg('record') and not arg('record_images'))" name="recorder" pkg="multi_robot_task_tree"
         type="after_clock" required="true" args="rosbag record -O $(arg bag_path) $(arg run_topics)"/>

@@ -11,7 +11,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
-from synthetic_bags import scripted_events, scripted_states, unfinished_copy, write_bag
+from synthetic_bags import START_STAMP, scripted_events, scripted_states, unfinished_copy, write_bag
 
 from multi_robot_task_tree.analysis import msgtypes
 from multi_robot_task_tree.analysis.bag import NodePhase, read_bag
@@ -19,6 +19,7 @@ from multi_robot_task_tree.analysis.bagfile import open_bag
 from multi_robot_task_tree.analysis.snapshot import TreeSnapshot, tree_from_nodes
 from multi_robot_task_tree.analysis.timeline import Execution, paper_table
 from multi_robot_task_tree.errors import InputError
+from multi_robot_task_tree.robot.events import Event, EventKind
 from multi_robot_task_tree.tree.activation import ActivationParams
 from multi_robot_task_tree.tree.loader import load_task
 from multi_robot_task_tree.tree.nodes import STATE_FIELDS, NodeState, state_fields
@@ -119,6 +120,38 @@ def test_the_executions_are_the_robots_own_events_and_the_conversation_is_kept(t
     assert run.events[0].time == 0.0 and kinds[:2] == ["begin", "begin"] and kinds[-1] == "end"
     grant = next(e for e in run.events if e.kind.value == "grant")
     assert grant.peer != grant.robot and grant.label.startswith("PickAndPlace(")
+
+
+def test_a_step_whose_start_died_with_its_robot_is_read_from_the_sims_record(tea_time, tmp_path):
+    """The PR2 killed as its arm began the Tea: no START of it on the events topic; the sim's arm finished
+    it, the Baxter found it done in the world; /sim/object_holders saw the PR2's arm at it."""
+    states = scripted_states(tea_time, CLEAN, ["pr2", "baxter"], rate_hz=RATE)
+    tea = next(leaf for leaf in tea_time.leaves if leaf.label == "PickAndPlace(Tea)")
+    events = [e for e in scripted_events(tea_time, CLEAN, ["pr2", "baxter"]) if e.node != tea.id]
+    events.append(Event(12.6, "baxter", EventKind.WORLD_DONE, node=tea.id, label=tea.label, reason="at its place"))
+    store = msgtypes.typestore()
+    holders = store.types[msgtypes.OBJECT_HOLDERS]
+    header = store.types["std_msgs/msg/Header"]
+    time_cls = store.types["builtin_interfaces/msg/Time"]
+
+    def picking(t, pairs):
+        stamp = START_STAMP + t
+        msg = holders(header=header(seq=0, stamp=time_cls(sec=int(stamp), nanosec=int(round(stamp % 1 * 1e9))),
+                                    frame_id="world"),
+                      objects=[], robots=[], picked_objects=list(pairs), picking_robots=list(pairs.values()))
+        return (t, "/sim/object_holders", msgtypes.OBJECT_HOLDERS, msg)
+
+    path = write_bag(tmp_path / "cut.bag", states, events=sorted(events, key=lambda e: e.time),
+                     messages=[picking(8.0, {}), picking(8.1, {"Tea": "pr2"}), picking(12.05, {})])
+    run = read_bag(path)
+    (tea_run,) = [e for e in run.executions if e.behavior == tea.label]
+    assert (tea_run.robot, tea_run.outcome) == ("pr2", "done")
+    assert tea_run.start == pytest.approx(8.1) and tea_run.end == pytest.approx(12.05)
+    assert run.violations() == [] and len(run.executions) == len(CLEAN)
+    # the same bag without the sim's record: the leaf has no execution, and the run says so
+    bare = read_bag(write_bag(tmp_path / "bare.bag", states, events=sorted(events, key=lambda e: e.time)))
+    assert [e for e in bare.executions if e.behavior == tea.label] == []
+    assert any("PickAndPlace(Tea) never ran successfully" in v for v in bare.violations())
 
 
 def test_a_bag_without_events_is_read_from_its_tree_states_and_says_so(tea_time, tmp_path):

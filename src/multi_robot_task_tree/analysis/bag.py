@@ -14,6 +14,8 @@ What the robot nodes publish is enough to judge a run without the task file or a
   ``done`` with ``owner`` equal to the robot.)
 * ``/<robot>/gripper_pose``, ``/sim/object_poses``, ``/vision/object_poses`` and
   ``/<robot>/pick_and_place/status`` are kept as time series for plots and cross-checks.
+* ``/sim/object_holders`` says whose arm was at work on which object: the world's witness for a step
+  whose robot died before its START was out (``analysis/executions.py``).
 
 Times are simulated seconds from the run's start: the team's earliest BEGIN event (the run monitor's
 time 0), or, in a bag without events, the first ``TreeState``. They come from ``header.stamp`` (the
@@ -29,7 +31,7 @@ from pathlib import Path
 
 from multi_robot_task_tree.analysis import msgtypes
 from multi_robot_task_tree.analysis.bagfile import BagFile, RawMessage, TopicSummary, open_bag
-from multi_robot_task_tree.analysis.executions import executions_from_events
+from multi_robot_task_tree.analysis.executions import arm_motions, executions_from_events
 from multi_robot_task_tree.analysis.snapshot import NodePhase, TreeSnapshot, phase_of
 from multi_robot_task_tree.analysis.timeline import (
     Execution,
@@ -46,6 +48,7 @@ EVENTS_TOPIC = "/{robot}/task_tree/events"
 GRIPPER_TOPIC = "/{robot}/gripper_pose"
 STATUS_TOPIC = "/{robot}/pick_and_place/status"
 OBJECT_POSE_TOPICS = {"sim": "/sim/object_poses", "vision": "/vision/object_poses"}
+HOLDERS_TOPIC = "/sim/object_holders"
 # what record_images adds: read only by the frames (analysis/frames.py), never held for the analysis
 CAMERA_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CameraInfo", "tf2_msgs/msg/TFMessage")
 
@@ -224,7 +227,8 @@ def analyse(bag: BagFile) -> BagRun:
     timelines: dict[str, dict[str, NodeTimeline]] = {}
     completed_at: float | None = None
     if events:
-        executions = executions_from_events(events, run_start=0.0)
+        motions = arm_motions(_picking(bag, topics, warnings, when, t0))
+        executions = executions_from_events(events, run_start=0.0, motions=motions)
     else:
         warnings.append(f"{file}: no /<robot>/task_tree/events: executions are read from the tree states "
                         f"(a bag recorded before the robots published their events)")
@@ -318,6 +322,21 @@ def _events(bag: BagFile, robots: list[str], topics: dict[str, TopicSummary], wa
                 warnings.append(f"{err}; skipped")
     out.sort(key=lambda e: e.time)
     return out
+
+
+def _picking(bag: BagFile, topics: dict[str, TopicSummary], warnings: list[str], when,
+             t0: float) -> list[tuple[float, dict[str, str]]]:
+    """The sim's picking list over time (``(t, {object: robot})``, relative to ``t0``); none if not
+    recorded (a bag from before it was)."""
+    if HOLDERS_TOPIC not in topics:
+        return []
+    samples = []
+    for raw, m in _decoded(bag, HOLDERS_TOPIC, warnings):
+        stamp = m.header.stamp
+        t = when(raw, float(stamp.sec) + float(stamp.nanosec) * 1e-9) - t0
+        samples.append((t, dict(zip(m.picked_objects, m.picking_robots, strict=False))))
+    samples.sort(key=lambda sample: sample[0])
+    return samples
 
 
 def _decoded(bag: BagFile, topic: str, warnings: list[str]) -> list[tuple[RawMessage, object]]:

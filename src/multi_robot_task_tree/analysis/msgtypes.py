@@ -18,7 +18,7 @@ from rosbags.typesys.store import Typestore
 from ..resources import find_package_dir
 
 PACKAGE = "multi_robot_task_tree"
-MESSAGE_NAMES = ("NodeState", "TreeState", "ObjectPoses", "Detection", "TaskEvent")
+MESSAGE_NAMES = ("NodeState", "TreeState", "ObjectPoses", "ObjectHolders", "Detection", "TaskEvent")
 
 # Field lines of msg/*.msg (comments dropped); used only where the .msg files cannot be found.
 EMBEDDED_MSGS: dict[str, str] = {
@@ -48,6 +48,13 @@ std_msgs/Header header
 string[] names
 geometry_msgs/Pose[] poses
 """,
+    "ObjectHolders": """\
+std_msgs/Header header
+string[] objects
+string[] robots
+string[] picked_objects
+string[] picking_robots
+""",
     "Detection": """\
 string name
 geometry_msgs/PoseStamped pose
@@ -69,6 +76,7 @@ TREE_STATE = f"{PACKAGE}/msg/TreeState"
 TASK_EVENT = f"{PACKAGE}/msg/TaskEvent"
 NODE_STATE = f"{PACKAGE}/msg/NodeState"
 OBJECT_POSES = f"{PACKAGE}/msg/ObjectPoses"
+OBJECT_HOLDERS = f"{PACKAGE}/msg/ObjectHolders"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 GOAL_STATUS_ARRAY = "actionlib_msgs/msg/GoalStatusArray"
 
