@@ -267,6 +267,30 @@ def test_late_peer_gets_what_is_sent_after_its_link_is_up():
             baxter.close()
 
 
+def test_a_robot_that_only_polls_notices_its_links_go_up_and_down(caplog):
+    """poll reads the links' socket events it woke for (and all of them now and then), not on every wake."""
+    caplog.set_level(logging.INFO, logger="multi_robot_task_tree.peers")
+    me, other = endpoints("pr2", "baxter")
+    pr2 = PeerTransport(me, [other])
+    baxter = PeerTransport(other, [me])
+
+    def polled_until(text: str) -> bool:
+        deadline = time.monotonic() + LINK_UP_S
+        while time.monotonic() < deadline:
+            pr2.poll(0.05)
+            if any(text in r.getMessage() for r in caplog.records):
+                return True
+        return False
+
+    try:
+        assert polled_until("robot pr2: link to baxter at")
+        baxter.close()
+        assert polled_until("robot pr2: link to baxter is down")
+    finally:
+        pr2.close()
+        baxter.close()
+
+
 def test_restarted_peer_is_redialled_on_the_same_endpoint():
     me, other = endpoints("pr2", "baxter")
     pr2 = PeerTransport(me, [other])

@@ -70,6 +70,7 @@ RECONNECT_IVL_MAX_MS = 500
 INBOX_START_S = 20.0  # the receive process binds within this (it imports zmq: well under a second)
 INBOX_RETRY_S = 0.2  # a receive process that could not bind (its endpoint not free yet) is tried again
 INBOX_STOP_S = 2.0
+MONITOR_SWEEP_S = 0.1  # every link's socket events are read at least this often (link up/down: logs, connected_peers)
 
 _HOST_CHARS = re.compile(r"[A-Za-z0-9_.:-]+")
 
@@ -398,6 +399,7 @@ class PeerTransport:
             self.close()
             raise
         self._poller = zmq.Poller()
+        self._monitors_due = 0.0  # when every link's monitor is next read, waited on or not
         self._poller.register(self._receiver.fileno(), zmq.POLLIN)
         for link in self._links.values():
             self._poller.register(link.monitor, zmq.POLLIN)
@@ -495,9 +497,10 @@ class PeerTransport:
         """
         deadline = time.monotonic() + max(0.0, timeout_s)
         received: list[dict[str, Any]] = []
+        ready: set[Any] = set()  # what the last wait found readable
         while True:
             self._flush_due()
-            self._drain_monitors()
+            self._drain_monitors(ready)
             self._read_inbox(received)
             now = time.monotonic()
             remaining = deadline - now
@@ -507,7 +510,7 @@ class PeerTransport:
                 remaining = min(remaining, max(0.0, self._delayed[0][0] - now))
             if self._receiver is not None and self._receiver.proc is None:  # restarting: try again soon
                 remaining = min(remaining, INBOX_RETRY_S)
-            self._poller.poll(max(1, math.ceil(remaining * 1000)))
+            ready = {sock for sock, _ in self._poller.poll(max(1, math.ceil(remaining * 1000)))}
 
     def _read_inbox(self, received: list[dict[str, Any]]) -> None:
         receiver = self._receiver
@@ -530,9 +533,22 @@ class PeerTransport:
 
     # -- links --------------------------------------------------------------------------------------
 
-    def _drain_monitors(self) -> None:
-        for link in self._links.values():
-            while True:
+    def _drain_monitors(self, ready: set[Any] | None = None) -> None:
+        """Handle the links' socket events: every link's, or only those of the monitors in ``ready``.
+
+        ``poll`` passes what its wait found readable (the monitors are in its poller): asking every
+        monitor on every wake-up, a read that finds nothing raising, was a fifth of the loop's CPU with
+        seven teammates. Events that came while the robot was not waiting are found by the next wait, or
+        by the sweep of every monitor each ``MONITOR_SWEEP_S`` (a robot whose messages never stop
+        coming may not wait at all).
+        """
+        now = time.monotonic()
+        if ready is None or now >= self._monitors_due:  # and all of them now and then, whatever the waits
+            ready, self._monitors_due = None, now + MONITOR_SWEEP_S
+        links = self._links.values() if ready is None else [
+            link for link in self._links.values() if link.monitor in ready]
+        for link in links:
+            while link.monitor.getsockopt(zmq.EVENTS) & zmq.POLLIN:
                 try:
                     event = recv_monitor_message(link.monitor, zmq.NOBLOCK)
                 except zmq.Again:
