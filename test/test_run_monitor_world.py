@@ -44,9 +44,9 @@ PLAYER = textwrap.dedent("""
         time.sleep(0.05)
     t0 = rospy.Time.now().to_sec()
 
-    def event(dt, robot, kind, label="", claim=0, reason=""):
+    def event(dt, robot, kind, label="", claim=0, reason="", peer=""):
         msg = TaskEvent(robot=robot, kind=kind, label=label, node=leaf[label].id if label else "",
-                        claim=claim, reason=reason)
+                        claim=claim, reason=reason, peer=peer)
         msg.header.stamp = rospy.Time.from_sec(t0 + dt)
         events[robot].publish(msg)
 
@@ -61,6 +61,8 @@ PLAYER = textwrap.dedent("""
     time.sleep(0.5)
     events["pr2"].unregister()
     states["pr2"].unregister()
+    # the Baxter presumes it gone after the lease (the monitor may also see its publishers vanish)
+    event(0.7, "baxter", "peer_gone", reason="silent past its lease", peer="pr2")
     for i, label in enumerate(["PickAndPlace(Left_Bread)", "PickAndPlace(Meat)", "PickAndPlace(Lettuce)"]):
         event(1.0 + 2 * i, "baxter", "start", label, claim=11 + i)
         event(2.0 + 2 * i, "baxter", "done", label, claim=11 + i)
