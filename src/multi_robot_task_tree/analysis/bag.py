@@ -223,11 +223,16 @@ def analyse(bag: BagFile) -> BagRun:
         robot: sorted(((when(raw, snap.stamp) - t0, snap) for raw, snap in items), key=lambda x: x[0])
         for robot, items in snapshots.items()
     }
+    def rel(raw: RawMessage, header: object) -> float:
+        stamp = getattr(header, "stamp", None)
+        sec = float(stamp.sec) + float(stamp.nanosec) * 1e-9 if stamp is not None else 0.0
+        return when(raw, sec) - t0
+
     executions: list[Execution] = []
     timelines: dict[str, dict[str, NodeTimeline]] = {}
     completed_at: float | None = None
     if events:
-        motions = arm_motions(_picking(bag, topics, warnings, when, t0))
+        motions = arm_motions(_picking(bag, topics, warnings, rel))
         executions = executions_from_events(events, run_start=0.0, motions=motions)
     else:
         warnings.append(f"{file}: no /<robot>/task_tree/events: executions are read from the tree states "
@@ -242,11 +247,6 @@ def analyse(bag: BagFile) -> BagRun:
                 completed_at = t if completed_at is None else min(completed_at, t)
                 break
     duration = max(samples[-1][0] for samples in series.values())
-
-    def rel(raw: RawMessage, header: object) -> float:
-        stamp = getattr(header, "stamp", None)
-        sec = float(stamp.sec) + float(stamp.nanosec) * 1e-9 if stamp is not None else 0.0
-        return when(raw, sec) - t0
 
     gripper, status = {}, {}
     poses: dict[str, dict[str, list[tuple[float, float, float, float]]]] = {}
@@ -324,17 +324,15 @@ def _events(bag: BagFile, robots: list[str], topics: dict[str, TopicSummary], wa
     return out
 
 
-def _picking(bag: BagFile, topics: dict[str, TopicSummary], warnings: list[str], when,
-             t0: float) -> list[tuple[float, dict[str, str]]]:
-    """The sim's picking list over time (``(t, {object: robot})``, relative to ``t0``); none if not
-    recorded (a bag from before it was)."""
+def _picking(bag: BagFile, topics: dict[str, TopicSummary], warnings: list[str],
+             rel) -> list[tuple[float, dict[str, str]]]:
+    """The sim's picking list over time (``(t, {object: robot})``, times by ``rel``, as the other side
+    channels'); none if not recorded (a bag from before it was)."""
     if HOLDERS_TOPIC not in topics:
         return []
     samples = []
     for raw, m in _decoded(bag, HOLDERS_TOPIC, warnings):
-        stamp = m.header.stamp
-        t = when(raw, float(stamp.sec) + float(stamp.nanosec) * 1e-9) - t0
-        samples.append((t, dict(zip(m.picked_objects, m.picking_robots, strict=False))))
+        samples.append((rel(raw, m.header), dict(zip(m.picked_objects, m.picking_robots, strict=False))))
     samples.sort(key=lambda sample: sample[0])
     return samples
 
