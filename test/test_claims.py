@@ -67,8 +67,32 @@ def test_running_robot_denies_any_conflicting_claim():
     meat, lettuce = tree.by_label["PickAndPlace(Meat)"], tree.by_label["PickAndPlace(Lettuce)"]
     own = book.start_claim(meat, 1, 0.1, set(), now=0.0)
     assert own.won
+    book.begin_running()
     answer, _ = book.on_claim("baxter", lettuce.id, 5, 100.0)  # higher potential does not matter now
     assert answer.kind == "deny" and "running" in answer.reason
+
+
+def test_a_won_reservation_is_held_like_a_running_leaf():
+    """Next to the leaf it runs, a robot may hold one more claim: a reservation, won before it can
+    start. Teammates are denied both; its own next claim may not rival the running leaf."""
+    tree = sandwich()
+    book = ClaimBook("pr2", tree)
+    meat, lettuce = tree.by_label["PickAndPlace(Meat)"], tree.by_label["PickAndPlace(Lettuce)"]
+    bread = tree.by_label["PickAndPlace(Left_Bread)"]
+    book.start_claim(bread, 1, 0.1, {"baxter"}, now=0.0)
+    assert book.on_grant("baxter", 1).won is not None
+    book.begin_running()
+    assert book.own is None and book.running.node == bread.id
+    assert book.blocked(bread.id) == f"{bread.id} running here"
+    book.start_claim(meat, 2, 0.1, {"baxter"}, now=0.1, after=(bread.id,))
+    assert book.on_grant("baxter", 2).won is not None
+    assert book.holder_of(meat.id) == "pr2" and book.holder_of(bread.id) == "pr2"
+    for node, why in ((meat.id, "reserved by pr2"), (lettuce.id, "reserved by pr2"), (bread.id, "running on pr2")):
+        answer, events = book.on_claim("baxter", node, 7, 100.0)
+        assert answer.kind == "deny" and why in answer.reason and events.lost is None
+    assert [c.node for c in book.mine()] == [bread.id, meat.id]
+    book.end_running()
+    assert book.begin_running().node == meat.id and book.own is None
 
 
 def test_pending_claim_outbids_lower_and_yields_to_higher():

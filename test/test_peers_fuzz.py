@@ -67,7 +67,7 @@ def check_outcome(data: bytes) -> None:
 @FUZZ
 @given(st.binary(max_size=2000))
 @example(b"\x00")
-@example(b'{"v":2,"type":"claim"' + b"," * 3000)
+@example(b'{"v":3,"type":"claim"' + b"," * 3000)
 @example(b"[" * 60000)
 @example(b"-" + b"9" * 70000)
 def test_arbitrary_bytes(data):

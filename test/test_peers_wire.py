@@ -17,6 +17,7 @@ EXAMPLES: dict[str, dict] = {
     "hello": {"tree": DIGEST, "incarnation": 3},
     "heartbeat": {"tree": DIGEST, "incarnation": 3, "busy": False, "complete": False, "formed": True},
     "claim": {"node": "0.1.0", "claim": 17, "potential": 1.25},
+    "reserve": {"node": "0.1.1", "claim": 18, "potential": 1.25, "after": ["0.1.0"]},
     "grant": {"node": "0.1.0", "claim": 17, "to": "baxter"},
     "deny": {"node": "0.1.0", "claim": 17, "to": "baxter", "reason": "pr2 holds it (potential 2.0 > 1.25)"},
     "release": {"node": "0.1.0", "claim": 17},
@@ -167,7 +168,7 @@ def test_oversize_encode_is_refused():
 
 
 def test_lone_surrogate_in_text():
-    assert "UTF-8" in refused(b'{"v":2,"type":"deny","robot":"pr2","seq":1,"time":0,"node":"0","claim":1,'
+    assert "UTF-8" in refused(b'{"v":3,"type":"deny","robot":"pr2","seq":1,"time":0,"node":"0","claim":1,'
                               b'"to":"baxter","reason":"\\ud800"}')
 
 

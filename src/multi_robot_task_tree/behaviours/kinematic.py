@@ -68,6 +68,11 @@ class KinematicExecutor:
         plan = self.world.motion(self.robot)
         return plan.end if plan is not None else None
 
+    def position_at_end(self) -> Point | None:
+        """Where the gripper will be when the running behaviour ends (where a next step is judged from)."""
+        plan = self.motion
+        return plan.gripper_at(plan.end) if plan is not None else None
+
     def gripper_position(self) -> Point:
         return self.world.gripper_position(self.robot)
 

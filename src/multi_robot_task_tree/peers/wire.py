@@ -21,7 +21,7 @@ import re
 from collections.abc import Callable, Mapping
 from typing import Any
 
-WIRE_VERSION = 2
+WIRE_VERSION = 3
 MAX_MESSAGE_BYTES = 64 * 1024
 MAX_NODE_ID_CHARS = 64
 MAX_ROBOT_CHARS = 32
@@ -212,6 +212,9 @@ SCHEMA: dict[str, dict[str, Check]] = {
     "hello": {"tree": tree_digest, "incarnation": count},
     "heartbeat": {"tree": tree_digest, "incarnation": count, "busy": flag, "complete": flag, "formed": flag},
     "claim": {"node": node_id, "claim": count, "potential": number},
+    # A claim on the step the sender will take once the leaves ``after`` are done (a reservation).
+    "reserve": {"node": node_id, "claim": count, "potential": number,
+                "after": list_of(node_id, "node ids")},
     "grant": {"node": node_id, "claim": count, "to": robot_name},
     "deny": {"node": node_id, "claim": count, "to": robot_name, "reason": reason},
     "release": {"node": node_id, "claim": count},

@@ -14,6 +14,11 @@ short:
 "Conflicting" covers the OR rule too: a leaf conflicts with itself and with every leaf in another branch
 of any OR above it, so two robots can never start two alternatives of one OR.
 
+A robot has at most two claims of its own: the one whose leaf it *runs*, and one more, pending or won:
+a robot whose step is about to end may claim its next step (a *reservation*), so the claim's round trip
+overlaps the end of its work instead of following it. A won reservation is held like a running leaf
+(teammates are denied it) and started when the robot is free and the tree allows it.
+
 This module is pure bookkeeping: it turns incoming claim messages into answers and tells the controller
 when its own claim is won. It sends nothing itself and knows no clock but the ``now`` it is given.
 """
@@ -51,7 +56,11 @@ class Hold:
 
 @dataclass
 class OwnClaim:
-    """This robot's claim in flight: the grants it still waits for."""
+    """This robot's claim in flight: the grants it still waits for.
+
+    ``after``: leaves the claimant counted as done when it chose this one (its own step about to end,
+    or a teammate's): a reservation, which may be won before the tree allows its leaf.
+    """
 
     node: str
     claim: int
@@ -59,6 +68,7 @@ class OwnClaim:
     waiting_for: set[str]
     since: float
     won: bool = False
+    after: tuple[str, ...] = ()
 
 
 @dataclass
@@ -106,12 +116,17 @@ class ClaimBook:
         self.leaf_ids = {leaf.id for leaf in tree.leaves}
         self.holds: dict[tuple[str, int], Hold] = {}  # (robot, claim id) -> hold
         self.done: dict[str, str] = {}  # leaf id -> robot that finished it
-        self.own: OwnClaim | None = None
+        self.own: OwnClaim | None = None  # the claim pending, or won and not yet started
+        self.running: OwnClaim | None = None  # the won claim whose leaf this robot runs
+
+    def mine(self) -> list[OwnClaim]:
+        """This robot's claims: the running one, then the pending or reserved one."""
+        return [c for c in (self.running, self.own) if c is not None]
 
     # --- what the controller asks -----------------------------------------------------------------
     def holder_of(self, leaf_id: str) -> str | None:
-        """The robot holding ``leaf_id`` (granted or running), this robot's own won claim included."""
-        if self.own is not None and self.own.won and self.own.node == leaf_id:
+        """The robot holding ``leaf_id`` (granted or running), this robot's own won claims included."""
+        if any(c.won and c.node == leaf_id for c in self.mine()):
             return self.robot
         for hold in self.holds.values():
             if hold.node == leaf_id:
@@ -127,21 +142,39 @@ class ClaimBook:
         for hold in self.holds.values():
             if hold.node in conflicts:
                 return f"{hold.node} held by {hold.robot}"
+        if self.running is not None and self.running.node in conflicts:
+            return f"{self.running.node} running here"  # the next step must not rival the one under way
         return None
 
     def start_claim(self, leaf: Behaviour, claim: int, potential: float, live_peers: set[str],
-                    now: float) -> OwnClaim:
+                    now: float, after: tuple[str, ...] = ()) -> OwnClaim:
         """Open a claim; it is won at once when there is nobody to ask."""
         if self.own is not None:
             raise RuntimeError(f"{self.robot} already has claim {self.own.claim} on {self.own.node}")
-        self.own = OwnClaim(leaf.id, claim, Priority.of(potential, self.robot), set(live_peers), now)
+        self.own = OwnClaim(leaf.id, claim, Priority.of(potential, self.robot), set(live_peers), now,
+                            after=after)
         self.own.won = not self.own.waiting_for
         return self.own
 
     def drop_own(self) -> OwnClaim | None:
-        """Forget this robot's claim (lost, abandoned, failed or finished)."""
+        """Forget this robot's pending or reserved claim (lost, abandoned, or refused by the world)."""
         own, self.own = self.own, None
         return own
+
+    def begin_running(self) -> OwnClaim:
+        """The won claim's leaf starts: it moves to the running slot, the other slot is free again."""
+        own = self.own
+        if own is None or not own.won:
+            raise RuntimeError(f"{self.robot}: nothing won to run")
+        if self.running is not None:
+            raise RuntimeError(f"{self.robot}: {self.running.node} is still running")
+        self.running, self.own = own, None
+        return own
+
+    def end_running(self) -> OwnClaim | None:
+        """The running leaf ended (finished, failed or stopped)."""
+        running, self.running = self.running, None
+        return running
 
     def finish(self, leaf_id: str, robot: str) -> None:
         """Record ``leaf_id`` as done by ``robot`` and end every hold on it."""
@@ -158,10 +191,12 @@ class ClaimBook:
         for other in conflicts:
             if other in self.done:
                 return Answer("deny", f"{other} done by {self.done[other]}"), events
+        if self.running is not None and self.running.node in conflicts:
+            return Answer("deny", f"{self.running.node} running on {self.robot}"), events
         own = self.own
         if own is not None and own.node in conflicts:
             if own.won:
-                return Answer("deny", f"{own.node} running on {self.robot}"), events
+                return Answer("deny", f"{own.node} reserved by {self.robot}"), events
             if own.priority > Priority.of(potential, robot):
                 return Answer("deny", f"outbid by {self.robot} on {own.node}"), events
             # The claimant ranks higher: give ours up, so at most one of the two collects both grants.
@@ -195,7 +230,8 @@ class ClaimBook:
             return events
         self.finish(node, robot)
         own = self.own
-        if own is not None and not own.won and own.node in self.conflicts[node]:
+        if own is not None and own.node in self.conflicts[node]:
+            # Pending, or reserved and not begun (a teammate presumed this robot gone took it over).
             events.lost, events.lost_reason = self.drop_own(), f"{node} done by {robot}"
         return events
 

@@ -8,8 +8,11 @@ Per cycle, the controller
 3. when the robot is free (the work mutex is not held) and has no claim in flight, it claims the best
    candidate leaf: the peer check of the paper becomes a claim that every live teammate must grant
    (docs/claims.md), so two robots that pass the check in the same loop cannot both start the leaf;
-4. when the claim is won it takes the mutex, marks the leaf active and starts the behaviour; when the
-   behaviour ends it marks the leaf done (or releases it on failure) and frees the mutex.
+   a robot whose step ends within ``reserve_lead_s`` claims the step it will take next (a
+   reservation), so the round trip is over by the time it is free;
+4. when the claim is won it takes the mutex, marks the leaf active and starts the behaviour (a won
+   reservation waits until the robot is free and the tree allows the leaf); when the behaviour ends it
+   marks the leaf done (or releases it on failure) and frees the mutex.
 
 The controller knows nothing of ROS or sockets: it talks through a ``link`` with ``send(msg, to=None)``
 and ``poll(timeout_s) -> list[dict]`` (a :class:`~multi_robot_task_tree.peers.transport.PeerTransport`
@@ -31,6 +34,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from dataclasses import fields as dataclass_fields
 from typing import Protocol
 
 from ..behaviours.base import BehaviourExecutor, Point
@@ -111,6 +115,10 @@ class ControllerParams:
     # needs a model of the team (where each robot starts, how long steps take), so the Controller is
     # given the allocator built from it; without one only "paper" can be chosen here.
     allocation: str = "paper"
+    # A robot whose running step ends within this many wall seconds (when the executor can say when:
+    # ``ends_at``) claims the step it will take next, as it would choose once free; 0: never. So the
+    # claim's round trip to every teammate overlaps the end of the work instead of following it.
+    reserve_lead_s: float = 0.15
 
     def __post_init__(self) -> None:
         if self.loop_hz <= 0:
@@ -125,6 +133,8 @@ class ControllerParams:
             raise ValueError(f"on_silence must be one of {SILENCE_POLICIES}, got {self.on_silence!r}")
         if self.allocation not in allocation.MODES:
             raise ValueError(f"allocation must be one of {allocation.MODES}, got {self.allocation!r}")
+        if not self.reserve_lead_s >= 0.0:
+            raise ValueError(f"reserve_lead_s must be >= 0, got {self.reserve_lead_s}")
 
 
 @dataclass
@@ -188,8 +198,9 @@ class Controller:
         self.claims = ClaimBook(robot, tree)
         self.root_inflow = activation.root_inflow(tree, self.params.activation)
         self.leaves = {leaf.id: leaf for leaf in tree.leaves}
-        self.running: Behaviour | None = None  # holding the work mutex
-        self.running_claim: OwnClaim | None = None
+        self.running: Behaviour | None = None  # holding the work mutex (its claim: claims.running)
+        self._reserved_for: int | None = None  # the running claim a reservation was looked for (once each)
+        self._position: tuple | None = None  # the gripper position a choice is made from (None: the executor's)
         self.failures: dict[str, int] = {}
         self._spread_at: float | None = None  # team time up to which activation has been spread (None: not begun)
         self._detours_key: tuple | None = None  # the team flags the OR detours were computed for
@@ -208,7 +219,7 @@ class Controller:
         self._announced: dict[str, tuple] = {}
         self.stats = {"claims": 0, "won": 0, "lost": 0, "timeouts": 0, "rejected_tree": 0, "closer": 0,
                       "ticks": 0, "late_ticks": 0, "world_blocked": 0, "world_done": 0,
-                      "done_refused": 0}
+                      "done_refused": 0, "reservations": 0}
         # The seam to the allocation rule: told the team's state every cycle, asked when free.
         self.allocator = allocator if allocator is not None else allocation.NearestFirst()
         if self.allocator.mode != self.params.allocation:
@@ -262,8 +273,12 @@ class Controller:
                 self._claim_sent_at = now
                 for mate in own.waiting_for:
                     self.link.send(self._claim_msg(own), to=mate)
-        if not self.busy and self.claims.own is None and not self.complete and self._synced():
-            self._try_claim(now)
+        self._start_reserved(now)
+        if self.claims.own is None and not self.complete and self._synced():
+            if not self.busy:
+                self._try_claim(now)
+            elif self._reservation_due():
+                self._try_reserve(now)
         self._announce(now)
 
     def keep_alive(self, timeout_s: float = 0.0) -> None:
@@ -330,7 +345,7 @@ class Controller:
         task is complete, so they do not wait a lease for a robot that left as it should.
         """
         if self.running is not None:
-            own = self.running_claim
+            own = self.claims.running
             self._emit(EventKind.INTERRUPTED, self.running, claim=own.claim if own else 0, reason=reason)
         self._emit(EventKind.END, reason=reason)
         self.link.send(self._heartbeat())
@@ -386,9 +401,12 @@ class Controller:
         clock = self.team_clock
         while not should_stop():
             ends = getattr(self.executor, "ends_at", None) if self.running is not None else None
-            due = [t for t in (tick, ends() if ends is not None else None) if t is not None]
+            ends_at = ends() if ends is not None else None
+            due = [t for t in (tick, ends_at) if t is not None]
             team_left = min(due) - clock.now() if due else math.inf
             wall_left = self._next_deadline() - self.wall_clock()
+            if ends_at is not None and self._may_reserve():
+                wall_left = min(wall_left, clock.wall_for(ends_at - clock.now()) - self.params.reserve_lead_s)
             if team_left <= 0 or wall_left <= 0:
                 return
             messages = self.link.poll(min(wall_left, clock.wall_for(team_left)))
@@ -400,6 +418,7 @@ class Controller:
             self.handle(messages)
             # The allocation rule times teammates' steps from when their holds were first seen.
             self.allocator.observe(clock.now(), self.claims.done, self._held())
+            self._start_reserved(self.wall_clock())  # a 'done' may have allowed what this robot reserved
             if (not self.busy and self.claims.own is None and not self.complete
                     and any(m["type"] in DECISIVE for m in messages)):
                 return
@@ -411,7 +430,7 @@ class Controller:
         if self.running is not None:
             return getattr(self.executor, "ends_at", None) is None  # only polling shows when it ends
         if self.claims.own is not None or self.complete or not self._synced():
-            return False  # answers, dones and digests arrive as messages
+            return False  # answers, dones and digests arrive as messages (a reservation: the 'done')
         # Free, and nothing over the threshold (else it would have claimed): a leaf it may take is
         # still on its way up, or nothing can change until a teammate says something.
         return any(self.leaves[leaf].state.activation_potential > 0.0 for leaf in self._allowed)
@@ -425,6 +444,8 @@ class Controller:
         own = self.claims.own
         if own is not None and not own.won:
             due += [self._claim_sent_at + p.claim_resend_s, own.since + p.claim_timeout_s]
+        elif own is not None and not self.busy:
+            due.append(self._reservation_expires(own))
         now = self.wall_clock()
         due += [t for t in self._world_blocked.values() if t > now]
         if self._unconfirmed:
@@ -494,12 +515,13 @@ class Controller:
             self._claims_before_begin.append((sender, msg))
             return
         node, claim = msg["node"], msg["claim"]
-        if self._closer_for(node, sender, msg["potential"]):
+        after = tuple(a for a in msg.get("after", ()) if a in self.leaves)
+        if self._closer_for(node, sender, msg["potential"], after):
             # We are free and this is our own best step, and we rank higher for it: the claimant
             # (typically a robot that just finished nearby work) should not take it from us.
             self._deny(sender, node, claim, f"{self.robot} is free and closer")
             self.stats["closer"] += 1
-            self._try_claim(self.wall_clock())
+            self._try_claim(self.wall_clock(), after)
             return
         granted_before = (sender, claim) in self.claims.holds
         answer, events = self.claims.on_claim(sender, node, claim, msg["potential"])
@@ -510,6 +532,12 @@ class Controller:
             if not granted_before:  # a resent claim gets the same answer again, but one event
                 self._emit(EventKind.GRANT, self.leaves.get(node), peer=sender, claim=claim)
         self._apply(events)
+
+    def _on_reserve(self, sender: str, msg: dict) -> None:
+        """A claim on the step the sender will take once the leaves ``after`` are done: answered as a
+        claim (the rule does not look at when a leaf may start); ``after`` only lets a free teammate
+        judge, as the claimant did, whether it is closer."""
+        self._on_claim(sender, msg)
 
     def _deny(self, claimant: str, node: str, claim: int, reason: str) -> None:
         self.link.send({"type": "deny", "node": node, "claim": claim, "to": claimant, "reason": reason},
@@ -603,13 +631,14 @@ class Controller:
     def _live_peers(self) -> set[str]:
         return {name for name, mate in self.team.items() if mate.alive}
 
-    def _closer_for(self, node: str, claimant: str, potential: float) -> bool:
+    def _closer_for(self, node: str, claimant: str, potential: float, after: tuple[str, ...] = ()) -> bool:
         """Free, synced, claiming nothing, and what our allocation rule would claim is ``node`` or a rival
         of it (another branch of an OR above both), with a priority that outranks the claimant's.
 
         So which of two free robots gets a step, or an OR's branch, is decided by the claims' priorities
         and not by whose claim went out first: the activation is first brought up to the team clock, so
         a robot whose loop has not yet cycled this period judges with the levels its cycle would have.
+        A reservation is judged as its claimant chose it: with the leaves ``after`` counted as done.
         """
         if self.busy or self.claims.own is not None or self.complete or not self._synced():
             return False
@@ -625,7 +654,7 @@ class Controller:
         due = self._due_cycles()
         if due or self._book_key() != self._refreshed_for:
             self._refresh_tree(cycles=due)
-        choice = self._choose()
+        choice = self._choose_as_if(after) if after else self._choose()
         return choice is not None and node in self.claims.conflicts[choice.leaf.id] and (
             Priority.of(choice.potential, self.robot) > Priority.of(potential, claimant))
 
@@ -647,26 +676,123 @@ class Controller:
                       if leaf.state.activation_potential > 0.0]
         able = frozenset(leaf.id for leaf in self.tree.leaves if self._able(leaf))
         return self.allocator.choose(allocation.View(
-            self.team_clock.now(), self.wall_clock(), tuple(self.executor.gripper_position()),
+            self.team_clock.now(), self.wall_clock(), self._gripper(),
             tuple(sorted(self._live_peers())),
             self.claims.done, self._held(), tuple(candidates), able))
 
-    def _try_claim(self, now: float) -> None:
-        choice = self._choose()
+    def _gripper(self) -> tuple:
+        return self._position if self._position is not None else tuple(self.executor.gripper_position())
+
+    def _choose_as_if(self, after: tuple[str, ...], position: tuple | None = None,
+                      at: float | None = None) -> Choice | None:
+        """What the allocation rule would pick once the leaves ``after`` are done (and, if given, with the
+        gripper at ``position`` and the activation spread up to team time ``at``): the choice of a
+        reservation, made on the tree's state and then undone.
+
+        The periods up to ``at`` are spread with the leaves ``after`` allows, as the robot's first
+        cycle after its step ends would spread the periods it slept through (at least the period under
+        way, as :meth:`_period_in_progress` gives a step a 'done' just allowed). Everything a refresh
+        writes (the leaves' and goals' state, the allowed set, the spread clock, the OR detours) is put
+        back afterwards, so the robot's own view is as if nothing was asked.
+        """
+        nodes = self.tree.nodes
+        names = [f.name for f in dataclass_fields(nodes[0].state)]
+        saved_states = [tuple(getattr(n.state, name) for name in names) for n in nodes]
+        saved_taken = [n.taken for n in nodes]
+        saved = (self.running, self.claims.done, self._allowed, self._allowed_at_spread, self._spread_at,
+                 self._detours, self._detours_key, self._refreshed_for, self._position)
+        try:
+            self.running = None  # potentials are computed for a free robot
+            self.claims.done = {**self.claims.done,
+                                **{leaf: self.claims.holder_of(leaf) or self.robot for leaf in after}}
+            self._position = position
+            periods = 0
+            if at is not None and self._spread_at is not None:
+                periods = int((at - self._spread_at) * self.params.loop_hz + 1e-6)
+            self._refresh_tree(cycles=max(1, periods))
+            return self._choose()
+        finally:
+            (self.running, self.claims.done, self._allowed, self._allowed_at_spread, self._spread_at,
+             self._detours, self._detours_key, self._refreshed_for, self._position) = saved
+            for node, values, taken in zip(nodes, saved_states, saved_taken, strict=True):
+                for name, value in zip(names, values, strict=True):
+                    setattr(node.state, name, value)
+                node.taken = taken
+
+    def _try_claim(self, now: float, after: tuple[str, ...] = (), position: tuple | None = None,
+                   at: float | None = None) -> None:
+        """Claim the allocation rule's pick; with ``after``, its pick once those leaves are done (a
+        reservation, judged from ``position`` at team time ``at`` if given)."""
+        choice = self._choose_as_if(after, position, at) if after else self._choose()
         if choice is None or not self._world_allows(choice.leaf):
             return
         leaf, potential = choice.leaf, choice.potential
         self._claim_counter += 1
         claim_id = self.incarnation * 1000 + self._claim_counter
-        own = self.claims.start_claim(leaf, claim_id, potential, self._live_peers(), now)
+        own = self.claims.start_claim(leaf, claim_id, potential, self._live_peers(), now, after=after)
         self.stats["claims"] += 1
+        if after:
+            self.stats["reservations"] += 1
         self._claim_sent_at = now
-        self._emit(EventKind.CLAIM, leaf, claim=claim_id)
+        self._emit(EventKind.CLAIM, leaf, claim=claim_id,
+                   reason=f"reserved, after {', '.join(self.leaves[a].label for a in after)}" if after else "")
         self.link.send(self._claim_msg(own))
         if own.won:
             self._start(own)
 
+    def _may_reserve(self) -> bool:
+        """Busy, with no claim in flight, and no reservation looked for yet for this step."""
+        running = self.claims.running
+        return (self.params.reserve_lead_s > 0.0 and running is not None and self.claims.own is None
+                and self._reserved_for != running.claim and not self.complete
+                and getattr(self.executor, "position_at_end", None) is not None)
+
+    def _reservation_due(self) -> bool:
+        """The running step ends within ``reserve_lead_s`` of wall time, as the executor predicts."""
+        if not self._may_reserve():
+            return False
+        ends = getattr(self.executor, "ends_at", None)
+        ends_at = ends() if ends is not None else None
+        return ends_at is not None and (
+            self.team_clock.wall_for(ends_at - self.team_clock.now()) <= self.params.reserve_lead_s)
+
+    def _try_reserve(self, now: float) -> None:
+        """Claim the step this robot will take once its running one is done, from where that one ends."""
+        running = self.claims.running
+        self._reserved_for = running.claim
+        end = self.executor.position_at_end()
+        ends_at = self.executor.ends_at()
+        if end is not None and ends_at is not None:
+            self._try_claim(now, (running.node,), tuple(end), ends_at)
+
+    def _reservation_expires(self, own: OwnClaim) -> float:
+        """Wall time after which a won reservation the tree still does not allow is given up."""
+        return own.since + self.params.claim_timeout_s + self.params.reserve_lead_s
+
+    def _allowed_now(self, leaf: Behaviour) -> bool:
+        """Every goal above ``leaf`` allows it, on the claim book as it is now (asked only when free)."""
+        self._refresh_tree()
+        return leaf.id in self._allowed
+
+    def _start_reserved(self, now: float) -> None:
+        """Start a won reservation once the robot is free and the tree allows its leaf; give it up if what
+        it waited for will not come (a leaf of ``after`` failed, or it outlasted its time)."""
+        own = self.claims.own
+        if own is None or not own.won or self.busy:
+            return
+        if self._allowed_now(self.leaves[own.node]):
+            self._start(own)
+            return
+        stalled = [a for a in own.after if a not in self.claims.done and self.claims.holder_of(a) is None]
+        if stalled or now > self._reservation_expires(own):
+            reason = (f"{self.leaves[stalled[0]].label} did not finish" if stalled
+                      else "the tree did not allow it in time")
+            self._give_up_claim(self.claims.drop_own(), f"reservation given up: {reason}")
+
     def _claim_msg(self, own: OwnClaim) -> dict:
+        if own.after:
+            return {"type": "reserve", "node": own.node, "claim": own.claim, "potential": own.priority.potential,
+                    "after": list(own.after)}
         return {"type": "claim", "node": own.node, "claim": own.claim, "potential": own.priority.potential}
 
     def _apply(self, events: ClaimEvents) -> None:
@@ -751,8 +877,8 @@ class Controller:
 
     def _start(self, own: OwnClaim) -> None:
         leaf = self.leaves[own.node]
-        if self.busy:  # cannot happen while claims are made only when free; fail loudly if it does
-            raise RuntimeError(f"{self.robot}: won {leaf.label} while running {self.running.label}")
+        if self.busy or (own.after and not self._allowed_now(leaf)):
+            return  # a won reservation: started by _start_reserved when free and allowed
         if not self._world_allows(leaf):
             self.claims.drop_own()
             if leaf.id not in self.claims.done:  # not done after all: let the teammates' holds go
@@ -771,7 +897,8 @@ class Controller:
             log.warning("%s: the world refused to start %s (%s)", self.robot, leaf.label, refusal)
             return
         self.stats["won"] += 1
-        self.running, self.running_claim = leaf, own
+        self.claims.begin_running()
+        self.running = leaf
         leaf.state.active = True
         # After the executor began, so a refused start is never on record as an attempt; a crash between
         # the two leaves the motion in the world, whose effect the team checks before redoing the step.
@@ -785,19 +912,22 @@ class Controller:
         result = self.executor.poll()
         if result is None:
             return
-        leaf, own = self.running, self.running_claim
+        leaf, own = self.running, self.claims.running
         assert own is not None
         # On record before teammates hear of it: a crash after this line loses nothing.
         if result.success:
             self._emit(EventKind.DONE, leaf, claim=own.claim)
         else:
             self._emit(EventKind.FAILED, leaf, claim=own.claim, reason=result.reason)
-        self.running = self.running_claim = None
+        self.running = None
         leaf.state.active = False
-        self.claims.drop_own()
+        self.claims.end_running()
         if result.success:
             leaf.state.done = True
             self.claims.finish(leaf.id, self.robot)
+            # A reserved next step starts before the team hears of this one: the 'done' wakes every
+            # teammate at once, and on a few cores the start would then wait its turn behind them.
+            self._start_reserved(self.wall_clock())
             self.link.send({"type": "done", "node": leaf.id, "claim": own.claim})
             log.info("%s: finished %s", self.robot, leaf.label)
         elif not result.counts_as_attempt:  # stopped from outside: the leaf's attempts are untouched
@@ -868,7 +998,8 @@ class Controller:
 
     def _book_key(self) -> tuple:
         """What of the claim book the tree's flags are made from: what is done, and the holds."""
-        return len(self.claims.done), frozenset(self.claims.holds), self.claims.own is not None
+        return (len(self.claims.done), frozenset(self.claims.holds),
+                tuple((c.node, c.won) for c in self.claims.mine()))
 
     def _refresh_tree(self, cycles: int = 0) -> None:
         """Team flags from the claim book, goals, potentials; then ``cycles`` periods of spreading.
@@ -922,12 +1053,11 @@ class Controller:
                 "busy": self.busy, "complete": self.complete, "formed": self.formed}
 
     def _digest(self) -> dict:
-        own = self.claims.own
         return {
             "type": "digest",
             "tree": self.tree_digest,
             "done": [[node, robot] for node, robot in sorted(self.claims.done.items())],
-            "held": [[own.node, own.claim]] if own is not None else [],
+            "held": [[own.node, own.claim] for own in self.claims.mine()],
             "last_claim": self.incarnation * 1000 + self._claim_counter,
         }
 
