@@ -751,3 +751,98 @@ def test_across_a_long_partition_the_world_keeps_an_or_to_one_branch():
     run_until(team, lambda: team.robots["baxter"].complete)
     (found,) = team.of("baxter", K.WORLD_DONE)
     assert found.label == "PickAndPlace(Cup)" and team.executors["baxter"].started == []
+
+
+# --- reservations: the next step claimed while the last one ends ----------------------------------------
+class EndingExecutor(TimedExecutor):
+    """A timed behaviour that also says where the gripper will be when it ends: what a reservation needs."""
+
+    def position_at_end(self):
+        return (0.0, 0.0, 0.8)
+
+
+def timed_team(task: dict, potentials: dict[str, dict[str, float]], length_s: float = 1.0, **params) -> Team:
+    team = Team(task, potentials, **params)
+    for name, robot in team.robots.items():
+        robot.executor = team.executors[name] = EndingExecutor(team.sim, length_s)
+    return team
+
+
+def test_a_robot_about_to_finish_reserves_its_next_step_and_starts_it_as_the_first_ends():
+    team = timed_team(CHAIN, {"pr2": {"Cup": 2.0, "Tea": 2.0}, "baxter": {"Cup": 1.0, "Tea": 1.0}},
+                      reserve_lead_s=0.15)
+    pr2, baxter = team.robots["pr2"], team.robots["baxter"]
+    cup, tea = (pr2.tree.by_label[f"PickAndPlace({o})"].id for o in ("Cup", "Tea"))
+    team.start()
+    run_until(team, lambda: team.executors["pr2"].running)
+    ends = team.executors["pr2"].end
+    dones_sent_at_start: list[int] = []
+    record = pr2.on_event
+
+    def watching(event: Event) -> None:
+        if event.kind is K.START:
+            dones_sent_at_start.append(len(team.sent("done", "pr2")))
+        record(event)
+
+    pr2.on_event = watching
+    run_until(team, lambda: pr2.claims.own is not None and pr2.claims.own.won)
+    assert team.executors["pr2"].running and team.sim.now() >= ends - 0.15 - 1e-9  # won within the lead
+    assert [m["after"] for m in team.sent("reserve", "pr2")] == [[cup]]
+    assert baxter.claims.holder_of(tea) == "pr2"  # granted: baxter denies anyone else the Tea now
+    answer, _ = baxter.claims.on_claim("intruder", tea, 9, 100.0)
+    assert answer.kind == "grant"  # (baxter's book is no robot's: only pr2's own book refuses)
+    answer, _ = pr2.claims.on_claim("baxter", tea, 9, 100.0)
+    assert answer.kind == "deny" and "reserved by pr2" in answer.reason
+    run_until(team, lambda: team.executors["pr2"].started == ["PickAndPlace(Cup)", "PickAndPlace(Tea)"])
+    done_cup = team.of("pr2", K.DONE)[0]
+    start_tea = team.of("pr2", K.START)[1]
+    assert start_tea.time == done_cup.time  # no round trip after the Cup: the Tea starts as it ends
+    assert dones_sent_at_start[-1] == 0  # and before the team heard of the Cup's 'done'
+    assert pr2.stats["reservations"] == 1 and team.executors["baxter"].started == []
+    run_until(team, lambda: all(r.finished for r in team.robots.values()))
+
+
+def test_a_free_teammate_closer_to_the_reserved_step_takes_it_but_starts_only_after_the_done():
+    """The reservation is judged as its claimant chose it (with the running step counted as done); a
+    free robot that outranks it denies it and reserves the step itself, and starts only on the 'done'."""
+    team = timed_team(CHAIN, {"pr2": {"Cup": 2.0, "Tea": 1.0}, "baxter": {"Cup": 1.0, "Tea": 5.0}},
+                      reserve_lead_s=0.15)
+    pr2, baxter = team.robots["pr2"], team.robots["baxter"]
+    cup, tea = (pr2.tree.by_label[f"PickAndPlace({o})"].id for o in ("Cup", "Tea"))
+    team.start()
+    run_until(team, lambda: team.executors["pr2"].running)
+    run_until(team, lambda: baxter.claims.own is not None and baxter.claims.own.won)
+    assert "free and closer" in team.of("baxter", K.DENY)[0].reason
+    assert [m["after"] for m in team.sent("reserve", "baxter")] == [[cup]]
+    assert team.executors["pr2"].running and not team.executors["baxter"].running
+    while team.executors["pr2"].running:  # the THEN holds: no Tea while the Cup is under way
+        team.cycle()
+        assert not team.executors["baxter"].started or cup in baxter.claims.done
+    run_until(team, lambda: team.executors["baxter"].started == ["PickAndPlace(Tea)"])
+    assert team.of("baxter", K.START)[0].time >= team.of("pr2", K.DONE)[0].time
+    assert team.executors["pr2"].started == ["PickAndPlace(Cup)"]
+
+
+def test_a_reservation_whose_step_before_it_fails_is_given_up():
+    team = timed_team(CHAIN, {"pr2": {"Cup": 2.0, "Tea": 2.0}, "baxter": {"Cup": 1.0, "Tea": 1.0}},
+                      reserve_lead_s=0.15, max_attempts=1)
+    pr2, baxter = team.robots["pr2"], team.robots["baxter"]
+    tea = pr2.tree.by_label["PickAndPlace(Tea)"].id
+    team.start()
+    run_until(team, lambda: pr2.claims.own is not None and pr2.claims.own.won)
+    executor = team.executors["pr2"]
+    executor.end = float("inf")  # the Cup will not end on its own: it fails
+    executor.finish(success=False, reason="dropped it")
+    team.cycle()
+    lost = team.of("pr2", K.LOST)
+    assert lost and "reservation given up" in lost[-1].reason and "did not finish" in lost[-1].reason
+    assert pr2.claims.own is None and baxter.claims.holder_of(tea) is None  # released
+    assert executor.started == ["PickAndPlace(Cup)"]  # never the Tea before its Cup
+    run_until(team, lambda: team.executors["baxter"].started == ["PickAndPlace(Cup)"])
+
+
+def test_with_no_lead_a_robot_claims_only_when_free():
+    team = timed_team(CHAIN, {"pr2": {"Cup": 2.0, "Tea": 2.0}}, reserve_lead_s=0.0)
+    team.start()
+    run_until(team, lambda: len(team.executors["pr2"].started) == 2)
+    assert team.sent("reserve") == [] and team.robots["pr2"].stats["reservations"] == 0
