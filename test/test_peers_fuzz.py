@@ -111,6 +111,7 @@ def valid_messages(draw) -> dict:
         "heartbeat": {"tree": digest, "incarnation": count, "busy": st.booleans(), "complete": st.booleans(),
                       "formed": st.booleans()},
         "claim": {"node": node, "claim": count, "potential": finite},
+        "reserve": {"node": node, "claim": count, "potential": finite, "after": st.lists(node, max_size=3)},
         "grant": {"node": node, "claim": count, "to": robot},
         "deny": {"node": node, "claim": count, "to": robot,
                  "reason": st.text(st.characters(exclude_categories=["Cs"]), max_size=200)},
