@@ -93,6 +93,10 @@ class RobotConfig:
     allocation: str = param("lookahead", "which free step a robot claims: every robot plans the team's "
                             "remaining work from the shared state and claims its own part (lookahead), or the "
                             "published nearest-first rule (paper)", choices=ALLOCATION_MODES)
+    reserve_lead: float = param(ControllerParams.reserve_lead_s, "wall seconds before its step ends at which "
+                                "a robot claims its next step, so the claim's round trip is over when it is "
+                                "free (kinematic mode, whose steps say when they end); 0: claim only when free",
+                                check=_non_negative)
     max_attempts: int = param(ControllerParams.max_attempts, "failed tries of one step after which this "
                               "robot leaves it to its teammates", check=_at_least_one)
     threshold: float = param(ActivationParams.threshold, "activation a leaf needs before it may be taken",
@@ -239,7 +243,7 @@ class RobotConfig:
         return ControllerParams(
             activation=ActivationParams(threshold=self.threshold, falloff=self.falloff),
             loop_hz=self.loop_hz, lease_s=self.lease, max_attempts=self.max_attempts, traffic=self.traffic,
-            on_silence=self.on_silence, allocation=self.allocation)
+            on_silence=self.on_silence, allocation=self.allocation, reserve_lead_s=self.reserve_lead)
 
     def fault_config(self) -> FaultConfig | None:
         return FaultConfig.from_dict(json.loads(self.faults), path=self.flag("faults")) if self.faults else None

@@ -201,6 +201,7 @@ class Controller:
         self.running: Behaviour | None = None  # holding the work mutex (its claim: claims.running)
         self._reserved_for: int | None = None  # the running claim a reservation was looked for (once each)
         self._position: tuple | None = None  # the gripper position a choice is made from (None: the executor's)
+        self._choice_time: float | None = None  # the team time a choice is made for (None: now)
         self.failures: dict[str, int] = {}
         self._spread_at: float | None = None  # team time up to which activation has been spread (None: not begun)
         self._detours_key: tuple | None = None  # the team flags the OR detours were computed for
@@ -675,8 +676,9 @@ class Controller:
         candidates = [leaf for leaf in activation.candidates(self.tree, self.params.activation)
                       if leaf.state.activation_potential > 0.0]
         able = frozenset(leaf.id for leaf in self.tree.leaves if self._able(leaf))
+        when = self._choice_time if self._choice_time is not None else self.team_clock.now()
         return self.allocator.choose(allocation.View(
-            self.team_clock.now(), self.wall_clock(), self._gripper(),
+            when, self.wall_clock(), self._gripper(),
             tuple(sorted(self._live_peers())),
             self.claims.done, self._held(), tuple(candidates), able))
 
@@ -686,8 +688,8 @@ class Controller:
     def _choose_as_if(self, after: tuple[str, ...], position: tuple | None = None,
                       at: float | None = None) -> Choice | None:
         """What the allocation rule would pick once the leaves ``after`` are done (and, if given, with the
-        gripper at ``position`` and the activation spread up to team time ``at``): the choice of a
-        reservation, made on the tree's state and then undone.
+        gripper at ``position`` and the activation spread up to team time ``at``, for which a look-ahead
+        plans): the choice of a reservation, made on the tree's state and then undone.
 
         The periods up to ``at`` are spread with the leaves ``after`` allows, as the robot's first
         cycle after its step ends would spread the periods it slept through (at least the period under
@@ -700,12 +702,12 @@ class Controller:
         saved_states = [tuple(getattr(n.state, name) for name in names) for n in nodes]
         saved_taken = [n.taken for n in nodes]
         saved = (self.running, self.claims.done, self._allowed, self._allowed_at_spread, self._spread_at,
-                 self._detours, self._detours_key, self._refreshed_for, self._position)
+                 self._detours, self._detours_key, self._refreshed_for, self._position, self._choice_time)
         try:
             self.running = None  # potentials are computed for a free robot
             self.claims.done = {**self.claims.done,
                                 **{leaf: self.claims.holder_of(leaf) or self.robot for leaf in after}}
-            self._position = position
+            self._position, self._choice_time = position, at  # a plan is made for when the robot is free
             periods = 0
             if at is not None and self._spread_at is not None:
                 periods = int((at - self._spread_at) * self.params.loop_hz + 1e-6)
@@ -713,7 +715,7 @@ class Controller:
             return self._choose()
         finally:
             (self.running, self.claims.done, self._allowed, self._allowed_at_spread, self._spread_at,
-             self._detours, self._detours_key, self._refreshed_for, self._position) = saved
+             self._detours, self._detours_key, self._refreshed_for, self._position, self._choice_time) = saved
             for node, values, taken in zip(nodes, saved_states, saved_taken, strict=True):
                 for name, value in zip(names, values, strict=True):
                     setattr(node.state, name, value)
