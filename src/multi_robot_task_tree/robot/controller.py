@@ -743,11 +743,15 @@ class Controller:
             self._start(own)
 
     def _may_reserve(self) -> bool:
-        """Busy, with no claim in flight, and no reservation looked for yet for this step."""
+        """Busy, with no claim in flight, no reservation looked for yet for this step, and synced.
+
+        Unsynced, this robot claims nothing (``_synced``); without the check ``_wait`` would wake at the lead and spin
+        until the missing digest arrived.
+        """
         running = self.claims.running
         return (self.params.reserve_lead_s > 0.0 and running is not None and self.claims.own is None
                 and self._reserved_for != running.claim and not self.complete
-                and getattr(self.executor, "position_at_end", None) is not None)
+                and getattr(self.executor, "position_at_end", None) is not None and self._synced())
 
     def _reservation_due(self) -> bool:
         """The running step ends within ``reserve_lead_s`` of wall time, as the executor predicts."""
