@@ -471,6 +471,29 @@ def test_a_robot_synced_first_waits_for_every_teammate_to_say_it_is_synced_too()
     assert all(robot.team_formed for robot in team.robots.values())
 
 
+def test_the_last_robot_to_form_says_so_as_it_leaves_form_team():
+    """The rest of the team waits for its word: left to the next regular heartbeat (a quarter second
+    away), every teammate would begin that much later than it."""
+    team = Team(TWO, {"pr2": {"Cup": 2.0}, "baxter": {"Cup": 1.0}})
+    team.net.lose = lambda sender, to, msg: sender == "baxter" and to == "pr2" and msg["type"] == "digest"
+    pr2, baxter = team.robots["pr2"], team.robots["baxter"]
+    team.deliver()
+    team.wall.advance(0.3)
+    for robot in (baxter, pr2):  # baxter says it is formed; pr2, without baxter's digest, asks for it again
+        robot.keep_alive()
+    team.deliver()
+    assert baxter.formed and not pr2.formed and pr2.team["baxter"].formed
+    team.net.lose = lambda sender, to, msg: False
+    hello = next(m for s, to, m in reversed(team.net.sent) if s == "pr2" and to == "baxter" and m["type"] == "hello")
+    baxter.handle([hello])  # the digest is on its way; no time passes, so no heartbeat is due
+    sent_before = len(team.net.sent)
+    assert pr2.form_team(timeout_s=1.0)
+    said = [m for s, _, m in team.net.sent[sent_before:] if s == "pr2" and m["type"] == "heartbeat"]
+    assert said and said[-1]["formed"] is True
+    team.deliver()
+    assert baxter.team_formed
+
+
 def test_a_restarted_robot_rejoins_on_its_teammates_next_heartbeat():
     team = Team(TWO, {"pr2": {"Cup": 2.0, "Tea": 0.1}, "baxter": {"Cup": 1.0, "Tea": 0.5}})
     team.start()

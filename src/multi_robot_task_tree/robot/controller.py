@@ -51,7 +51,7 @@ log = logging.getLogger("multi_robot_task_tree.robot")
 
 TRAFFIC_MODES = ("changes", "paper")
 SILENCE_POLICIES = ("takeover", "wait")
-FORMING_HEARTBEAT_S = 0.05  # wall seconds between heartbeats of a formed robot waiting for its team
+FORMING_HEARTBEAT_S = 0.05  # wall s between heartbeats of a formed robot waiting for its team (digests: unformed)
 STATES_PER_MESSAGE = 200  # a node's status is ~110 bytes of JSON: 200 stay well under the 64 KiB limit
 # Periods of spreading done one by one; beyond this many, in closed form (the same levels, in one pass).
 SPREAD_ONE_BY_ONE = 3
@@ -318,18 +318,22 @@ class Controller:
         """
         deadline = self.wall_clock() + timeout_s
         said_formed = False
-        while not self.team_formed:
-            if self.wall_clock() > deadline:
-                return False
-            if self.formed and (not said_formed or self.wall_clock() - self._last_heartbeat >= FORMING_HEARTBEAT_S):
+        while True:
+            now = self.wall_clock()
+            if self.formed and (not said_formed or now - self._last_heartbeat >= FORMING_HEARTBEAT_S):
                 # Say so at once, and often while teammates wait for it: a message to a teammate whose
                 # socket is not connected yet is lost, and the regular heartbeat is a quarter second away.
-                said_formed, self._last_heartbeat = True, -1e9
+                # At once even when this robot is the last to form and leaves now: the rest wait for it.
+                said_formed, self._last_heartbeat = True, now
+                self.link.send(self._heartbeat())
+            if self.team_formed:
+                return True
+            if now > deadline:
+                return False
             self.keep_alive(0.02)
-            if not self.formed:
-                self._last_digest = -1e9  # answer fast while forming: digests repair any lost hello
-            self._send_digest_if_due()
-        return True
+            # Digests repair any lost hello, so an unformed robot sends them often, but not on every
+            # wake-up: two unformed robots would wake each other with digests every millisecond or two.
+            self._send_digest_if_due(FORMING_HEARTBEAT_S if not self.formed else self.params.digest_s)
 
     def remember_done(self, labels: set[str]) -> None:
         """Leaves this robot finished in an earlier life (its journal): done, and told in its digests."""
@@ -1090,9 +1094,9 @@ class Controller:
                 chunk = nodes[start:start + STATES_PER_MESSAGE]
                 self.link.send({"type": "states", "nodes": [self._state_msg(n) for n in chunk]})
 
-    def _send_digest_if_due(self) -> None:
+    def _send_digest_if_due(self, interval_s: float | None = None) -> None:
         now = self.wall_clock()
-        if now - self._last_digest >= self.params.digest_s:
+        if now - self._last_digest >= (self.params.digest_s if interval_s is None else interval_s):
             self._last_digest = now
             self.link.send(self._digest())
 
