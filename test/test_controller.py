@@ -810,7 +810,7 @@ def test_a_robot_about_to_finish_reserves_its_next_step_and_starts_it_as_the_fir
     pr2.on_event = watching
     run_until(team, lambda: pr2.claims.own is not None and pr2.claims.own.won)
     assert team.executors["pr2"].running and team.sim.now() >= ends - 0.15 - 1e-9  # won within the lead
-    assert [m["after"] for m in team.sent("reserve", "pr2")] == [[cup]]
+    assert [(m["after"], m["at"]) for m in team.sent("reserve", "pr2")] == [([cup], ends)]  # chosen for then
     assert baxter.claims.holder_of(tea) == "pr2"  # granted: baxter denies anyone else the Tea now
     answer, _ = baxter.claims.on_claim("intruder", tea, 9, 100.0)
     assert answer.kind == "grant"  # (baxter's book is no robot's: only pr2's own book refuses)
@@ -836,7 +836,9 @@ def test_a_free_teammate_closer_to_the_reserved_step_takes_it_but_starts_only_af
     run_until(team, lambda: team.executors["pr2"].running)
     run_until(team, lambda: baxter.claims.own is not None and baxter.claims.own.won)
     assert "free and closer" in team.of("baxter", K.DENY)[0].reason
-    assert [m["after"] for m in team.sent("reserve", "baxter")] == [[cup]]
+    # Judged, and taken, for the time pr2 chose it for (when the Cup ends), not for now.
+    assert [(m["after"], m["at"]) for m in team.sent("reserve", "baxter")] == [
+        (m["after"], m["at"]) for m in team.sent("reserve", "pr2")] == [([cup], team.executors["pr2"].end)]
     assert team.executors["pr2"].running and not team.executors["baxter"].running
     while team.executors["pr2"].running:  # the THEN holds: no Tea while the Cup is under way
         team.cycle()
@@ -844,6 +846,22 @@ def test_a_free_teammate_closer_to_the_reserved_step_takes_it_but_starts_only_af
     run_until(team, lambda: team.executors["baxter"].started == ["PickAndPlace(Tea)"])
     assert team.of("baxter", K.START)[0].time >= team.of("pr2", K.DONE)[0].time
     assert team.executors["pr2"].started == ["PickAndPlace(Cup)"]
+
+
+@pytest.mark.parametrize("at", [-1e308, 1e308, 0.0])
+def test_a_reservation_for_a_far_off_or_past_time_is_judged_as_of_now(at):
+    """A teammate's time decides nothing beyond a reservation's reach: a garbled one is answered as a
+    claim made now, and never spreads activation for 1e308 seconds."""
+    team = timed_team(CHAIN, {"pr2": {"Cup": 2.0, "Tea": 1.0}, "baxter": {"Cup": 1.0, "Tea": 5.0}},
+                      reserve_lead_s=0.15)
+    baxter = team.robots["baxter"]
+    cup, tea = (baxter.tree.by_label[f"PickAndPlace({o})"].id for o in ("Cup", "Tea"))
+    team.start()
+    baxter.handle([{"type": "reserve", "robot": "pr2", "node": tea, "claim": 1001, "potential": 0.5,
+                    "after": [cup], "at": at}])
+    (answer,) = [m for m in team.net.queues["pr2"] if m["type"] in ("grant", "deny")]
+    assert answer["type"] == "deny" and "free and closer" in answer["reason"]
+    assert [m["at"] for m in team.sent("reserve", "baxter")] == [pytest.approx(team.sim.now())]
 
 
 def test_a_reservation_whose_step_before_it_fails_is_given_up():

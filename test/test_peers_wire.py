@@ -17,7 +17,7 @@ EXAMPLES: dict[str, dict] = {
     "hello": {"tree": DIGEST, "incarnation": 3},
     "heartbeat": {"tree": DIGEST, "incarnation": 3, "busy": False, "complete": False, "formed": True},
     "claim": {"node": "0.1.0", "claim": 17, "potential": 1.25},
-    "reserve": {"node": "0.1.1", "claim": 18, "potential": 1.25, "after": ["0.1.0"]},
+    "reserve": {"node": "0.1.1", "claim": 18, "potential": 1.25, "after": ["0.1.0"], "at": 41.5},
     "grant": {"node": "0.1.0", "claim": 17, "to": "baxter"},
     "deny": {"node": "0.1.0", "claim": 17, "to": "baxter", "reason": "pr2 holds it (potential 2.0 > 1.25)"},
     "release": {"node": "0.1.0", "claim": 17},

@@ -212,9 +212,10 @@ SCHEMA: dict[str, dict[str, Check]] = {
     "hello": {"tree": tree_digest, "incarnation": count},
     "heartbeat": {"tree": tree_digest, "incarnation": count, "busy": flag, "complete": flag, "formed": flag},
     "claim": {"node": node_id, "claim": count, "potential": number},
-    # A claim on the step the sender will take once the leaves ``after`` are done (a reservation).
+    # A claim on the step the sender will take once the leaves ``after`` are done (a reservation),
+    # chosen for team time ``at`` (when it expects those to end).
     "reserve": {"node": node_id, "claim": count, "potential": number,
-                "after": list_of(node_id, "node ids")},
+                "after": list_of(node_id, "node ids"), "at": number},
     "grant": {"node": node_id, "claim": count, "to": robot_name},
     "deny": {"node": node_id, "claim": count, "to": robot_name, "reason": reason},
     "release": {"node": node_id, "claim": count},

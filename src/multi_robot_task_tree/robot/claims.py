@@ -59,7 +59,8 @@ class OwnClaim:
     """This robot's claim in flight: the grants it still waits for.
 
     ``after``: leaves the claimant counted as done when it chose this one (its own step about to end,
-    or a teammate's): a reservation, which may be won before the tree allows its leaf.
+    or a teammate's): a reservation, which may be won before the tree allows its leaf. ``at``: the team
+    time the reservation was chosen for (when the step before it is expected to end).
     """
 
     node: str
@@ -69,6 +70,7 @@ class OwnClaim:
     since: float
     won: bool = False
     after: tuple[str, ...] = ()
+    at: float | None = None
 
 
 @dataclass
@@ -147,12 +149,12 @@ class ClaimBook:
         return None
 
     def start_claim(self, leaf: Behaviour, claim: int, potential: float, live_peers: set[str],
-                    now: float, after: tuple[str, ...] = ()) -> OwnClaim:
+                    now: float, after: tuple[str, ...] = (), at: float | None = None) -> OwnClaim:
         """Open a claim; it is won at once when there is nobody to ask."""
         if self.own is not None:
             raise RuntimeError(f"{self.robot} already has claim {self.own.claim} on {self.own.node}")
         self.own = OwnClaim(leaf.id, claim, Priority.of(potential, self.robot), set(live_peers), now,
-                            after=after)
+                            after=after, at=at)
         self.own.won = not self.own.waiting_for
         return self.own
 

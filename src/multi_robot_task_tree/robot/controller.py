@@ -521,12 +521,13 @@ class Controller:
             return
         node, claim = msg["node"], msg["claim"]
         after = tuple(a for a in msg.get("after", ()) if a in self.leaves)
-        if self._closer_for(node, sender, msg["potential"], after):
+        at = self._judged_at(msg.get("at")) if after else None
+        if self._closer_for(node, sender, msg["potential"], after, at):
             # We are free and this is our own best step, and we rank higher for it: the claimant
             # (typically a robot that just finished nearby work) should not take it from us.
             self._deny(sender, node, claim, f"{self.robot} is free and closer")
             self.stats["closer"] += 1
-            self._try_claim(self.wall_clock(), after)
+            self._try_claim(self.wall_clock(), after, None, at)
             return
         granted_before = (sender, claim) in self.claims.holds
         answer, events = self.claims.on_claim(sender, node, claim, msg["potential"])
@@ -540,9 +541,23 @@ class Controller:
 
     def _on_reserve(self, sender: str, msg: dict) -> None:
         """A claim on the step the sender will take once the leaves ``after`` are done: answered as a
-        claim (the rule does not look at when a leaf may start); ``after`` only lets a free teammate
-        judge, as the claimant did, whether it is closer."""
+        claim (the rule does not look at when a leaf may start); ``after`` and ``at`` only let a free
+        teammate judge, as the claimant did, whether it is closer."""
         self._on_claim(sender, msg)
+
+    def _judged_at(self, at: float | None) -> float | None:
+        """The team time to judge a teammate's reservation for: the time it was chosen for, when that
+        is ahead by no more than a reservation's lead and a claim's timeout (wall time); else now.
+
+        Judged as of now, a free robot would count the claimant as free already and plan itself a
+        sooner end than the claimant could, and take steps the claimant was the better robot for. The
+        bound keeps a teammate's far-off or garbled time from deciding anything.
+        """
+        now = self.team_clock.now()
+        if at is None or at <= now:
+            return None
+        limit = self.params.reserve_lead_s + self.params.claim_timeout_s
+        return at if self.team_clock.wall_for(at - now) <= limit else None
 
     def _deny(self, claimant: str, node: str, claim: int, reason: str) -> None:
         self.link.send({"type": "deny", "node": node, "claim": claim, "to": claimant, "reason": reason},
@@ -636,14 +651,16 @@ class Controller:
     def _live_peers(self) -> set[str]:
         return {name for name, mate in self.team.items() if mate.alive}
 
-    def _closer_for(self, node: str, claimant: str, potential: float, after: tuple[str, ...] = ()) -> bool:
+    def _closer_for(self, node: str, claimant: str, potential: float, after: tuple[str, ...] = (),
+                    at: float | None = None) -> bool:
         """Free, synced, claiming nothing, and what our allocation rule would claim is ``node`` or a rival
         of it (another branch of an OR above both), with a priority that outranks the claimant's.
 
         So which of two free robots gets a step, or an OR's branch, is decided by the claims' priorities
         and not by whose claim went out first: the activation is first brought up to the team clock, so
         a robot whose loop has not yet cycled this period judges with the levels its cycle would have.
-        A reservation is judged as its claimant chose it: with the leaves ``after`` counted as done.
+        A reservation is judged as its claimant chose it: with the leaves ``after`` counted as done, for
+        team time ``at``.
         """
         if self.busy or self.claims.own is not None or self.complete or not self._synced():
             return False
@@ -659,7 +676,7 @@ class Controller:
         due = self._due_cycles()
         if due or self._book_key() != self._refreshed_for:
             self._refresh_tree(cycles=due)
-        choice = self._choose_as_if(after) if after else self._choose()
+        choice = self._choose_as_if(after, None, at) if after else self._choose()
         return choice is not None and node in self.claims.conflicts[choice.leaf.id] and (
             Priority.of(choice.potential, self.robot) > Priority.of(potential, claimant))
 
@@ -735,7 +752,8 @@ class Controller:
         leaf, potential = choice.leaf, choice.potential
         self._claim_counter += 1
         claim_id = self.incarnation * 1000 + self._claim_counter
-        own = self.claims.start_claim(leaf, claim_id, potential, self._live_peers(), now, after=after)
+        own = self.claims.start_claim(leaf, claim_id, potential, self._live_peers(), now, after=after,
+                                      at=at if after else None)
         self.stats["claims"] += 1
         if after:
             self.stats["reservations"] += 1
@@ -749,8 +767,8 @@ class Controller:
     def _may_reserve(self) -> bool:
         """Busy, with no claim in flight, no reservation looked for yet for this step, and synced.
 
-        Unsynced, this robot claims nothing (``_synced``); without the check ``_wait`` would wake at the lead and spin
-        until the missing digest arrived.
+        Unsynced, this robot claims nothing (``_synced``); without the check ``_wait`` would wake at the
+        lead and spin until the missing digest arrived.
         """
         running = self.claims.running
         return (self.params.reserve_lead_s > 0.0 and running is not None and self.claims.own is None
@@ -802,7 +820,7 @@ class Controller:
     def _claim_msg(self, own: OwnClaim) -> dict:
         if own.after:
             return {"type": "reserve", "node": own.node, "claim": own.claim, "potential": own.priority.potential,
-                    "after": list(own.after)}
+                    "after": list(own.after), "at": own.at if own.at is not None else self.team_clock.now()}
         return {"type": "claim", "node": own.node, "claim": own.claim, "potential": own.priority.potential}
 
     def _apply(self, events: ClaimEvents) -> None:
