@@ -51,7 +51,7 @@ log = logging.getLogger("multi_robot_task_tree.robot")
 
 TRAFFIC_MODES = ("changes", "paper")
 SILENCE_POLICIES = ("takeover", "wait")
-FORMING_HEARTBEAT_S = 0.05  # wall s between heartbeats of a formed robot waiting for its team (digests: unformed)
+FORMING_HEARTBEAT_S = 0.05  # wall s between a formed robot's heartbeats while its team forms, and an unformed one's digests
 STATES_PER_MESSAGE = 200  # a node's status is ~110 bytes of JSON: 200 stay well under the 64 KiB limit
 # Periods of spreading done one by one; beyond this many, in closed form (the same levels, in one pass).
 SPREAD_ONE_BY_ONE = 3
