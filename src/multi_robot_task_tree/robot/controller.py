@@ -285,10 +285,7 @@ class Controller:
     def keep_alive(self, timeout_s: float = 0.0) -> None:
         """Before the run starts: answer teammates and send heartbeats, but take nothing."""
         self.handle(self.link.poll(timeout_s))
-        now = self.wall_clock()
-        if now - self._last_heartbeat >= self.params.heartbeat_s:
-            self._last_heartbeat = now
-            self.link.send(self._heartbeat())
+        self._send_heartbeat_if_due(self.wall_clock())
 
     @property
     def begun(self) -> bool:
@@ -320,12 +317,12 @@ class Controller:
         said_formed = False
         while True:
             now = self.wall_clock()
-            if self.formed and (not said_formed or now - self._last_heartbeat >= FORMING_HEARTBEAT_S):
+            if self.formed:
                 # Say so at once, and often while teammates wait for it: a message to a teammate whose
                 # socket is not connected yet is lost, and the regular heartbeat is a quarter second away.
                 # At once even when this robot is the last to form and leaves now: the rest wait for it.
-                said_formed, self._last_heartbeat = True, now
-                self.link.send(self._heartbeat())
+                self._send_heartbeat_if_due(now, FORMING_HEARTBEAT_S if said_formed else 0.0)
+                said_formed = True
             if self.team_formed:
                 return True
             if now > deadline:
@@ -1095,14 +1092,11 @@ class Controller:
                 "active": s.active, "done": s.done, "owner": s.owner or ""}
 
     def _announce(self, now: float) -> None:
-        if now - self._last_heartbeat >= self.params.heartbeat_s:
-            self._last_heartbeat = now
-            self.link.send(self._heartbeat())
-            if self.complete:
-                # Teammates still at work may have missed a 'done': give them the full picture.
-                for mate in self.team.values():
-                    if mate.alive and not mate.complete:
-                        self.link.send(self._digest(), to=mate.name)
+        if self._send_heartbeat_if_due(now) and self.complete:
+            # Teammates still at work may have missed a 'done': give them the full picture.
+            for mate in self.team.values():
+                if mate.alive and not mate.complete:
+                    self.link.send(self._digest(), to=mate.name)
         self._send_digest_if_due()
         if self.params.traffic == "paper":
             # The published scheme: every node's full state to every peer, every cycle (in messages
@@ -1111,6 +1105,14 @@ class Controller:
             for start in range(0, len(nodes), STATES_PER_MESSAGE):
                 chunk = nodes[start:start + STATES_PER_MESSAGE]
                 self.link.send({"type": "states", "nodes": [self._state_msg(n) for n in chunk]})
+
+    def _send_heartbeat_if_due(self, now: float, interval_s: float | None = None) -> bool:
+        """A heartbeat if ``interval_s`` (default ``heartbeat_s``) has passed since the last; True if sent."""
+        if now - self._last_heartbeat < (self.params.heartbeat_s if interval_s is None else interval_s):
+            return False
+        self._last_heartbeat = now
+        self.link.send(self._heartbeat())
+        return True
 
     def _send_digest_if_due(self, interval_s: float | None = None) -> None:
         now = self.wall_clock()
