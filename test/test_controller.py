@@ -15,6 +15,7 @@ from multi_robot_task_tree.behaviours.base import BehaviourResult
 from multi_robot_task_tree.robot.clocks import FakeClock
 from multi_robot_task_tree.robot.controller import Controller, ControllerParams
 from multi_robot_task_tree.robot.events import Event, EventKind
+from multi_robot_task_tree.tree import activation
 from multi_robot_task_tree.tree.loader import parse_task
 
 K = EventKind
@@ -163,6 +164,28 @@ def run_until(team: Team, predicate: Callable[[], bool], cycles: int = 200, **kw
             return
         team.cycle(**kw)
     raise AssertionError("condition not reached")
+
+
+@pytest.fixture(autouse=True)
+def every_refresh_matches_a_whole_one(monkeypatch):
+    """In every test here: the tree a refresh leaves is the one a whole derivation from the claim book
+    gives (the controller sets the flags only of the leaves the book changed, and derives the goals
+    only above them)."""
+    refresh = Controller._refresh_tree
+
+    def checked(self: Controller, cycles: int = 0) -> None:
+        refresh(self, cycles)
+        book = self.claims
+        for leaf in self.tree.leaves:
+            done_by, holder = book.done.get(leaf.id), book.holder_of(leaf.id)
+            expected = (done_by is not None, holder is not None and done_by is None, done_by or holder or "")
+            state = leaf.state
+            assert (state.peer_done, state.peer_active, state.owner) == expected, (self.robot, leaf.label)
+        goals = [(n.state.peer_done, n.state.peer_active, n.state.active, n.taken) for n in self.tree.nodes]
+        activation.refresh_goals(self.tree)
+        assert goals == [(n.state.peer_done, n.state.peer_active, n.state.active, n.taken) for n in self.tree.nodes]
+
+    monkeypatch.setattr(Controller, "_refresh_tree", checked)
 
 
 # --- the basics -----------------------------------------------------------------------------------

@@ -1,10 +1,14 @@
 """Spreading, falloff, potentials and preconditions of each goal kind (tree/activation.py)."""
 
+import random
+
 import pytest
 
+from multi_robot_task_tree.instances import random_tree
 from multi_robot_task_tree.tree import activation
 from multi_robot_task_tree.tree.activation import ActivationParams
 from multi_robot_task_tree.tree.goals import And, Or, Then
+from multi_robot_task_tree.tree.loader import parse_task
 from multi_robot_task_tree.tree.nodes import Behaviour, TaskTree
 
 
@@ -189,3 +193,40 @@ def test_root_inflow_scales_so_the_thinnest_leaf_crosses_the_threshold():
         activation.refresh_goals(unscaled)
         activation.spread_activation(unscaled, params)  # the paper's fixed inflow of 1.0
     assert activation.candidates(unscaled, params) == []
+
+
+def _goal_flags(tree):
+    return [(n.state.peer_done, n.state.peer_active, n.state.active, n.state.done, n.taken) for n in tree.nodes]
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_refreshing_only_above_the_changed_leaves_leaves_every_goal_as_a_whole_refresh_would(seed):
+    """The controller passes the leaves whose flags changed; the goals must come out as if every goal
+    were derived again, through any sequence of changes (leaves done, held, released, run)."""
+    rng = random.Random(seed)
+    doc = random_tree(rng)
+    incremental, whole = parse_task(doc), parse_task(doc)
+    activation.refresh_goals(incremental)
+    for _ in range(30):
+        picked = rng.sample(range(len(incremental.leaves)), rng.randint(1, 3))
+        for i in picked:
+            flags = rng.choice([(True, False, False), (False, True, False), (False, True, True), (False, False, False)])
+            for tree in (incremental, whole):
+                state = tree.leaves[i].state
+                state.peer_done, state.peer_active, state.active = flags
+        activation.refresh_goals(incremental, [incremental.leaves[i] for i in picked])
+        activation.refresh_goals(whole)
+        assert _goal_flags(incremental) == _goal_flags(whole)
+
+
+def test_a_change_left_out_of_the_refresh_is_not_seen():
+    """The other side of the contract: a leaf changed but not passed leaves the goals above it as they
+    were (so the test above can fail, and the caller must pass every change)."""
+    tree = tree_of(And([Then([leaf("A")]), leaf("B")]))
+    activation.refresh_goals(tree)
+    then_node = tree.root.children[0]
+    tree.leaves[0].state.peer_done = True
+    activation.refresh_goals(tree, [])
+    assert not then_node.state.peer_done and not then_node.taken
+    activation.refresh_goals(tree, [tree.leaves[0]])
+    assert then_node.state.peer_done and then_node.taken and not tree.root.state.peer_done

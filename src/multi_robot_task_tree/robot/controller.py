@@ -53,6 +53,7 @@ TRAFFIC_MODES = ("changes", "paper")
 SILENCE_POLICIES = ("takeover", "wait")
 FORMING_HEARTBEAT_S = 0.05  # wall s between a formed robot's heartbeats while its team forms, and an unformed one's digests
 STATES_PER_MESSAGE = 200  # a node's status is ~110 bytes of JSON: 200 stay well under the 64 KiB limit
+_UNFLAGGED = (False, False, "")  # a leaf's team flags when no one has finished or holds it: peer_done, peer_active, owner
 # Periods of spreading done one by one; beyond this many, in closed form (the same levels, in one pass).
 SPREAD_ONE_BY_ONE = 3
 # Messages after which a free robot decides at once, not at the next tick: they can open a step (a
@@ -208,6 +209,8 @@ class Controller:
         self._allowed: set[str] = set()  # leaves every goal above allows now (potentials only for these)
         self._allowed_at_spread: set[str] = set()  # the allowed leaves when activation last spread
         self._refreshed_for: tuple | None = None  # the claim book's _book_key at the last _refresh_tree
+        self._team_flags: dict[str, tuple] | None = None  # leaf -> its team flags at the last refresh, if any set
+        self._flags_running: Behaviour | None = None  # the running leaf at the last refresh
         self._claims_before_begin: list[tuple[str, dict]] = []  # teammates' claims that came while formed
         self._denied: set[tuple[str, int]] = set()  # (claimant, claim) already denied: one DENY event each
         self._world_blocked: dict[str, float] = {}  # leaf id -> wall time before which it is not claimed
@@ -720,7 +723,8 @@ class Controller:
         saved_states = [tuple(getattr(n.state, name) for name in names) for n in nodes]
         saved_taken = [n.taken for n in nodes]
         saved = (self.running, self.claims.done, self._allowed, self._allowed_at_spread, self._spread_at,
-                 self._detours, self._detours_key, self._refreshed_for, self._position, self._choice_time)
+                 self._detours, self._detours_key, self._refreshed_for, self._team_flags, self._flags_running,
+                 self._position, self._choice_time)
         try:
             self.running = None  # potentials are computed for a free robot
             self.claims.done = {**self.claims.done,
@@ -733,7 +737,8 @@ class Controller:
             return self._choose()
         finally:
             (self.running, self.claims.done, self._allowed, self._allowed_at_spread, self._spread_at,
-             self._detours, self._detours_key, self._refreshed_for, self._position, self._choice_time) = saved
+             self._detours, self._detours_key, self._refreshed_for, self._team_flags, self._flags_running,
+             self._position, self._choice_time) = saved
             for node, values, taken in zip(nodes, saved_states, saved_taken, strict=True):
                 for name, value in zip(names, values, strict=True):
                     setattr(node.state, name, value)
@@ -1033,16 +1038,8 @@ class Controller:
         potentials would be stale by the time it is free, when they are computed again) and only for
         the leaves every goal above allows now; the OR detours only when the team's flags changed.
         """
-        book = self.claims
         self._refreshed_for = self._book_key()
-        for leaf in self.tree.leaves:
-            state = leaf.state
-            done_by = book.done.get(leaf.id)
-            holder = book.holder_of(leaf.id)
-            state.peer_done = done_by is not None
-            state.peer_active = holder is not None and done_by is None
-            state.owner = done_by or holder or ""
-        activation.refresh_goals(self.tree)
+        activation.refresh_goals(self.tree, self._refresh_team_flags())
         if not self.busy:
             self._allowed = activation.allowed_leaves(self.tree)
             if self.work is not None:
@@ -1055,6 +1052,41 @@ class Controller:
         self._spread(cycles)
         if cycles:
             self._allowed_at_spread = self._allowed
+
+    def _refresh_team_flags(self) -> list[Behaviour] | None:
+        """The leaves' team flags (``peer_done``, ``peer_active``, ``owner``) from the claim book; the
+        leaves whose flags changed, this robot's starting or stopping one included (None: every leaf's
+        were set, at the first refresh).
+
+        A leaf's flags are a function of the book (who finished it, who holds it), so only a leaf the
+        book names now or named at the last refresh can have changed: the cost is that of the book,
+        not of the tree, and the goals are derived again only above what changed.
+        """
+        book = self.claims
+        held: dict[str, str] = {}
+        for hold in book.holds.values():
+            held.setdefault(hold.node, hold.robot)
+        for own in book.mine():
+            if own.won:
+                held[own.node] = self.robot  # this robot's own won claims first, as holder_of has them
+        flags = {node: (False, True, robot) for node, robot in held.items()}
+        flags.update((node, (True, False, robot)) for node, robot in book.done.items())
+        before, running = self._team_flags, self.running
+        self._team_flags, running_before, self._flags_running = flags, self._flags_running, running
+        if before is None:
+            for leaf in self.tree.leaves:
+                leaf.state.peer_done, leaf.state.peer_active, leaf.state.owner = flags.get(leaf.id, _UNFLAGGED)
+            return None
+        changed = []
+        for node in flags.keys() | before.keys():
+            now = flags.get(node, _UNFLAGGED)
+            leaf = self.leaves.get(node)
+            if leaf is not None and now != before.get(node, _UNFLAGGED):
+                leaf.state.peer_done, leaf.state.peer_active, leaf.state.owner = now
+                changed.append(leaf)
+        if running is not running_before:  # its 'active' flag, which the goals above derive theirs from
+            changed += [leaf for leaf in (running, running_before) if leaf is not None]
+        return changed
 
     def _period_in_progress(self) -> int:
         """The spread of the period under way, taken now rather than at its end (1), or 0 if taken already.

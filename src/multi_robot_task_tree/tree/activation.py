@@ -26,7 +26,8 @@ Everything here is a plain function of the tree and the parameters: no clocks, n
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import heapq
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 from .nodes import Behaviour, Node, TaskTree
@@ -72,23 +73,53 @@ def root_inflow(tree: TaskTree, params: ActivationParams) -> float:
     return max(params.root_activation, params.threshold / (2.0 * thinnest))
 
 
-def refresh_goals(tree: TaskTree) -> None:
-    """Derive every goal node's flags from its children, bottom-up.
+def refresh_goals(tree: TaskTree, changed: Iterable[Behaviour] | None = None) -> None:
+    """Derive the goal nodes' flags from their children, bottom-up.
 
     A goal is done when its kind says its children complete it (THEN/AND: all, OR: one); it is active
     (peer_active) when any child is; ``taken`` marks a subtree any leaf of which was taken, which is
     what closes the other branches of an OR.
+
+    ``changed``: the leaves whose flags (``peer_done``, ``peer_active``, ``active``) changed since the
+    last refresh, when the caller knows them; then only the goals above those leaves are derived again,
+    and a goal whose flags come out unchanged does not make its parent's derived again. A goal's flags
+    are a function of its children's alone, so the rest of the tree is as a whole refresh would leave
+    it, provided every change since the last refresh is among ``changed``. None (the default): every
+    goal.
     """
-    for node in reversed(tree.nodes):
-        if node.is_leaf:
-            node.taken = node.state.peer_active or node.state.peer_done
+    if changed is None:
+        for node in reversed(tree.nodes):
+            _derive(node)
+        return
+    nodes, pending, seen = tree.nodes, [], set()
+    for leaf in changed:
+        _derive(leaf)
+        if leaf.parent is not None:
+            heapq.heappush(pending, -leaf.parent.index)
+    while pending:  # deepest first: a child's pre-order index is above its parent's
+        index = -heapq.heappop(pending)
+        if index in seen:
             continue
-        children = node.children
-        complete = node.complete([c.state.peer_done for c in children])
-        node.state.peer_done = node.state.done = complete
-        node.state.peer_active = any(c.state.peer_active for c in children) and not complete
-        node.state.active = any(c.state.active for c in children)
-        node.taken = any(c.taken for c in children)
+        seen.add(index)
+        node = nodes[index]
+        state = node.state
+        before = (state.peer_done, state.peer_active, state.active, node.taken)
+        _derive(node)
+        if node.parent is not None and before != (state.peer_done, state.peer_active, state.active, node.taken):
+            heapq.heappush(pending, -node.parent.index)
+
+
+def _derive(node: Node) -> None:
+    """One node's derived flags: a leaf's ``taken``; a goal's flags from its children's."""
+    if node.is_leaf:
+        node.taken = node.state.peer_active or node.state.peer_done
+        return
+    children = node.children
+    complete = node.complete([c.state.peer_done for c in children])
+    node.state.peer_done = node.state.done = complete
+    node.state.peer_active = any(c.state.peer_active for c in children) and not complete
+    node.state.active = any(c.state.active for c in children)
+    node.taken = any(c.taken for c in children)
 
 
 def allowed_children(node: Node) -> list[Node]:
