@@ -262,7 +262,9 @@ class KinematicWorld:
         self.clock = clock
         self._model_doc: object = None
         self._model: MotionModel | None = None
-        self._plans: dict[str, tuple[object, MotionPlan]] = {}  # parsed plans, by the data they came from
+        # Parsed plans by robot, with the data they came from: a plan is parsed again only when its data
+        # differ (compared by value, so a teammate's write, which re-reads every plan, re-parses one).
+        self._plans: dict[str, tuple[object, MotionPlan]] = {}
         self._parsed_doc: object = None
         self._by_robot: dict[str, MotionPlan] = {}
         self._by_object: dict[str, MotionPlan] = {}
@@ -311,11 +313,20 @@ class KinematicWorld:
 
     @property
     def model(self) -> MotionModel:
-        doc = self.store.read()
-        if self._model is None or doc["model"] is not self._model_doc:
-            self._model_doc = doc["model"]
+        return self._model_in(self.store.read())
+
+    def _model_in(self, doc: dict) -> MotionModel:
+        if self._model is None or (doc["model"] is not self._model_doc and doc["model"] != self._model_doc):
             self._model = MotionModel.from_dict(doc["model"])
+        self._model_doc = doc["model"]
         return self._model
+
+    def _plan(self, robot: str, data: dict) -> MotionPlan:
+        """``robot``'s motion from its data in a document, parsed once per distinct data."""
+        cached = self._plans.get(robot)
+        if cached is None or (cached[0] is not data and cached[0] != data):
+            cached = self._plans[robot] = (data, MotionPlan.from_dict(data))
+        return cached[1]
 
     @property
     def object_names(self) -> list[str]:
@@ -328,16 +339,8 @@ class KinematicWorld:
     def _motions(self, doc: dict) -> dict[str, MotionPlan]:
         """Each robot's latest motion, parsed once per version of the document."""
         if self._parsed_doc is not doc:
-            cache = self._plans
-            for robot, data in doc["motions"].items():
-                if robot not in cache or cache[robot][0] is not data:
-                    cache[robot] = (data, MotionPlan.from_dict(data))
-            self._by_robot = {robot: cache[robot][1] for robot in doc["motions"]}
-            by_object: dict[str, MotionPlan] = {}
-            for plan in self._by_robot.values():  # an object's latest motion is the one that counts
-                if plan.obj not in by_object or plan.start > by_object[plan.obj].start:
-                    by_object[plan.obj] = plan
-            self._by_object, self._parsed_doc = by_object, doc
+            self._by_robot = {robot: self._plan(robot, data) for robot, data in doc["motions"].items()}
+            self._by_object, self._parsed_doc = _latest_by_object(self._by_robot), doc
         return self._by_robot
 
     def _latest_motion_of(self, doc: dict, name: str) -> MotionPlan | None:
@@ -410,7 +413,7 @@ class KinematicWorld:
                 return
             self._settle(doc, now)
             rest = doc["robots"][robot]
-            model = MotionModel.from_dict(doc["model"])
+            model = self._model_in(doc)
             plan = model.plan(robot, _point(rest["base"]), self._gripper_in(doc, robot, now), obj,
                               _point(doc["objects"][obj]["resting"]), _point(place), _point(rest["home"]), now)
             doc["motions"][robot] = plan.to_dict()
@@ -427,7 +430,7 @@ class KinematicWorld:
             data = doc["motions"].get(robot)
             if data is None:
                 return
-            plan, now = MotionPlan.from_dict(data), self.clock()
+            plan, now = self._plan(robot, data), self.clock()
             if now >= plan.end:
                 return
             resting = _point(doc["objects"][plan.obj]["resting"])
@@ -443,7 +446,7 @@ class KinematicWorld:
             return f"unknown robot {robot!r}; robots here: {', '.join(doc['robots'])}"
         if obj not in doc["objects"]:
             return f"unknown object {obj!r}; objects here: {', '.join(doc['objects'])}"
-        motions = {r: MotionPlan.from_dict(m) for r, m in doc["motions"].items()}
+        motions = {r: self._plan(r, m) for r, m in doc["motions"].items()}
         mine = motions.get(robot)
         if mine is not None and now < mine.end:
             return f"{robot} is already running a motion"
@@ -458,21 +461,28 @@ class KinematicWorld:
 
     def _gripper_in(self, doc: dict, robot: str, now: float) -> Point:
         data = doc["motions"].get(robot)
-        return MotionPlan.from_dict(data).gripper_at(now) if data else _point(doc["robots"][robot]["gripper"])
+        return self._plan(robot, data).gripper_at(now) if data else _point(doc["robots"][robot]["gripper"])
 
-    @staticmethod
-    def _settle(doc: dict, now: float) -> None:
+    def _settle(self, doc: dict, now: float) -> None:
         """Fold every finished motion into where objects and arms rest, before a new motion starts."""
-        for robot, data in doc["motions"].items():
-            plan = MotionPlan.from_dict(data)
+        plans = {robot: self._plan(robot, data) for robot, data in doc["motions"].items()}
+        latest = _latest_by_object(plans)
+        for robot, plan in plans.items():
             if now < plan.end:
                 continue
             doc["robots"][robot]["gripper"] = list(plan.gripper_at(plan.end))
-            entry = doc["objects"][plan.obj]
-            latest = max((MotionPlan.from_dict(m) for m in doc["motions"].values()
-                          if m["object"] == plan.obj), key=lambda m: m.start)
-            if latest.start == plan.start and latest.robot == plan.robot:
+            if latest[plan.obj] is plan:  # the object's latest motion says where it rests
+                entry = doc["objects"][plan.obj]
                 entry["resting"] = list(plan.object_at(plan.end, _point(entry["resting"])))
+
+
+def _latest_by_object(plans: Mapping[str, MotionPlan]) -> dict[str, MotionPlan]:
+    """Each object's latest motion (the one that counts), of the robots' latest ``plans``."""
+    by_object: dict[str, MotionPlan] = {}
+    for plan in plans.values():
+        if plan.obj not in by_object or plan.start > by_object[plan.obj].start:
+            by_object[plan.obj] = plan
+    return by_object
 
 
 def world_summary(world: KinematicWorld) -> Mapping[str, dict]:
