@@ -1,4 +1,4 @@
-"""Run every benchmark at a size that finishes in under 15 minutes on this 2-core machine, then summarize.
+"""Run every benchmark (11 minutes on a 2-core Xeon, 37 and more on a 2-core AMD EPYC), then summarize.
 
 Writes ``bench/results/<name>.json`` for each benchmark, ``bench/results/scale.png`` and
 ``bench/results/summary.md``: one Markdown table of the headline figures with their aims, stamped with
