@@ -182,7 +182,7 @@ def evaluate(case: dict, base: dict, tmp: Path, modes: list[str], speed: float, 
         spans[key + "_net"] = run["makespan"] - first_start if ok else None
         spans[key + "_replayed"] = replayed.makespan if ok else None
         stats = {k: sum(((r or {}).get("stats") or {}).get(k, 0) for r in run["robot_stats"].values())
-                 for k in ("claims", "won", "lost", "timeouts", "closer", "plans", "fallbacks")}
+                 for k in ("claims", "reservations", "won", "lost", "timeouts", "closer", "plans", "fallbacks")}
         runs[mode] = {"completed": run["completed"], "violations": run["violations"], "first_start": first_start,
                       "executions": run["executions"], "claim_stats": stats,
                       "allocation": sorted(f"{e['robot']}:{e['behavior']}" for e in run["executions"])}

@@ -93,6 +93,9 @@ def test_allocation_json(quick_results):
         assert summary[method]["mean_ratio"] >= 1 - 1e-9, f"{method} beat the optimum"
     for row in doc["results"]["instances"]:
         assert all(r >= 1 - 1e-9 for r in row["ratio"].values() if r is not None)
+        for run in row["runs"].values():  # what the robots count, reservations among it
+            assert set(run["claim_stats"]) >= {"claims", "reservations", "won", "closer"}
+            assert run["claim_stats"]["reservations"] <= run["claim_stats"]["claims"]
     assert {(s["threshold"], s["falloff"]) for s in doc["results"]["sweep"]} == {(0.1, 0.02), (0.3, 0.02)}
 
 
