@@ -126,14 +126,20 @@ class ClaimBook:
         return [c for c in (self.running, self.own) if c is not None]
 
     # --- what the controller asks -----------------------------------------------------------------
-    def holder_of(self, leaf_id: str) -> str | None:
-        """The robot holding ``leaf_id`` (granted or running), this robot's own won claims included."""
-        if any(c.won and c.node == leaf_id for c in self.mine()):
-            return self.robot
+    def holders(self) -> dict[str, str]:
+        """Leaf id -> the robot holding it (granted or running), this robot's own won claims included and
+        first; of two teammates' holds on one leaf, the one granted first."""
+        held: dict[str, str] = {}
         for hold in self.holds.values():
-            if hold.node == leaf_id:
-                return hold.robot
-        return None
+            held.setdefault(hold.node, hold.robot)
+        for own in self.mine():
+            if own.won:
+                held[own.node] = self.robot
+        return held
+
+    def holder_of(self, leaf_id: str) -> str | None:
+        """The robot holding ``leaf_id``, as :meth:`holders` has it."""
+        return self.holders().get(leaf_id)
 
     def blocked(self, leaf_id: str) -> str | None:
         """Why this robot may not claim ``leaf_id`` now, or None if it may."""

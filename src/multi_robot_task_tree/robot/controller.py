@@ -1063,13 +1063,7 @@ class Controller:
         not of the tree, and the goals are derived again only above what changed.
         """
         book = self.claims
-        held: dict[str, str] = {}
-        for hold in book.holds.values():
-            held.setdefault(hold.node, hold.robot)
-        for own in book.mine():
-            if own.won:
-                held[own.node] = self.robot  # this robot's own won claims first, as holder_of has them
-        flags = {node: (False, True, robot) for node, robot in held.items()}
+        flags = {node: (False, True, robot) for node, robot in book.holders().items()}
         flags.update((node, (True, False, robot)) for node, robot in book.done.items())
         before, running = self._team_flags, self.running
         self._team_flags, running_before, self._flags_running = flags, self._flags_running, running
