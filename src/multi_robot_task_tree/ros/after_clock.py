@@ -31,26 +31,40 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
+def exec_after_clock(prog: str, executable: str, args: list[str]) -> int:
+    """Wait for the first ``/clock`` message, then replace this process with ``executable args``; 0 if
+    the launch ended before the clock started (nothing to run)."""
+    # An anonymous node of our own, so that the node exec'd below gets the name roslaunch gave it.
+    rospy.init_node(prog, anonymous=True, argv=[], disable_rosout=True)
+    try:
+        rospy.wait_for_message("/clock", Clock)
+    except rospy.ROSInterruptException:
+        return 0
+    rospy.signal_shutdown("the clock runs")
+    os.execv(executable, [executable, *args])
+    return 1  # not reached: execv replaces this process or raises
+
+
+def find_executable(prog: str, package: str, node_type: str) -> str | None:
+    """The node's executable, or None after one line saying so."""
+    import roslib.packages
+
+    found = roslib.packages.find_node(package, node_type)
+    if not found:
+        print(f"{prog}: error: no executable {node_type!r} in package {package!r}", file=sys.stderr)
+        return None
+    return found[0]
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     # Only the leading --help is ours: a node's own -h after TYPE is the node's.
     args = parser().parse_args(argv[:1] if argv[:1] in (["-h"], ["--help"]) else argv)
-    import roslib.packages
-
-    found = roslib.packages.find_node(args.package, args.type)
-    if not found:
-        print(f"{PROG}: error: no executable {args.type!r} in package {args.package!r}", file=sys.stderr)
+    executable = find_executable(PROG, args.package, args.type)
+    if executable is None:
         return 2
     require_master(PROG, argv)
-    # An anonymous node of our own, so that the node exec'd below gets the name roslaunch gave it.
-    rospy.init_node(PROG, anonymous=True, argv=[], disable_rosout=True)
-    try:
-        rospy.wait_for_message("/clock", Clock)
-    except rospy.ROSInterruptException:
-        return 0  # the launch ended before the clock started: nothing to run
-    rospy.signal_shutdown("the clock runs")
-    os.execv(found[0], [found[0], *args.args])
-    return 1  # not reached: execv replaces this process or raises
+    return exec_after_clock(PROG, executable, args.args)
 
 
 if __name__ == "__main__":

@@ -6,8 +6,9 @@ and makes up a mass when one has none). So the files keep their inertial base, a
 gets adds a massless root, ``base_footprint``, fixed to the base under it, as ROS robots have: the sim
 places ``<robot>/base_footprint`` in ``world``.
 
-    rosrun multi_robot_task_tree robot_description URDF     # the description, on standard output
-(the launch file sets ``/<robot>/robot_description`` with it, as xacro would).
+    rosrun multi_robot_task_tree robot_description URDF            # the description, on standard output
+    rosrun multi_robot_task_tree robot_description --robot pr2_2   # of the robot's stand-in (urdf/pr2.urdf)
+(``launch/robot.launch`` sets ``/<robot>/robot_description`` with it, as xacro would).
 """
 
 from __future__ import annotations
@@ -17,7 +18,8 @@ import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from ..errors import EXIT_BAD_INPUT
+from ..errors import EXIT_BAD_INPUT, InputError
+from .team import stand_in_urdf
 
 ROOT_LINK = "base_footprint"
 
@@ -48,11 +50,18 @@ def main(argv: list[str] | None = None) -> int:
     doc = __doc__.strip().split("\n\n")
     parser = argparse.ArgumentParser(prog="robot_description", description=doc[0], epilog="\n\n".join(doc[1:]),
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("urdf", type=Path, help="the robot's URDF file (urdf/<robot>.urdf)")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("urdf", type=Path, nargs="?", help="the robot's URDF file (urdf/<robot>.urdf)")
+    source.add_argument("--robot", help="a robot's name: its stand-in's URDF (pr2, pr2_2: urdf/pr2.urdf)")
     args = parser.parse_args(argv)
     try:
-        print(with_massless_root(args.urdf.read_text()))
+        urdf = args.urdf if args.robot is None else stand_in_urdf(args.robot)
+    except InputError as err:
+        print(f"robot_description: error: --robot: {err.reason}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        print(with_massless_root(urdf.read_text()))
     except (OSError, ET.ParseError, ValueError) as err:
-        print(f"robot_description: error: {args.urdf}: {err}", file=sys.stderr)
+        print(f"robot_description: error: {urdf}: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     return 0

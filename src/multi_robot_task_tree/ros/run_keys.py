@@ -1,13 +1,18 @@
 """Keys made for one run: the launch's authenticated links without a team file from the user.
 
-With no ``team_file:=``, ``two_robot_demo.launch`` starts this node. It makes a CURVE key pair per
-robot and the team file (as ``make_team_keys`` does) in a fresh private temporary directory, publishes
+With no ``team_file:=``, ``team.launch`` starts this node. It makes a CURVE key pair for every robot of
+the scenario, at the endpoints ``~host`` and ``~ports`` give (``ros/team.py``, as the robot launcher
+gives them to the robots), and the team file (as ``make_team_keys`` does) in a fresh private
+temporary directory, publishes
 the team file's path as its parameter ``~team_file``, and removes the directory when the launch ends.
 A robot node started with ``~run_keys:=/run_keys`` and no ``~team_file`` waits for that parameter
 (:func:`use_run_keys`) and then loads the keys as from any team file.
 
 Parameters (private):
-    ~team        every robot's endpoint, name@host:port,...                  required
+    ~scenario    scenario file (YAML): the team                              required
+    ~host        the address every robot listens on                          default 127.0.0.1
+    ~ports       ports, one per robot in the scenario's order, or the first only (each next one up)
+                                                                             default 5601
     ~team_file   set by this node: the team file it made (removed with it)
 """
 
@@ -21,10 +26,12 @@ from pathlib import Path
 
 import rospy
 
-from ..apps.assembly import parse_endpoints
+from ..defaults import RUN
 from ..errors import InputError
 from ..peers.team import TEAM_FILE, write_team
+from ..scenario import load_scenario
 from .cli import init_node, start_node
+from .team import FIRST_PORT, team_endpoints
 
 PROG = "run_keys"
 # Long enough for a loaded machine to start the key node; short enough that a launch whose key node
@@ -59,7 +66,11 @@ def main(argv: list[str] | None = None) -> int:
     start_node(PROG, __doc__, argv)
     init_node("run_keys")
     try:
-        team = parse_endpoints(str(rospy.get_param("~team", "")), path="~team")
+        scenario = load_scenario(str(rospy.get_param("~scenario")))
+        team = team_endpoints(scenario, str(rospy.get_param("~host", RUN.host)), rospy.get_param("~ports", FIRST_PORT))
+    except KeyError:
+        print(f"{PROG}: error: missing required parameter ~scenario", file=sys.stderr)
+        return 2
     except InputError as err:
         print(f"{PROG}: error: {err}", file=sys.stderr)
         return 2

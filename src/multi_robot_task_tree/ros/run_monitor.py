@@ -8,11 +8,11 @@ ends quietly; an unfinished run makes the monitor exit with status 1, and since 
 roslaunch reports that and brings the rest of the system down.
 
 Parameters (private):
-    ~robots     robot names, comma-separated                 required
     ~task       task file (for the tree and its name)        required
-    ~scenario   scenario file (for its name)                 required
+    ~scenario   scenario file (its name and its team)        required
+    ~robots     robot names, comma-separated                 default: the scenario's team
     ~json       where to write the run ("" = nowhere)        default ""
-    ~timeout    wall seconds before giving up                default 300
+    ~timeout    wall seconds before giving up                default 120
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ import rospy
 from ..analysis.executions import arm_motions, executions_from_events
 from ..analysis.snapshot import TreeSnapshot
 from ..analysis.timeline import check_executions, execution_table, executions_from_dicts, makespan_of
+from ..defaults import RUN
 from ..errors import InputError
 from ..msg import ObjectHolders, ObjectPoses, TaskEvent, TreeState
 from ..robot.events import Event, EventKind
@@ -55,10 +56,10 @@ class RunMonitor:
     step whose robot died before its START left the process.
     """
 
-    def __init__(self, robots: list[str], task_file: str, scenario_file: str):
+    def __init__(self, robots: list[str] | None, task_file: str, scenario_file: str):
         self.tree = load_task(task_file)
         self.scenario = load_scenario(scenario_file)
-        self.robots = robots
+        self.robots = robots or self.scenario.robot_names
         self._lock = threading.Lock()
         self.events: list[Event] = []
         self.bad_events = 0
@@ -68,9 +69,9 @@ class RunMonitor:
         self._seen_publisher: set[str] = set()
         self.gone: set[str] = set()  # robots whose node is gone
         self._subs = [rospy.Subscriber(f"/{r}/task_tree/state", TreeState, self._on_state, callback_args=r,
-                                       queue_size=100) for r in robots]
+                                       queue_size=100) for r in self.robots]
         self._event_subs = {r: rospy.Subscriber(f"/{r}/task_tree/events", TaskEvent, self._on_event,
-                                                callback_args=r, queue_size=1000) for r in robots}
+                                                callback_args=r, queue_size=1000) for r in self.robots}
         self._pose_sub = rospy.Subscriber("/sim/object_poses", ObjectPoses, self._on_poses, queue_size=1)
         self._holder_sub = rospy.Subscriber("/sim/object_holders", ObjectHolders, self._on_holders, queue_size=100)
 
@@ -176,10 +177,11 @@ def main(argv: list[str] | None = None) -> int:
     start_node(PROG, __doc__, argv)
     init_node("run_monitor")
     try:
-        robots = [r.strip() for r in str(rospy.get_param("~robots")).split(",") if r.strip()]
+        robots = [r.strip() for r in str(rospy.get_param("~robots", "")).split(",") if r.strip()]
         task_file, scenario_file = rospy.get_param("~task"), rospy.get_param("~scenario")
-        timeout = float(rospy.get_param("~timeout", 300.0))
+        timeout = float(rospy.get_param("~timeout", RUN.timeout_s))
         monitor = RunMonitor(robots, task_file, scenario_file)
+        robots = monitor.robots
     except KeyError as err:
         print(f"{PROG}: error: missing required parameter {err}", file=sys.stderr)
         return 2

@@ -11,7 +11,7 @@ as held before any tree state says so) for each robot of ~robots; /sim/object_po
 objects without a step are drawn too).
 Publishes:  /task_markers (visualization_msgs/MarkerArray), at most ~rate times per wall second, when
 something changed (and once a second regardless, for an rviz that joins late).
-Parameters: ~robots (comma-separated, default pr2,baxter), ~rate (default 4).
+Parameters: ~scenario (the team; or ~robots, comma-separated), ~rate (default 4).
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from ..analysis.step_states import STATE_COLOURS, StepEvent, StepStatus, step_st
 from ..errors import InputError
 from ..msg import ObjectPoses, TaskEvent, TreeState
 from ..objects import OBJECTS, ObjectShape
+from ..scenario import load_scenario
 from . import frames
 from .cli import init_node, start_node
 
@@ -145,10 +146,17 @@ class TaskMarkers:
 def main(argv: list[str] | None = None) -> int:
     start_node("task_markers", __doc__, argv)
     init_node("task_markers")
-    robots = [r.strip() for r in str(rospy.get_param("~robots", "pr2,baxter")).split(",") if r.strip()]
+    robots = [r.strip() for r in str(rospy.get_param("~robots", "")).split(",") if r.strip()]
     rate = float(rospy.get_param("~rate", 4.0))
+    try:
+        if not robots and rospy.has_param("~scenario"):
+            robots = load_scenario(str(rospy.get_param("~scenario"))).robot_names
+    except InputError as err:
+        print(f"task_markers: error: {err}", file=sys.stderr)
+        return 2
     if not robots or rate <= 0:
-        print("task_markers: error: ~robots must name at least one robot and ~rate be > 0", file=sys.stderr)
+        print("task_markers: error: ~scenario or ~robots must name at least one robot and ~rate be > 0",
+              file=sys.stderr)
         return 2
     TaskMarkers(robots, rate).spin()
     return 0
