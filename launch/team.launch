@@ -93,6 +93,7 @@
   </node>
 
   <!-- rosbag record of the team's topics (ros/team.py), started once /clock ticks. -->
+  <arg name="image_option" value="$(eval '--images' if arg('record_images') else '')"/>
   <node if="$(arg record)" name="recorder" pkg="multi_robot_task_tree" type="recorder" required="true"
-        args="$(arg scenario_path) $(arg bag_path) $(eval '--images' if arg('record_images') else '')"/>
+        args="$(arg scenario_path) $(arg bag_path) $(arg image_option)"/>
 </launch>

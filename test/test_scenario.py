@@ -20,6 +20,7 @@ from multi_robot_task_tree.scenario import (
     load_scenario,
     parse_scenario,
 )
+from multi_robot_task_tree.sim.robots import base_yaw
 from multi_robot_task_tree.tree.loader import load_task, parse_task
 
 REPO = Path(__file__).resolve().parents[1]
@@ -86,8 +87,11 @@ def test_every_shipped_scenario_loads_and_fits_the_arms(name):
     for robot in scn.robots:
         # each gripper starts above the table, in front of its own robot
         assert robot.gripper_start[2] > 0.62
-        assert math.copysign(1, robot.gripper_start[0]) == math.copysign(1, robot.base[0])
-        assert abs(robot.gripper_start[0]) < abs(robot.base[0])
+        # (along the way it faces, sim/robots.py base_yaw: x at the table's ends, y beside it)
+        yaw = base_yaw(robot.base)
+        facing = (math.cos(yaw), math.sin(yaw))
+        ahead = sum((g - b) * f for g, b, f in zip(robot.gripper_start[:2], robot.base[:2], facing, strict=True))
+        assert 0 < ahead < -sum(b * f for b, f in zip(robot.base[:2], facing, strict=True)), robot.name
 
 
 @pytest.mark.parametrize("name", ["simple_1", "simple_2", "simple_3"])

@@ -23,6 +23,7 @@ from pathlib import Path
 
 from .analysis.timeline import execution_table, executions_from_dicts
 from .apps.team import STARTUP_S, kinematic_run, stop_process
+from .defaults import RUN
 from .errors import InputError, exit_on_input_error
 from .peers.transport import free_ports
 from .robot.allocation import MODES as ALLOCATION_MODES
@@ -30,6 +31,8 @@ from .scenario import check_starts_apart, check_task_against_scenario, load_scen
 from .tree.loader import load_task
 
 __all__ = ["STARTUP_S", "build_parser", "main", "run_kinematic", "run_pybullet", "stop_process"]
+
+TEAM_LAUNCH = "team.launch"  # the scenario's team, one robot.launch per robot (launch/)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -45,30 +48,34 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--json", help="write the run here (executions, makespan, completed, violations)")
     parser.add_argument("--sim", choices=("kinematic", "pybullet"), default="kinematic",
                         help="kinematic: straight-line gripper motion, no simulator (default); pybullet: "
-                             "roslaunch of the two-robot demo (sim node, robot nodes) on a free master port")
+                             "roslaunch of the scenario's team (sim node, a robot node per robot) on a free "
+                             "master port")
     parser.add_argument("--gui", action="store_true", help="pybullet: open the simulator's window")
     parser.add_argument("--vision", action="store_true",
-                        help="pybullet: the PR2 finds objects with its head camera (the vision service)")
+                        help="pybullet: the first robot with a head camera (the PR2) finds objects with it "
+                             "(the vision service)")
     parser.add_argument("--no-record", dest="record", action="store_false",
                         help="pybullet: do not record the run to a bag")
     parser.add_argument("--bag", help="pybullet: the bag to record (default: the --json file's name with .bag, "
                                       "else runs/<time>_<task>_<scenario>.bag)")
-    parser.add_argument("--timeout", type=float, default=120.0,
-                        help="wall seconds after which the run is stopped (default 120)")
-    parser.add_argument("--real-time-factor", type=float, default=1.0,
+    parser.add_argument("--timeout", type=float, default=RUN.timeout_s,
+                        help=f"wall seconds after which the run is stopped (default {RUN.timeout_s:g})")
+    parser.add_argument("--real-time-factor", type=float, default=RUN.real_time_factor,
                         help="simulated seconds per wall second: the kinematic clock's, or the pybullet "
-                             "sim's (0 with pybullet: as fast as it goes) (default 1)")
-    parser.add_argument("--loop-hz", type=float, default=20.0,
-                        help="the robots' update loop, cycles per simulated second (default 20)")
-    parser.add_argument("--robot-speed", type=float, default=0.1,
-                        help="kinematic: gripper speed in m/s of simulated time (default 0.1, the paper's "
-                             "simulated robots)")
-    parser.add_argument("--allocation", choices=ALLOCATION_MODES, default="lookahead",
-                        help="which free step a robot claims: lookahead (default: every robot plans the team's "
-                             "remaining work and claims its own part) or paper (the published nearest-first rule)")
-    parser.add_argument("--traffic", choices=("changes", "paper"), default="changes",
-                        help="peer traffic: state on change (default) or every node every cycle (paper)")
-    parser.add_argument("--host", default="127.0.0.1", help="address the robots bind and reach (default 127.0.0.1)")
+                             f"sim's (0 with pybullet: as fast as it goes) (default {RUN.real_time_factor:g})")
+    parser.add_argument("--loop-hz", type=float, default=RUN.loop_hz,
+                        help=f"the robots' update loop, cycles per simulated second (default {RUN.loop_hz:g})")
+    parser.add_argument("--robot-speed", type=float, default=RUN.robot_speed,
+                        help=f"kinematic: gripper speed in m/s of simulated time (default {RUN.robot_speed:g}, "
+                             "the paper's simulated robots)")
+    parser.add_argument("--allocation", choices=ALLOCATION_MODES, default=RUN.allocation,
+                        help="which free step a robot claims: lookahead (every robot plans the team's remaining "
+                             "work and claims its own part) or paper (the published nearest-first rule) "
+                             f"(default {RUN.allocation})")
+    parser.add_argument("--traffic", choices=("changes", "paper"), default=RUN.traffic,
+                        help="peer traffic: state on change (changes) or every node every cycle (paper) "
+                             f"(default {RUN.traffic})")
+    parser.add_argument("--host", default=RUN.host, help=f"address the robots bind and reach (default {RUN.host})")
     parser.add_argument("--plain", action="store_true",
                         help="plain ZeroMQ links; by default every link is CURVE-authenticated with keys "
                              "made for the run")
@@ -77,8 +84,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def check_run_values(*, sim: str = "kinematic", real_time_factor: float = 1.0, loop_hz: float = 20.0,
-                     robot_speed: float = 0.1, timeout: float = 120.0) -> None:
+def check_run_values(*, sim: str = "kinematic", real_time_factor: float = RUN.real_time_factor,
+                     loop_hz: float = RUN.loop_hz, robot_speed: float = RUN.robot_speed,
+                     timeout: float = RUN.timeout_s) -> None:
     """InputError for a value no run can use, named as the command line spells it."""
     if sim == "pybullet":
         if not real_time_factor >= 0:  # also NaN
@@ -117,13 +125,14 @@ def interruptible():
             signal.signal(s, handler)
 
 
-def run_kinematic(task: str, scenario_file: str, *, timeout: float = 120.0, real_time_factor: float = 1.0,
-                  robot_speed: float = 0.1, loop_hz: float = 20.0, traffic: str = "changes",
-                  host: str = "127.0.0.1", log_level: str = "WARNING", extra_args: dict | None = None,
+def run_kinematic(task: str, scenario_file: str, *, timeout: float = RUN.timeout_s,
+                  real_time_factor: float = RUN.real_time_factor, robot_speed: float = RUN.robot_speed,
+                  loop_hz: float = RUN.loop_hz, traffic: str = RUN.traffic, host: str = RUN.host,
+                  log_level: str = "WARNING", extra_args: dict | None = None,
                   faults: dict | None = None, kill: dict[str, float] | None = None,
                   kill_at_start: dict[str, int] | None = None,
                   restart: dict[str, float] | None = None, plain: bool = False,
-                  allocation: str = "lookahead", kill_after_done: dict[str, int] | None = None,
+                  allocation: str = RUN.allocation, kill_after_done: dict[str, int] | None = None,
                   companions: Callable | None = None) -> dict:
     """Run the team once and return the run's JSON document (see README): the team launcher's kinematic
     run (:func:`~multi_robot_task_tree.apps.team.kinematic_run`).
@@ -152,11 +161,13 @@ def default_bag(task_name: str, scenario_name: str) -> str:
     return f"runs/{time.strftime('%Y%m%d_%H%M%S')}_{task_name}_{scenario_name}.bag"
 
 
-def run_pybullet(task: str, scenario_file: str, *, timeout: float = 300.0, real_time_factor: float = 1.0,
-                 loop_hz: float = 20.0, host: str = "127.0.0.1", plain: bool = False, gui: bool = False,
-                 record: bool = False, bag: str | None = None, quiet: bool = True, vision: bool = False,
-                 allocation: str = "lookahead", companions: Callable | None = None) -> dict:
-    """Run the roslaunch demo once on a master of its own (a free port) and return the run's JSON.
+def run_pybullet(task: str, scenario_file: str, *, timeout: float = RUN.timeout_s,
+                 real_time_factor: float = RUN.real_time_factor, loop_hz: float = RUN.loop_hz,
+                 host: str = RUN.host, plain: bool = False, gui: bool = False, record: bool = False,
+                 bag: str | None = None, quiet: bool = True, vision: bool = False,
+                 allocation: str = RUN.allocation, companions: Callable | None = None) -> dict:
+    """Run the team launch (``launch/team.launch``) once on a master of its own (a free port), for the
+    scenario's whole team, and return the run's JSON.
 
     The launch makes the run's keys itself (and removes them). The master, the sim and the robot nodes
     all end with the run, also when it is interrupted. roslaunch's output goes to the terminal unless
@@ -167,62 +178,76 @@ def run_pybullet(task: str, scenario_file: str, *, timeout: float = 300.0, real_
     ``companions`` in the result, and they are killed when the run ends.
     """
     check_run_values(sim="pybullet", real_time_factor=real_time_factor, loop_hz=loop_hz, timeout=timeout)
-    tree = load_task(task)
-    scenario = load_scenario(scenario_file)
-    check_task_against_scenario(tree, scenario)
-    names = [robot.name for robot in scenario.robots]
-    if sorted(names) != ["baxter", "pr2"]:
-        raise InputError(scenario.file, "robots", f"the pybullet demo runs pr2 and baxter; this scenario has "
-                                                  f"{', '.join(names)}")
-    check_starts_apart(scenario)
-    from .sim.reach import check_scenario_reach  # pybullet is needed here only
-
-    check_scenario_reach(scenario)
-    master_port, pr2_port, baxter_port = free_ports(3)
+    tree, scenario = load_pybullet_run(task, scenario_file)
+    master_port, *ports = free_ports(1 + len(scenario.robots))
+    if record:
+        bag = os.path.abspath(bag or default_bag(tree.name, scenario.name))
+        Path(bag).parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="mrtt_pybullet_") as tmp:
-        out = Path(tmp, "run.json")
-        launch_args = [f"task:={os.path.abspath(task)}", f"scenario:={os.path.abspath(scenario_file)}",
-                       f"real_time_factor:={real_time_factor:g}", f"loop_hz:={loop_hz:g}", f"json:={out}",
-                       f"timeout:={timeout:g}", f"gui:={str(gui).lower()}", f"record:={str(record).lower()}",
-                       f"vision:={str(vision).lower()}", f"host:={host}", f"pr2_port:={pr2_port}",
-                       f"baxter_port:={baxter_port}", f"plain:={str(plain).lower()}", f"allocation:={allocation}"]
-        if record:
-            bag = bag or default_bag(tree.name, scenario.name)
-            Path(bag).parent.mkdir(parents=True, exist_ok=True)
-            launch_args.append(f"bag:={os.path.abspath(bag)}")
-        env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{master_port}")
-        cmd = ["roslaunch", "--no-summary", "--skip-log-check", "-p", str(master_port), "multi_robot_task_tree",
-               "two_robot_demo.launch", *launch_args]
-        log = Path(tmp, "roslaunch.log")
-        with open(log, "w") as output:
-            # Its own process group, stopped by us: roslaunch shuts its nodes down on SIGINT.
-            launch = subprocess.Popen(cmd, env=env, stdout=output if quiet else None,
-                                      stderr=subprocess.STDOUT if quiet else None, start_new_session=True)
-            extra = companions(env) if companions else []
-            try:
-                launch.wait(timeout=timeout + 60.0)
-            except subprocess.TimeoutExpired:
-                pass
-            finally:
-                stop_process(launch, signal.SIGINT, grace_s=40.0)
-                said = []
-                for proc in extra:
-                    if proc.poll() is None:
-                        proc.kill()
-                    text = proc.communicate()[0] if proc.stdout else ""
-                    said += [json.loads(line) for line in (text or "").splitlines() if line.startswith("{")]
-        errors = [line for line in log.read_text(errors="replace").splitlines()
-                  if "error:" in line or "REQUIRED process" in line or "Traceback" in line] if quiet else []
+        out, log = Path(tmp, "run.json"), Path(tmp, "roslaunch.log")
+        launch_args = [
+            f"task:={os.path.abspath(task)}", f"scenario:={os.path.abspath(scenario_file)}",
+            f"real_time_factor:={real_time_factor:g}", f"loop_hz:={loop_hz:g}", f"json:={out}",
+            f"timeout:={timeout:g}", f"gui:={str(gui).lower()}", f"record:={str(record).lower()}",
+            f"vision:={str(vision).lower()}", f"host:={host}", f"ports:={','.join(map(str, ports))}",
+            f"plain:={str(plain).lower()}", f"allocation:={allocation}", *([f"bag:={bag}"] if record else [])]
+        said = roslaunch_run(master_port, launch_args, log if quiet else None, timeout + 60.0, companions)
+        errors = launch_errors(log) if quiet else []
         if not out.exists():
             raise RuntimeError("the pybullet run left no result" + "".join(f"\n  {line}" for line in errors))
         run = json.loads(out.read_text())
-        if companions:
-            run["companions"] = said
-        if errors and not run["completed"]:
-            run["launch_errors"] = errors
-        if record:
-            run["bag"] = _wait_for_bag(os.path.abspath(bag))
-        return run
+    if companions:
+        run["companions"] = said
+    if errors and not run["completed"]:
+        run["launch_errors"] = errors
+    if record:
+        run["bag"] = _wait_for_bag(bag)
+    return run
+
+
+def load_pybullet_run(task: str, scenario_file: str):
+    """The task and scenario, checked as the sim checks them, before anything starts (InputError)."""
+    tree = load_task(task)
+    scenario = load_scenario(scenario_file)
+    check_task_against_scenario(tree, scenario)
+    check_starts_apart(scenario)
+    from .sim.reach import check_scenario_reach  # pybullet is needed here only
+
+    check_scenario_reach(scenario)  # also: every robot has a stand-in in the sim
+    return tree, scenario
+
+
+def roslaunch_run(master_port: int, launch_args: list[str], log: Path | None, wait_s: float,
+                  companions: Callable | None) -> list[dict]:
+    """``roslaunch`` of the team launch on its own master until it ends (at most ``wait_s``), then
+    stopped with its companions; their JSON lines. Output to ``log`` (None: the terminal)."""
+    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{master_port}")
+    cmd = ["roslaunch", "--no-summary", "--skip-log-check", "-p", str(master_port), "multi_robot_task_tree",
+           TEAM_LAUNCH, *launch_args]
+    with open(log or os.devnull, "w") as output:
+        # Its own process group, stopped by us: roslaunch shuts its nodes down on SIGINT.
+        launch = subprocess.Popen(cmd, env=env, stdout=output if log else None,
+                                  stderr=subprocess.STDOUT if log else None, start_new_session=True)
+        extra = companions(env) if companions else []
+        try:
+            launch.wait(timeout=wait_s)
+        except subprocess.TimeoutExpired:
+            pass
+        finally:
+            stop_process(launch, signal.SIGINT, grace_s=40.0)
+            said = []
+            for proc in extra:
+                if proc.poll() is None:
+                    proc.kill()
+                text = proc.communicate()[0] if proc.stdout else ""
+                said += [json.loads(line) for line in (text or "").splitlines() if line.startswith("{")]
+    return said
+
+
+def launch_errors(log: Path) -> list[str]:
+    """The lines of roslaunch's output that say what went wrong."""
+    return [line for line in log.read_text(errors="replace").splitlines()
+            if any(mark in line for mark in ("error:", "REQUIRED process", "Traceback", "RLException"))]
 
 
 def _wait_for_bag(path: str, timeout_s: float = 10.0) -> str:

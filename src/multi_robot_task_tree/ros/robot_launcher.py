@@ -21,10 +21,13 @@ Parameters (private):
     ~loop_hz, ~allocation   the robots' loop rate and allocation rule               default 20, lookahead
     ~vision, ~vision_all    the camera's robot (~vision_all: every robot) finds objects by looking
     ~min_subscribers     each robot starts work once this many nodes listen to it     default 1
+    ~replay              only every robot's robot_description, for a bag's replay (launch/replay.launch):
+                         no robot is launched; the node waits for the launch to end   default false
 """
 
 from __future__ import annotations
 
+import signal
 import sys
 from pathlib import Path
 
@@ -105,22 +108,38 @@ def launch_team(run_id: str, launch_file: Path, arguments: list[list[str]]) -> i
     return code or 1
 
 
+def read_params() -> tuple[Scenario, dict]:
+    """The scenario and the private parameters (InputError for a missing or bad one)."""
+    params = rospy.get_param("~")
+    for name in ("scenario", "task"):
+        if name not in params and not (name == "task" and params.get("replay")):
+            raise InputError(None, f"~{name}", "required parameter missing")
+    return load_scenario(str(params["scenario"])), params
+
+
+def wait_for_the_end() -> None:
+    """Until SIGINT or SIGTERM (the launch's end): a replay's launcher has nothing else to do."""
+    stops = {signal.SIGINT, signal.SIGTERM}
+    signal.pthread_sigmask(signal.SIG_BLOCK, stops)
+    signal.sigwait(stops)
+
+
 def main(argv: list[str] | None = None) -> int:
     start_node(PROG, __doc__, argv)
     # rospy only to read the parameters: roslaunch's process monitor handles the signals
     rospy.init_node(PROG, disable_signals=True)
     try:
-        params = rospy.get_param("~")
-        missing = [name for name in ("task", "scenario") if name not in params]
-        if missing:
-            raise InputError(None, f"~{missing[0]}", "required parameter missing")
-        scenario = load_scenario(str(params["scenario"]))
-        arguments = robot_arguments(scenario, params)
+        scenario, params = read_params()
+        replay = bool(params.get("replay", False))
+        arguments = [] if replay else robot_arguments(scenario, params)
         set_descriptions(scenario)
     except InputError as err:
         print(f"{PROG}: error: {err}", file=sys.stderr)
         return 2
-    rospy.loginfo(f"{PROG}: {', '.join(scenario.robot_names)} from {scenario.name}")
+    rospy.loginfo(f"{PROG}: {', '.join(scenario.robot_names)} from {scenario.name}{' (replay)' if replay else ''}")
+    if replay:
+        wait_for_the_end()
+        return 0
     try:
         return launch_team(str(rospy.get_param("/run_id")), package_file("launch", "robot.launch"), arguments)
     except roslaunch.core.RLException as err:

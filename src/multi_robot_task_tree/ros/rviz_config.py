@@ -27,7 +27,7 @@ from ..sim.robots import model_for
 from . import frames
 from .after_clock import find_executable
 from .cli import node_parser, own_args, require_master
-from .team import HEAD_CAMERA, robot_topic
+from .team import HEAD_CAMERA, has_camera, robot_topic
 
 PROG = "team_rviz"
 TEMPLATE = ("config", "rviz", "team.rviz")
@@ -46,8 +46,7 @@ def robot_displays(robot: str) -> list[dict]:
     displays = [{"Alpha": 1, "Class": "rviz/RobotModel", "Collision Enabled": False, "Enabled": True,
                  "Name": robot, "Robot Description": f"{robot}/robot_description", "TF Prefix": robot,
                  "Update Interval": 0, "Value": True, "Visual Enabled": True}]
-    model = model_for(robot)
-    if model is not None and model.camera_optical_frame is not None:
+    if has_camera(robot):
         displays.append({"Class": "rviz/Marker", "Enabled": True, "Name": f"{robot} head camera view",
                          "Marker Topic": f"{robot_topic(robot, HEAD_CAMERA)}/frustum", "Namespaces": {},
                          "Queue Size": 10, "Value": True})

@@ -30,7 +30,7 @@ TREE_EVENTS = "task_tree/events"  # multi_robot_task_tree/TaskEvent, from the ro
 ACTION = "pick_and_place"  # the sim's action server for this robot
 HEAD_CAMERA = "head_camera"  # a robot with a camera: its Kinect's topics under /<robot>/head_camera
 
-SIM_TOPICS = ("/sim/object_poses", "/sim/object_holders")
+SIM_TOPICS = ("/sim/object_poses", "/sim/object_holders", "/sim/scene")
 VISION_TOPICS = ("/vision/object_poses",)
 IMAGE_TOPICS = ("rgb/image_raw", "depth/image_raw", "rgb/camera_info")  # under the camera's namespace
 
@@ -49,13 +49,15 @@ def stand_in_urdf(robot: str, file: str | None = None) -> Path:
     return model.urdf_path
 
 
+def has_camera(robot: str) -> bool:
+    """The robot's stand-in has a head camera (the sim renders it; rviz draws its view)."""
+    model = model_for(robot)
+    return model is not None and model.camera_optical_frame is not None
+
+
 def camera_robot(scenario: Scenario) -> str | None:
     """The first robot of the team whose stand-in has a head camera: the one the vision node reads."""
-    for name in scenario.robot_names:
-        model = model_for(name)
-        if model is not None and model.camera_optical_frame is not None:
-            return name
-    return None
+    return next((name for name in scenario.robot_names if has_camera(name)), None)
 
 
 def parse_ports(text: str, count: int, path: str = "ports") -> list[int]:
@@ -93,12 +95,14 @@ def run_topics(robots: list[str], camera: str | None = None, images: bool = Fals
     """What a recorded run keeps, for any team: the clock, every robot's tree state and events, its
     gripper pose, joint states and action status and feedback, the sim's object poses and holders, the
     vision node's poses, and TF (the links' frames from robot_state_publisher, the objects' from the sim,
-    the static ones), so that ``rosbag play`` alone moves the arms in rviz. ``images``: also the head
-    camera of ``camera`` and the vision node's annotated image (about 2 MB a frame)."""
+    the static ones) with the scene's markers (the table, the cameras' views), so that ``rosbag play``
+    alone shows the run in rviz, arms moving. ``images``: also the head camera of ``camera`` and the
+    vision node's annotated image (about 2 MB a frame)."""
     topics = ["/clock"]
     for name in (TREE_STATE, TREE_EVENTS, GRIPPER_POSE, JOINT_STATES, f"{ACTION}/status", f"{ACTION}/feedback"):
         topics += [robot_topic(robot, name) for robot in robots]
     topics += [*SIM_TOPICS, *VISION_TOPICS, "/tf", "/tf_static"]
+    topics += [f"{robot_topic(robot, HEAD_CAMERA)}/frustum" for robot in robots if has_camera(robot)]
     if images and camera is not None:
         topics += [f"{robot_topic(camera, HEAD_CAMERA)}/{name}" for name in IMAGE_TOPICS]
         topics.append("/vision/detections")
