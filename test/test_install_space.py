@@ -64,11 +64,11 @@ def test_install_space_holds_the_package_files(install_space):
 
 @pytest.mark.timeout(900)
 def test_demo_runs_from_the_install_space(install_space):
-    master, pr2_port, baxter_port = free_ports(3)
+    master, *ports = free_ports(3)
     run_json, bag = install_space / "run" / "run.json", install_space / "run" / "run.bag"
     launch = in_install_space(install_space, f"roslaunch -p {master} {PACKAGE} two_robot_demo.launch "
                                              f"real_time_factor:=0 vision:=true record:=true bag:=run.bag "
-                                             f"json:=run.json pr2_port:={pr2_port} baxter_port:={baxter_port}", 600)
+                                             f"json:=run.json ports:={ports[0]},{ports[1]}", 600)
     output = launch.stdout + launch.stderr
     assert launch.returncode == 0, output[-4000:]
     run = json.loads(run_json.read_text())

@@ -20,7 +20,7 @@ from multi_robot_task_tree.peers.transport import free_ports
 pytestmark = pytest.mark.slow  # roslaunch, pybullet, robot processes
 
 ROOT = Path(__file__).resolve().parents[1]
-LAUNCH = ["multi_robot_task_tree", "two_robot_demo.launch"]
+LAUNCH = ["multi_robot_task_tree", "two_robot_demo.launch"]  # team.launch by its old name, as the README shows it
 # What a clean run never shows: roslaunch's banner for a died required node, its escalation to
 # SIGTERM/SIGKILL, a Python traceback, a warning (rosbag's "no clock published" among them).
 UNCLEAN = ("REQUIRED process", "escalating", "Traceback", "WARN", "KeyboardInterrupt")
@@ -46,20 +46,39 @@ def fresh_tmpdir(tmp_path: Path) -> Path:
 
 
 def roslaunch(tmp_path: Path, tmpdir: Path, *args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    master, pr2_port, baxter_port = free_ports(3)
+    master, *ports = free_ports(3)
     env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{master}", TMPDIR=str(tmpdir))
-    return subprocess.run(["roslaunch", "-p", str(master), *LAUNCH, f"pr2_port:={pr2_port}",
-                           f"baxter_port:={baxter_port}", *args], cwd=ROOT, env=env, capture_output=True,
-                          text=True, timeout=timeout)
+    return subprocess.run(["roslaunch", "-p", str(master), *LAUNCH, f"ports:={ports[0]},{ports[1]}", *args],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout)
+
+
+def ros_args(launch: str) -> str:
+    listing = subprocess.run(["roslaunch", "--ros-args", "multi_robot_task_tree", launch], capture_output=True,
+                             text=True, timeout=60)
+    assert listing.returncode == 0, listing.stderr
+    assert "undocumented" not in listing.stdout, listing.stdout
+    return listing.stdout
 
 
 def test_every_argument_is_documented_and_none_claims_to_be_required():
-    listing = subprocess.run(["roslaunch", "--ros-args", *LAUNCH], capture_output=True, text=True, timeout=60)
-    assert listing.returncode == 0, listing.stderr
-    assert "undocumented" not in listing.stdout and "Required Arguments" not in listing.stdout, listing.stdout
-    names = set(re.findall(r"^  (\w+) \(default", listing.stdout, re.M))
-    assert {"task", "scenario", "real_time_factor", "loop_hz", "team_file", "json", "record", "bag"} <= names
+    listing = ros_args(LAUNCH[1])
+    assert "Required Arguments" not in listing, listing
+    names = set(re.findall(r"^  (\w+) \(default", listing, re.M))
+    assert {"task", "scenario", "real_time_factor", "loop_hz", "team_file", "json", "record", "bag", "ports"} <= names
     assert not names & {"rate", "loop_rate", "speed"}, "one name, one meaning: the old names are gone"
+    assert not names & {"pr2_port", "baxter_port"}, "a port per robot of any team, not one argument per robot"
+    launch = ROOT / "launch"
+    assert (launch / LAUNCH[1]).resolve() == (launch / "team.launch").resolve(), "team.launch by its old name"
+
+
+def test_the_per_robot_launch_and_the_replay_document_every_argument():
+    robot = ros_args("robot.launch")
+    assert set(re.findall(r"^  (\w+):", robot, re.M)) == {"robot", "task", "scenario"}, "only these are required"
+    assert {"team_file", "run_keys", "plain", "team", "loop_hz", "allocation", "object_source", "min_subscribers",
+            "vision_node"} <= set(re.findall(r"^  (\w+) \(default", robot, re.M))
+    replay = ros_args("replay.launch")
+    assert "Required Arguments" not in replay
+    assert {"bag", "scenario", "rate", "rviz"} <= set(re.findall(r"^  (\w+) \(default", replay, re.M))
 
 
 @pytest.mark.timeout(400)
@@ -109,6 +128,10 @@ def test_a_recorded_run_names_its_bag_after_its_json_and_ends_cleanly(tmp_path):
     run = json.loads(out.read_text())
     assert run["completed"] and run["bag"] == str(out.with_suffix(".bag")), run
     assert out.with_suffix(".bag").is_file()
+    info = subprocess.run(["rosbag", "info", str(out.with_suffix(".bag"))], capture_output=True, text=True,
+                          timeout=60).stdout
+    for topic in ("/pr2/joint_states", "/baxter/joint_states", "/tf", "/tf_static", "/sim/scene"):
+        assert f"{topic} " in info, info  # what a replay in rviz needs: the arms' joints and TF
     for unclean in UNCLEAN:
         assert unclean not in output, output[-3000:]
     assert output.count("makespan") == 2, "the table once (the run monitor's), then run_experiment's summary"

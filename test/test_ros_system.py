@@ -12,9 +12,11 @@ import subprocess
 import sys
 import tempfile
 import time
+import xmlrpc.client
 from pathlib import Path
 
 import pytest
+import yaml
 
 from multi_robot_task_tree.experiment import run_pybullet
 from multi_robot_task_tree.peers.team import TEAM_FILE, write_team
@@ -55,6 +57,18 @@ def test_pybullet_run_keeps_the_tree_and_places_the_objects(task, scenario, visi
     check_physical_outcome(run, scenario)
 
 
+def test_four_robots_around_the_table_work_at_once_and_place_every_object():
+    """around_4, one robot on each side: the four sandwich steps of the AND, one per arm, all at once."""
+    scenario = "config/scenarios/around_4.yaml"
+    run = run_pybullet(str(ROOT / "config/tasks/and.yaml"), str(ROOT / scenario), real_time_factor=0.0,
+                       loop_hz=50.0, timeout=180.0)
+    assert run["completed"] and run["violations"] == [], run
+    steps = [e for e in run["executions"] if e.get("outcome", "done") == "done"]
+    assert sorted(e["robot"] for e in steps) == sorted(("pr2", "pr2_2", "baxter", "baxter_2")), steps
+    assert max(e["start"] for e in steps) < min(e["end"] for e in steps), "the four arms work at the same time"
+    check_physical_outcome(run, scenario)
+
+
 def wait_for(predicate, timeout_s, what):
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -64,36 +78,73 @@ def wait_for(predicate, timeout_s, what):
     raise AssertionError(f"timed out waiting for {what}")
 
 
-def test_command_line_clients_see_nodes_topics_and_actions(tmp_path):
-    master, pr2_port, baxter_port = free_ports(3)
-    write_team(tmp_path, [Endpoint("pr2", "127.0.0.1", pr2_port), Endpoint("baxter", "127.0.0.1", baxter_port)])
+TEAM_4 = ("pr2", "pr2_2", "baxter", "baxter_2")  # config/scenarios/team_4.yaml, in its order
+TOOL_LINKS = {"pr2": "r_gripper_tool_frame", "baxter": "right_gripper_tool"}
+
+# Each robot's gripper through TF (its robot_state_publisher's link frames on the sim's joint states, under
+# the sim's world -> <robot>/base_footprint) against the sim's own /<robot>/gripper_pose, at one stamp.
+GRIPPERS_THROUGH_TF = """
+import json, sys, rospy, tf2_ros
+from geometry_msgs.msg import PoseStamped
+rospy.init_node("gripper_check")
+buffer = tf2_ros.Buffer()
+listener = tf2_ros.TransformListener(buffer)
+out = {}
+for robot, link in json.loads(sys.argv[1]).items():
+    pose = rospy.wait_for_message(f"/{robot}/gripper_pose", PoseStamped, timeout=60)
+    t = buffer.lookup_transform("world", f"{robot}/{link}", pose.header.stamp, rospy.Duration(20)).transform
+    p = pose.pose.position
+    out[robot] = [t.translation.x - p.x, t.translation.y - p.y, t.translation.z - p.z]
+print(json.dumps(out))
+"""
+
+
+def test_command_line_clients_see_every_robot_of_a_team_of_four(tmp_path):
+    """team_4 (two PR2s, two Baxters): each robot in its namespace with its nodes, topics, action and
+    description, its arm in TF, the markers, all from the scenario alone."""
+    master, *ports = free_ports(1 + len(TEAM_4))
+    write_team(tmp_path, [Endpoint(robot, "127.0.0.1", port) for robot, port in zip(TEAM_4, ports, strict=True)])
     env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{master}")
     launch = subprocess.Popen(
-        ["roslaunch", "-p", str(master), "multi_robot_task_tree", "two_robot_demo.launch",
-         f"team_file:={tmp_path / TEAM_FILE}", "real_time_factor:=0.5", "timeout:=120"],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        ["roslaunch", "-p", str(master), "multi_robot_task_tree", "team.launch", "task:=config/tasks/tea_time.yaml",
+         "scenario:=config/scenarios/team_4.yaml", f"team_file:={tmp_path / TEAM_FILE}", "real_time_factor:=0.5",
+         "timeout:=300", "markers:=true"],
+        cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
 
-    def out(*cmd):
-        return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=30).stdout
+    def out(*cmd, timeout=60):
+        return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout).stdout
 
     try:
-        wait_for(lambda: "/pr2/task_tree/state" in out("rostopic", "list"), 60, "the state topics")
-        nodes = out("rosnode", "list").split()
-        assert {"/sim", "/pr2/task_tree", "/baxter/task_tree", "/run_monitor"} <= set(nodes), nodes
+        wait_for(lambda: all(f"/{r}/task_tree/state" in out("rostopic", "list") for r in TEAM_4), 120,
+                 "every robot's state topic")
+        nodes = set(out("rosnode", "list").split())
+        assert {"/sim", "/robot_launcher", "/run_monitor", "/task_markers"} <= nodes, nodes
         topics = set(out("rostopic", "list").split())
-        for robot in ("pr2", "baxter"):
-            assert {f"/{robot}/task_tree/state", f"/{robot}/gripper_pose"} <= topics
+        for robot in TEAM_4:
+            assert {f"/{robot}/task_tree", f"/{robot}/robot_state_publisher"} <= nodes, nodes
+            assert {f"/{robot}/task_tree/{t}" for t in ("state", "events")} <= topics
+            assert {f"/{robot}/gripper_pose", f"/{robot}/joint_states"} <= topics
             assert {f"/{robot}/pick_and_place/{part}" for part in ("goal", "cancel", "status", "feedback",
                                                                     "result")} <= topics
-        assert {"/clock", "/sim/object_poses"} <= topics
-        assert "multi_robot_task_tree/TreeState" in out("rostopic", "type", "/pr2/task_tree/state")
-        state = out("rostopic", "echo", "-n", "1", "/baxter/task_tree/state")
-        assert "robot: \"baxter\"" in state and "PickAndPlace(Cup)" in state
-        info = out("rosnode", "info", "/pr2/task_tree")
-        assert "/pr2/pick_and_place/goal" in info and "/pr2/task_tree/state" in info
+            code, _, urdf = xmlrpc.client.ServerProxy(env["ROS_MASTER_URI"]).getParam(
+                "/test", f"/{robot}/robot_description")
+            assert code == 1 and f'<robot name="{robot.partition("_")[0]}"' in urdf, robot  # pr2_2 is a PR2
+            assert '<link name="base_footprint"' in urdf
+        assert {"/clock", "/sim/object_poses", "/task_markers", "/pr2_2/head_camera/frustum"} <= topics
+        state = out("rostopic", "echo", "-n", "1", "/baxter_2/task_tree/state")
+        assert "robot: \"baxter_2\"" in state and "PickAndPlace(Cup)" in state
+        info = out("rosnode", "info", "/pr2_2/task_tree")
+        assert "/pr2_2/pick_and_place/goal" in info and "/pr2_2/task_tree/state" in info
+        tools = {robot: TOOL_LINKS[robot.partition("_")[0]] for robot in TEAM_4}
+        client = subprocess.run([sys.executable, "-c", GRIPPERS_THROUGH_TF, json.dumps(tools)], env=env,
+                                capture_output=True, text=True, timeout=120)
+        assert client.returncode == 0, client.stderr
+        offsets = json.loads(client.stdout.strip().splitlines()[-1])
+        for robot, offset in offsets.items():
+            assert math.hypot(*offset) < 0.005, (robot, offset)  # the same gripper, by TF and by the sim
     finally:
         os.killpg(launch.pid, signal.SIGINT)
-        launch.wait(timeout=30)
+        launch.wait(timeout=60)
 
 
 GOAL_FOR_UNKNOWN_OBJECT = """
@@ -166,19 +217,75 @@ def test_teammate_that_never_answers_warns_and_the_robot_goes_on(tmp_path):
         assert "Traceback" not in result.stderr
 
 
-def test_recorded_bag_reads_with_rosbag_and_analyses_to_the_same_run(tmp_path):
+AROUND_3 = ("pr2", "pr2_2", "baxter")  # config/scenarios/around_3.yaml: at each end and beside the table
+
+# The bag played back with nothing of the run up: how far each robot's gripper moves in TF (its links'
+# frames from the bag) until the bag's clock reaches its end.
+ARMS_IN_A_REPLAY = """
+import json, math, sys, time, rospy, tf2_ros
+from rosgraph_msgs.msg import Clock
+tools, end = json.loads(sys.argv[1]), float(sys.argv[2])
+rospy.init_node("replay_check")
+buffer = tf2_ros.Buffer(rospy.Duration(120))
+listener = tf2_ros.TransformListener(buffer)
+clock = [0.0]
+rospy.Subscriber("/clock", Clock, lambda msg: clock.__setitem__(0, msg.clock.to_sec()))
+seen = {robot: [] for robot in tools}
+deadline = time.monotonic() + 120
+while clock[0] < end - 0.5 and time.monotonic() < deadline:
+    for robot, link in tools.items():
+        try:
+            t = buffer.lookup_transform("world", f"{robot}/{link}", rospy.Time(0)).transform.translation
+        except tf2_ros.TransformException:
+            continue
+        seen[robot].append((t.x, t.y, t.z))
+    time.sleep(0.05)
+moved = {r: max((math.dist(p, q) for p in ps for q in ps[::5]), default=0.0) for r, ps in seen.items()}
+print(json.dumps({"moved": moved, "samples": {r: len(ps) for r, ps in seen.items()}, "clock": clock[0]}))
+"""
+
+
+def test_three_robots_around_the_table_record_a_bag_that_analyses_and_replays_their_arms(tmp_path, ros_master):
+    """around_3 in pybullet: the run completes with no violation and every object where it belongs; its
+    bag holds every robot's joint states and TF, analyses to the same run, and replays (rosbag play
+    and the robots' descriptions, nothing else) with each arm moving as it moved."""
     bag = tmp_path / "run.bag"
-    run = run_pybullet(str(ROOT / "config/tasks/tea_time.yaml"), str(ROOT / "config/scenarios/tea_time_1.yaml"),
-                       real_time_factor=8.0, loop_hz=50.0, timeout=120.0, record=True, bag=str(bag))
-    assert run["completed"] and Path(run["bag"]) == bag and bag.exists()
-    info = subprocess.run(["rosbag", "info", str(bag)], capture_output=True, text=True, timeout=60).stdout
-    for topic in ("/pr2/task_tree/state", "/baxter/task_tree/state", "/pr2/gripper_pose", "/sim/object_poses",
-                  "/pr2/pick_and_place/status"):
-        assert topic in info, info
-    echo = subprocess.run(["rostopic", "echo", "-b", str(bag), "-n", "1", "/baxter/task_tree/state"],
+    scenario = "config/scenarios/around_3.yaml"
+    run = run_pybullet(str(ROOT / "config/tasks/tea_time.yaml"), str(ROOT / scenario), real_time_factor=0.0,
+                       loop_hz=50.0, timeout=180.0, record=True, bag=str(bag))
+    assert run["completed"] and run["violations"] == [], run
+    assert run["robots"] == list(AROUND_3) and {e["robot"] for e in run["executions"]} == set(AROUND_3)
+    check_physical_outcome(run, scenario)
+    assert Path(run["bag"]) == bag and bag.exists()
+    info = yaml.safe_load(subprocess.run(["rosbag", "info", "--yaml", str(bag)], capture_output=True, text=True,
+                                         timeout=60).stdout)
+    counts = {t["topic"]: t["messages"] for t in info["topics"]}
+    for robot in AROUND_3:
+        for topic in ("task_tree/state", "task_tree/events", "gripper_pose", "joint_states", "pick_and_place/status"):
+            assert counts.get(f"/{robot}/{topic}", 0) > 0, (robot, topic, sorted(counts))
+    assert counts["/tf"] > 100 and counts["/tf_static"] >= 1 + len(AROUND_3), counts  # the sim's and each robot's
+    assert counts["/sim/scene"] == 1 and counts["/sim/object_poses"] > 0
+    echo = subprocess.run(["rostopic", "echo", "-b", str(bag), "-n", "1", "/pr2_2/joint_states"],
                           capture_output=True, text=True, timeout=60).stdout
-    assert "PickAndPlace(Cup)" in echo
-    out = tmp_path / "analysis"
+    assert "r_shoulder_pan_joint" in echo  # pr2_2 is a PR2
+    check_analysis_matches(run, bag, tmp_path / "analysis")
+
+    tools = {robot: TOOL_LINKS[robot.partition("_")[0]] for robot in AROUND_3}
+    client = ros_master.start([sys.executable, "-c", ARMS_IN_A_REPLAY, json.dumps(tools), str(info["end"])],
+                              stdout=subprocess.PIPE, text=True)
+    ros_master.start(["roslaunch", "multi_robot_task_tree", "replay.launch", f"bag:={bag}",
+                      f"scenario:={ROOT / scenario}", "rate:=4", "rviz:=false", "markers:=false"],
+                     log=tmp_path / "replay.log")
+    replayed = json.loads(client.communicate(timeout=150)[0].strip().splitlines()[-1])
+    for robot in AROUND_3:
+        assert replayed["moved"][robot] > 0.15, (robot, replayed)  # each arm reached over the table and back
+    proxy = ros_master.proxy
+    for robot in AROUND_3:
+        code, _, urdf = proxy.getParam("/test", f"/{robot}/robot_description")
+        assert code == 1 and "base_footprint" in urdf, robot
+
+
+def check_analysis_matches(run, bag, out):
     result = subprocess.run([sys.executable, str(ROOT / "scripts/analyze_bag"), str(bag), "--out", str(out)],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
