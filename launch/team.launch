@@ -93,7 +93,6 @@
   </node>
 
   <!-- rosbag record of the team's topics (ros/team.py), started once /clock ticks. -->
-  <arg name="image_option" value="$(eval '--images' if arg('record_images') else '')"/>
   <node if="$(arg record)" name="recorder" pkg="multi_robot_task_tree" type="recorder" required="true"
-        args="$(arg scenario_path) $(arg bag_path) $(arg image_option)"/>
+        args="$(arg scenario_path) $(arg bag_path) --images $(arg record_images)"/>
 </launch>

@@ -1,6 +1,6 @@
 """The recorder: ``rosbag record`` of a run's topics for the scenario's team, once ``/clock`` ticks.
 
-    recorder SCENARIO BAG [--images]
+    recorder SCENARIO BAG [--images true|false]
 
 The topics are those of every robot the scenario lists (``ros/team.py``'s ``run_topics``): the clock,
 each robot's tree state and events, gripper pose, joint states and action status and feedback, the
@@ -30,7 +30,8 @@ def parser():
     ap = node_parser(PROG, __doc__)
     ap.add_argument("scenario", help="scenario file (YAML): the team whose topics are recorded")
     ap.add_argument("bag", help="the bag file to write")
-    ap.add_argument("--images", action="store_true", help="also the head camera and the vision node's image")
+    ap.add_argument("--images", choices=("true", "false"), default="false",
+                    help="also the head camera and the vision node's image (default false)")
     return ap
 
 
@@ -42,17 +43,20 @@ def record_command(scenario_file: str, bag: str, images: bool) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    args = parser().parse_args(own_args(argv))
+    ours = own_args(argv)
+    if "-h" in ours or "--help" in ours:
+        parser().parse_args(["--help"])
+    require_master(PROG, argv)  # first, as every node: no master is one line whatever else is missing
+    args = parser().parse_args(ours)
     try:
-        command = record_command(args.scenario, args.bag, args.images)
+        command = record_command(args.scenario, args.bag, args.images == "true")
     except InputError as err:
         print(f"{PROG}: error: {err}", file=sys.stderr)
         return 2
     executable = find_executable(PROG, "rosbag", "record")
     if executable is None:
         return 2
-    require_master(PROG, argv)
-    remaps = [arg for arg in argv if arg not in own_args(argv)]  # __name:=, __log:= from roslaunch
+    remaps = [arg for arg in argv if arg not in ours]  # __name:=, __log:= from roslaunch
     return exec_after_clock(PROG, executable, [*command, *remaps])
 
 

@@ -32,6 +32,8 @@ from .team import HEAD_CAMERA, has_camera, robot_topic
 PROG = "team_rviz"
 TEMPLATE = ("config", "rviz", "team.rviz")
 FIRST_ROBOT_DISPLAY = 1  # after the floor grid
+# A robot beside the table stands between the template's view (from -y) and the table: look from above.
+VIEW_OVER_SIDE_ROBOTS = {"Pitch": 1.15, "Distance": 3.4}
 
 
 def parser():
@@ -75,6 +77,8 @@ def team_config(scenario: Scenario, template: dict) -> dict:
     displays[FIRST_ROBOT_DISPLAY:FIRST_ROBOT_DISPLAY] = robots
     tf = next(d for d in displays if d["Class"] == "rviz/TF")
     tf["Frames"] = {"All Enabled": False, **{frame: {"Value": True} for frame in shown_frames(scenario)}}
+    if any(abs(robot.base[1]) > abs(robot.base[0]) for robot in scenario.robots):
+        config["Visualization Manager"]["Views"]["Current"].update(VIEW_OVER_SIDE_ROBOTS)
     return config
 
 
@@ -93,7 +97,12 @@ def config_path(scenario: Scenario) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    args = parser().parse_args(own_args(argv))
+    ours = own_args(argv)
+    if "-h" in ours or "--help" in ours:
+        parser().parse_args(["--help"])
+    if "--write" not in ours:
+        require_master(PROG, argv)  # first, as every node: no master is one line whatever else is missing
+    args = parser().parse_args(ours)
     try:
         scenario = load_scenario(args.scenario)
     except InputError as err:
@@ -105,9 +114,8 @@ def main(argv: list[str] | None = None) -> int:
     rviz = find_executable(PROG, "rviz", "rviz")
     if rviz is None:
         return 2
-    require_master(PROG, argv)
     path = write_config(scenario, config_path(scenario))
-    remaps = [arg for arg in argv if arg not in own_args(argv)]  # __name:=rviz, __log:= from roslaunch
+    remaps = [arg for arg in argv if arg not in ours]  # __name:=rviz, __log:= from roslaunch
     os.execv(rviz, [rviz, "-d", str(path), *remaps])
     return 1  # not reached: execv replaces this process or raises
 
