@@ -21,10 +21,11 @@
   <arg name="vision_node" default="false" doc="start the vision node (/vision) on this robot's head camera"/>
   <arg name="self_filter" default="all" doc="with vision_node:=true: the robots whose bodies the vision node keeps out of its regions, comma-separated; all: every robot with a robot_description"/>
 
-  <arg name="description_of" value="$(eval '--robot ' + arg('robot') if arg('urdf') == 'stand_in' else arg('urdf'))"/>
-
   <group ns="$(arg robot)">
-    <param if="$(arg description)" name="robot_description" command="rosrun multi_robot_task_tree robot_description $(arg description_of)"/>
+    <param if="$(eval arg('description') and arg('urdf') == 'stand_in')" name="robot_description"
+           command="rosrun multi_robot_task_tree robot_description --robot $(arg robot)"/>
+    <param if="$(eval arg('description') and arg('urdf') != 'stand_in')" name="robot_description"
+           command="rosrun multi_robot_task_tree robot_description $(arg urdf)"/>
     <node name="robot_state_publisher" pkg="robot_state_publisher" type="robot_state_publisher" required="true">
       <param name="tf_prefix" value="$(arg robot)"/>
     </node>

@@ -115,8 +115,8 @@ def test_command_line_clients_see_every_robot_of_a_team_of_four(tmp_path):
         return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=timeout).stdout
 
     try:
-        wait_for(lambda: all(f"/{r}/task_tree/state" in out("rostopic", "list") for r in TEAM_4), 120,
-                 "every robot's state topic")
+        wait_for(lambda: {f"/{r}/task_tree" for r in TEAM_4} <= set(out("rosnode", "list").split()), 120,
+                 "every robot's task-tree node")
         nodes = set(out("rosnode", "list").split())
         assert {"/sim", "/robot_launcher", "/run_monitor", "/task_markers"} <= nodes, nodes
         topics = set(out("rostopic", "list").split())
