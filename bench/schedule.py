@@ -38,11 +38,10 @@ from multi_robot_task_tree.behaviours.motion import (
     MotionModel,
     PickAndPlaceSteps,
 )
+from multi_robot_task_tree.geometry import Point
 from multi_robot_task_tree.robot.claims import conflict_sets
 from multi_robot_task_tree.tree import activation
 from multi_robot_task_tree.tree.nodes import Behaviour, Node, TaskTree
-
-Point = tuple[float, float, float]
 
 
 @dataclass

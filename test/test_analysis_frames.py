@@ -18,11 +18,11 @@ from multi_robot_task_tree.analysis import msgtypes
 from multi_robot_task_tree.analysis.bag import read_bag
 from multi_robot_task_tree.analysis.frames import Transforms, write_frames
 from multi_robot_task_tree.analysis.timeline import Execution
+from multi_robot_task_tree.camera import world_to_pixels
+from multi_robot_task_tree.geometry import compose, invert
 from multi_robot_task_tree.scenario import load_scenario
 from multi_robot_task_tree.sim.world import World
 from multi_robot_task_tree.tree.loader import load_task
-from multi_robot_task_tree.vision.camera import compose, invert
-from multi_robot_task_tree.vision.localise import world_to_pixels
 
 pytestmark = pytest.mark.slow  # a pybullet render
 

@@ -19,9 +19,9 @@ from multi_robot_task_tree.behaviours.kinematic import KinematicExecutor
 from multi_robot_task_tree.behaviours.kinematic_world import WORLD_FORMAT, KinematicWorld
 from multi_robot_task_tree.behaviours.motion import PHASES, MotionModel, RobotTiming
 from multi_robot_task_tree.behaviours.registry import REGISTRY, LeafChecks, behaviour_for, names, resolve
-from multi_robot_task_tree.behaviours.world import PLACE_TOLERANCE_M
 from multi_robot_task_tree.errors import InputError
 from multi_robot_task_tree.scenario import load_scenario
+from multi_robot_task_tree.tolerances import LIFTED_M, PLACE_TOLERANCE_M
 from multi_robot_task_tree.tree.loader import BEHAVIOURS
 from multi_robot_task_tree.tree.nodes import Behaviour
 
@@ -299,7 +299,7 @@ def test_a_planner_asks_the_motion_model_how_long_a_step_takes_and_where_it_ends
 
 
 def test_a_world_known_by_looking_calls_an_object_seen_off_the_table_held():
-    from multi_robot_task_tree.behaviours.world import LIFTED_M, SOMEONE, SeenWorld
+    from multi_robot_task_tree.behaviours.world import SOMEONE, SeenWorld
 
     seen = {"Cup": (0.10, 0.20, 0.66)}
     world = SeenWorld(seen.get, {"Cup": (0.10, 0.21, 0.65), "Tea": (0.0, 0.0, 0.65)})

@@ -12,7 +12,6 @@ import pytest
 from multi_robot_task_tree.errors import InputError
 from multi_robot_task_tree.scenario import (
     MAX_ROBOTS,
-    TABLE_LENGTH_X,
     ObjectSpec,
     RobotSpec,
     Scenario,
@@ -20,6 +19,8 @@ from multi_robot_task_tree.scenario import (
     load_scenario,
     parse_scenario,
 )
+from multi_robot_task_tree.sim.table import ON_TABLE_INSET
+from multi_robot_task_tree.table import TABLE
 from multi_robot_task_tree.tree.loader import load_task, parse_task
 
 REPO = Path(__file__).resolve().parents[1]
@@ -54,7 +55,7 @@ def test_all_expected_scenarios_ship():
 
 
 CENTRE_ROW = {"simple_3"}  # objects halfway between the robots by design: no robot is nearest
-SIM_HALF_X = TABLE_LENGTH_X / 2 - 0.02  # the pybullet table's half length along x; objects stay 2 cm inside its edge
+SIM_HALF_X = TABLE.length_x / 2 - ON_TABLE_INSET  # how far along x the sim puts objects: inside its table's edge
 
 
 @pytest.mark.parametrize("name", ALL)

@@ -8,8 +8,8 @@ from dataclasses import dataclass, field
 
 import pytest
 
+from multi_robot_task_tree.objects import OBJECT_NAMES
 from multi_robot_task_tree.scenario import ObjectSpec, RobotSpec, Scenario
-from multi_robot_task_tree.sim.objects import OBJECT_NAMES
 from multi_robot_task_tree.sim.pick_and_place import MotionResult, Phase, PickAndPlaceMotion
 from multi_robot_task_tree.sim.world import World
 

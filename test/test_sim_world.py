@@ -10,13 +10,13 @@ import pybullet as p
 import pytest
 
 from multi_robot_task_tree.errors import InputError
+from multi_robot_task_tree.geometry import compose
+from multi_robot_task_tree.objects import OBJECT_NAMES, OBJECTS
 from multi_robot_task_tree.scenario import ObjectSpec, RobotSpec, Scenario, load_scenario
 from multi_robot_task_tree.sim.camera import HeadCamera
-from multi_robot_task_tree.sim.geometry import compose
-from multi_robot_task_tree.sim.objects import OBJECT_NAMES, OBJECTS
 from multi_robot_task_tree.sim.reach import ReachChecker, check_scenario_reach, reach_table, reachable
-from multi_robot_task_tree.sim.table import TABLE_TOP_Z
 from multi_robot_task_tree.sim.world import World
+from multi_robot_task_tree.table import TABLE
 
 pytestmark = pytest.mark.slow  # pybullet worlds and IK
 
@@ -60,7 +60,7 @@ def test_objects_start_on_the_table_at_their_scenario_positions(world):
         (px, py, pz), _ = world.object_pose(name)
         assert math.hypot(px - x, py - y) < 1e-3, name
         assert pz == pytest.approx(world.rest_height(name), abs=2e-3), name
-        assert world.object_bottom(name) == pytest.approx(TABLE_TOP_Z, abs=2e-3), name
+        assert world.object_bottom(name) == pytest.approx(TABLE.top_z, abs=2e-3), name
 
 
 def test_objects_at_rest_stay_put(world):

@@ -15,7 +15,7 @@ import pytest
 import sklearn
 
 from multi_robot_task_tree.errors import InputError
-from multi_robot_task_tree.sim.objects import OBJECT_NAMES
+from multi_robot_task_tree.objects import OBJECT_NAMES
 from multi_robot_task_tree.vision.classifier import UNKNOWN, ObjectClassifier
 from multi_robot_task_tree.vision.features import FeatureSettings
 from multi_robot_task_tree.vision.model_file import (

@@ -14,9 +14,6 @@ import pytest
 import yaml
 from ros_session import ROOT, RosSession
 
-from multi_robot_task_tree.ros.vision_node import DEFAULT_TABLE_SIZE
-from multi_robot_task_tree.sim.table import TABLE_SIZE
-
 pytestmark = pytest.mark.slow  # a roscore, the sim, robot_state_publisher and the vision node
 
 NODE = [sys.executable, str(ROOT / "scripts" / "vision_node")]
@@ -130,7 +127,3 @@ def test_the_vision_node_imports_a_camera_not_the_simulator():
     out = subprocess.run([sys.executable, "-c", check], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
-
-
-def test_the_default_table_is_the_sims():
-    assert DEFAULT_TABLE_SIZE == TABLE_SIZE

@@ -11,11 +11,11 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from multi_robot_task_tree.sim.objects import OBJECT_NAMES, OBJECTS
-from multi_robot_task_tree.sim.table import TABLE_TOP_Z
+from multi_robot_task_tree.camera import pixels_to_world, world_to_pixels
+from multi_robot_task_tree.objects import OBJECT_NAMES, OBJECTS
+from multi_robot_task_tree.table import TABLE
 from multi_robot_task_tree.vision.classifier import UNKNOWN
 from multi_robot_task_tree.vision.features import FeatureExtractor, FeatureSettings, hog
-from multi_robot_task_tree.vision.localise import pixels_to_world, world_to_pixels
 from multi_robot_task_tree.vision.pipeline import VisionPipeline, annotate, place_labels
 from multi_robot_task_tree.vision.regions import RegionSettings, find_regions
 from multi_robot_task_tree.vision.synthetic.dataset import Distractor, PlacedObject, SceneLayout, Studio
@@ -50,7 +50,7 @@ def test_the_camera_is_a_kinect_v1_with_metric_depth(studio):
     assert frame.depth.dtype == np.float32
     assert math.degrees(2 * math.atan(k.width / 2 / k.fx)) == pytest.approx(57.0, abs=0.1)
     # depth is metres along the optical axis: compare with the ray's intersection with the table plane
-    table = scene.segmentation == studio.rig(0.0).world.table
+    table = scene.segmentation == studio.rig(0.0).world.table_body
     table[400:] = False  # the top only: not its near edge face
     rows, cols = np.nonzero(table)
     pick = np.linspace(0, len(rows) - 1, 25).astype(int)
@@ -58,7 +58,7 @@ def test_the_camera_is_a_kinect_v1_with_metric_depth(studio):
     origin = np.array(frame.optical_pose[0])
     for r, c in zip(rows[pick], cols[pick], strict=True):
         ray = rot @ np.array([(c - k.cx) / k.fx, (r - k.cy) / k.fy, 1.0])  # optical z = 1
-        expected = (TABLE_TOP_Z - origin[2]) / ray[2]
+        expected = (TABLE.top_z - origin[2]) / ray[2]
         assert frame.depth[r, c] == pytest.approx(expected, abs=0.002)
 
 
@@ -80,7 +80,7 @@ def test_the_empty_table_has_no_regions(studio):
     scene, regions = regions_of(studio, SceneLayout([]))
     assert regions == []
     foreground = studio.background(0.0).foreground(scene.frame.depth)
-    table = scene.segmentation == studio.rig(0.0).world.table
+    table = scene.segmentation == studio.rig(0.0).world.table_body
     table[455:] = False  # the top only, not its near edge face (below the top: no region can come of it)
     assert table.sum() > 100_000
     # the table's geometry predicts the rendered table top exactly: not one pixel of it is foreground

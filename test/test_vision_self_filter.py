@@ -10,9 +10,9 @@ import numpy as np
 import pybullet as p
 import pytest
 
+from multi_robot_task_tree.camera import pixels_to_world
 from multi_robot_task_tree.errors import InputError
 from multi_robot_task_tree.sim.robots import ROBOTS
-from multi_robot_task_tree.vision.localise import pixels_to_world
 from multi_robot_task_tree.vision.self_filter import SelfFilter, rpy_quat, visual_shapes
 from multi_robot_task_tree.vision.synthetic.dataset import PlacedObject, SceneLayout, Studio
 

@@ -10,9 +10,9 @@ import pybullet as p
 import pytest
 
 from multi_robot_task_tree.scenario import load_scenario
-from multi_robot_task_tree.sim.camera import world_render_fn
 from multi_robot_task_tree.sim.world import World
 from multi_robot_task_tree.vision.service import VisionService
+from multi_robot_task_tree.vision.synthetic.rendering import world_render_fn
 
 pytestmark = pytest.mark.slow  # pybullet and the renderer
 

@@ -16,11 +16,11 @@ from pathlib import Path
 
 import yaml
 
-from multi_robot_task_tree.scenario import TABLE_LENGTH_X, TABLE_WIDTH_Y
+from multi_robot_task_tree.table import TABLE
 from multi_robot_task_tree.tree.goals import GOAL_KINDS
 
 # Objects lie inside the table with a few cm to spare; grippers start above the table's ends.
-OBJECT_X, OBJECT_Y = round(TABLE_LENGTH_X / 2 - 0.03, 3), round(TABLE_WIDTH_Y / 2 - 0.05, 3)
+OBJECT_X, OBJECT_Y = round(TABLE.length_x / 2 - 0.03, 3), round(TABLE.width_y / 2 - 0.05, 3)
 OBJECT_Z, GRIPPER_Z = 0.65, 0.85
 MIN_START_TO_PLACE_M = 0.1
 MAX_WIDTH = 4  # children of one goal

@@ -13,8 +13,9 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+from multi_robot_task_tree.geometry import Point
+
 Rgba = tuple[float, float, float, float]
-Vec3 = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
@@ -23,9 +24,9 @@ class Part:
 
     geom: Literal["box", "cylinder"]
     size: tuple[float, ...]
-    offset: Vec3 = (0.0, 0.0, 0.0)  # from the body origin, in the body frame
+    offset: Point = (0.0, 0.0, 0.0)  # from the body origin, in the body frame
 
-    def extents(self) -> Vec3:
+    def extents(self) -> Point:
         """Axis-aligned full extents in the body frame."""
         if self.geom == "box":
             x, y, z = self.size
@@ -49,7 +50,7 @@ class ObjectShape:
         return min(lows), max(highs)
 
     @property
-    def size(self) -> Vec3:
+    def size(self) -> Point:
         """Full extents of the bounding box (x, y, z) in the body frame."""
         spans = [self._bounds(axis) for axis in range(3)]
         return (spans[0][1] - spans[0][0], spans[1][1] - spans[1][0], spans[2][1] - spans[2][0])

@@ -4,8 +4,9 @@ One file serves every consumer: the kinematic team of ``run_experiment``, the py
 analysis all read the same :class:`Scenario`, so a layout is described once.
 
 Frame (docs/task_files.md): the table's centre is the origin, its top at z = 0.62 m, 0.9 m along x
-(between the robots) and 1.2 m along y; ``pr2`` stands on the -x side facing +x, ``baxter`` on the +x side facing -x;
-"left" and "right" are as seen from the PR2 (its left is +y). Distances are metres.
+(between the robots) and 1.2 m along y (the scenario's :class:`~multi_robot_task_tree.table.Table`, today
+always :data:`~multi_robot_task_tree.table.TABLE`); ``pr2`` stands on the -x side facing +x, ``baxter`` on
+the +x side facing -x; "left" and "right" are as seen from the PR2 (its left is +y). Distances are metres.
 
 Like task files, every mistake is one :class:`InputError` naming the file, the field
 (``robots.pr2.gripper_start``) and the reason; no other exception leaves this module.
@@ -17,29 +18,25 @@ import math
 import re
 from dataclasses import dataclass, field
 
-from multi_robot_task_tree.behaviours.world import PLACE_TOLERANCE_M
 from multi_robot_task_tree.errors import InputError
+from multi_robot_task_tree.geometry import Point, horizontal_distance
+from multi_robot_task_tree.table import TABLE, Table
+from multi_robot_task_tree.tolerances import MIN_PLACE_SEPARATION_M, PLACE_TOLERANCE_M
 from multi_robot_task_tree.tree.loader import BEHAVIOURS, node_path
 from multi_robot_task_tree.tree.nodes import Behaviour, Node, TaskTree
 from multi_robot_task_tree.validation import (
     IDENTIFIER,
-    NAME,
     check_keys,
     describe,
     did_you_mean,
     join,
+    name_and_description,
     read_yaml,
     show,
 )
 
-Vector = tuple[float, float, float]
-
-TABLE_TOP_Z = 0.62
-TABLE_LENGTH_X = 0.9  # between the robots (the sim builds the same table from these)
-TABLE_WIDTH_Y = 1.2
 TABLE_MARGIN = 0.05  # an object may overhang the edge this much (its centre), no more
 OBJECT_Z_RANGE = (0.60, 0.80)  # objects rest on the table top
-MIN_PLACE_SEPARATION = 0.06  # two objects cannot be put down in the same spot
 WORK_AREA = 3.0  # robot bases and gripper starts lie within this horizontal distance of the table centre
 GRIPPER_Z_RANGE = (0.0, 2.5)
 BASE_Z_RANGE = (-0.5, 1.5)
@@ -60,8 +57,8 @@ class RobotSpec:
     """One robot of the team: where it stands and where its working gripper starts."""
 
     name: str
-    gripper_start: Vector
-    base: Vector
+    gripper_start: Point
+    base: Point
     can_do: list[str] | None = None  # behaviour names, 'Behaviour(Object)' labels or object names; None = all
 
 
@@ -70,8 +67,8 @@ class ObjectSpec:
     """One object: where it rests at the start (``position``) and where its behaviour puts it (``place``)."""
 
     name: str
-    position: Vector
-    place: Vector
+    position: Point
+    place: Point
 
 
 @dataclass
@@ -83,6 +80,7 @@ class Scenario:
     objects: dict[str, ObjectSpec]
     file: str | None = None
     description: str = ""
+    table: Table = TABLE
     _by_name: dict[str, RobotSpec] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -130,32 +128,25 @@ def parse_scenario(data: object, file: str | None = None) -> Scenario:
             f"a scenario file must be a mapping with keys 'name', 'robots', 'objects', got {describe(data)}",
         )
     check_keys(data, file, "", TOP_LEVEL_REQUIRED, TOP_LEVEL_OPTIONAL)
-    name = data["name"]
-    if not isinstance(name, str) or not NAME.fullmatch(name):
-        raise InputError(
-            file,
-            "name",
-            f"the scenario name must be 1 to 64 letters, digits, '_', '.' or '-', got {describe(name)}",
-        )
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise InputError(file, "description", f"must be a string, got {describe(description)}")
-    objects = _parse_objects(data["objects"], file)
+    name, description = name_and_description(data, file, "scenario")
+    table = TABLE  # every scenario's, for now
+    objects = _parse_objects(data["objects"], file, table)
     robots = _parse_robots(data["robots"], file, objects)
-    return Scenario(name=name, robots=robots, objects=objects, file=file, description=description)
+    return Scenario(name=name, robots=robots, objects=objects, file=file, description=description, table=table)
 
 
-def _parse_objects(data: object, file: str | None) -> dict[str, ObjectSpec]:
+def _section(data: object, file: str | None, key: str, mapping: str, limit: int) -> dict:
+    """The ``objects`` or ``robots`` mapping: not empty, at most ``limit`` entries (``mapping``: what it maps)."""
     if not isinstance(data, dict) or not data:
-        raise InputError(
-            file,
-            "objects",
-            f"must be a non-empty mapping of object name -> {{position, place}}, got {describe(data)}",
-        )
-    if len(data) > MAX_OBJECTS:
-        raise InputError(file, "objects", f"too many objects: {len(data)} (at most {MAX_OBJECTS})")
+        raise InputError(file, key, f"must be a non-empty mapping of {mapping}, got {describe(data)}")
+    if len(data) > limit:
+        raise InputError(file, key, f"too many {key}: {len(data)} (at most {limit})")
+    return data
+
+
+def _parse_objects(data: object, file: str | None, table: Table) -> dict[str, ObjectSpec]:
     objects: dict[str, ObjectSpec] = {}
-    for name, spec in data.items():
+    for name, spec in _section(data, file, "objects", "object name -> {position, place}", MAX_OBJECTS).items():
         path = join("objects", name)
         if not isinstance(name, str) or not IDENTIFIER.fullmatch(name):
             raise InputError(
@@ -170,9 +161,9 @@ def _parse_objects(data: object, file: str | None) -> dict[str, ObjectSpec]:
                 f"must be a mapping {{position: [x, y, z], place: [x, y, z]}}, got {describe(spec)}",
             )
         check_keys(spec, file, path, OBJECT_REQUIRED)
-        position = _on_table(_vector(spec["position"], file, f"{path}.position"), file, f"{path}.position")
-        place = _on_table(_vector(spec["place"], file, f"{path}.place"), file, f"{path}.place")
-        start_gap = math.hypot(position[0] - place[0], position[1] - place[1])
+        position = _on_table(_vector(spec["position"], file, f"{path}.position"), table, file, f"{path}.position")
+        place = _on_table(_vector(spec["place"], file, f"{path}.place"), table, file, f"{path}.place")
+        start_gap = horizontal_distance(position, place)
         if start_gap <= PLACE_TOLERANCE_M:
             # The world would call its PickAndPlace done before anyone moved it.
             raise InputError(file, f"{path}.position",
@@ -188,16 +179,16 @@ def _check_places_apart(objects: dict[str, ObjectSpec], file: str | None) -> Non
     for i, first in enumerate(specs):
         for second in specs[i + 1 :]:
             gap = math.dist(first.place, second.place)
-            if gap < MIN_PLACE_SEPARATION:
+            if gap < MIN_PLACE_SEPARATION_M:
                 raise InputError(
                     file,
                     f"objects.{second.name}.place",
                     f"the place of {second.name} is {gap * 100:.1f} cm from the place of {first.name}: "
-                    f"place poses must be at least {MIN_PLACE_SEPARATION * 100:.0f} cm apart",
+                    f"place poses must be at least {MIN_PLACE_SEPARATION_M * 100:.0f} cm apart",
                 )
 
 
-def check_starts_apart(scenario: Scenario, min_gap: float = MIN_PLACE_SEPARATION) -> None:
+def check_starts_apart(scenario: Scenario, min_gap: float = MIN_PLACE_SEPARATION_M) -> None:
     """Objects that start closer than ``min_gap`` would be inside each other in a physical world.
 
     Only worlds with bodies (pybullet) call this: for kinematic robots an object is a point, and the
@@ -217,16 +208,8 @@ def check_starts_apart(scenario: Scenario, min_gap: float = MIN_PLACE_SEPARATION
 
 
 def _parse_robots(data: object, file: str | None, objects: dict[str, ObjectSpec]) -> list[RobotSpec]:
-    if not isinstance(data, dict) or not data:
-        raise InputError(
-            file,
-            "robots",
-            f"must be a non-empty mapping of robot name -> {{base, gripper_start}}, got {describe(data)}",
-        )
-    if len(data) > MAX_ROBOTS:
-        raise InputError(file, "robots", f"too many robots: {len(data)} (at most {MAX_ROBOTS})")
     robots: list[RobotSpec] = []
-    for name, spec in data.items():
+    for name, spec in _section(data, file, "robots", "robot name -> {base, gripper_start}", MAX_ROBOTS).items():
         path = join("robots", name)
         if not isinstance(name, str) or not ROBOT_NAME.fullmatch(name):
             raise InputError(
@@ -278,7 +261,7 @@ def _parse_can_do(data: object, file: str | None, path: str, objects: dict[str, 
     return entries
 
 
-def _vector(data: object, file: str | None, path: str) -> Vector:
+def _vector(data: object, file: str | None, path: str) -> Point:
     if not isinstance(data, list) or len(data) != 3:
         raise InputError(
             file, path, f"must be a list of three numbers [x, y, z] in metres, got {describe(data)}"
@@ -293,29 +276,28 @@ def _vector(data: object, file: str | None, path: str) -> Vector:
     return (values[0], values[1], values[2])
 
 
-def _on_table(point: Vector, file: str | None, path: str) -> Vector:
+def _on_table(point: Point, table: Table, file: str | None, path: str) -> Point:
     """Objects rest on the table top: refuse a point beside, under or high above it."""
     x, y, z = point
-    half_x = TABLE_LENGTH_X / 2 + TABLE_MARGIN
-    half_y = TABLE_WIDTH_Y / 2 + TABLE_MARGIN
-    if abs(x) > half_x or abs(y) > half_y:
+    if not table.covers(x, y, inset=-TABLE_MARGIN):
         raise InputError(
             file,
             path,
-            f"({x:g}, {y:g}) is off the table: |x| must be at most {half_x:g} and |y| at most {half_y:g} "
-            f"(table {TABLE_LENGTH_X:g} m x {TABLE_WIDTH_Y:g} m centred on the origin)",
+            f"({x:g}, {y:g}) is off the table: |x| must be at most {table.length_x / 2 + TABLE_MARGIN:g} and "
+            f"|y| at most {table.width_y / 2 + TABLE_MARGIN:g} "
+            f"(table {table.length_x:g} m x {table.width_y:g} m centred on the origin)",
         )
     low, high = OBJECT_Z_RANGE
     if not low <= z <= high:
         raise InputError(
             file,
             path,
-            f"z = {z:g} does not rest on the table top (z = {TABLE_TOP_Z:g}): it must be between {low:g} and {high:g}",
+            f"z = {z:g} does not rest on the table top (z = {table.top_z:g}): it must be between {low:g} and {high:g}",
         )
     return point
 
 
-def _in_work_area(point: Vector, z_range: tuple[float, float], file: str | None, path: str) -> None:
+def _in_work_area(point: Point, z_range: tuple[float, float], file: str | None, path: str) -> None:
     x, y, z = point
     if math.hypot(x, y) > WORK_AREA:
         raise InputError(

@@ -132,6 +132,22 @@ def check_keys(
             raise InputError(file, path, f"missing key {show(key)}")
 
 
+def name_and_description(data: dict, file: str | None, kind: str) -> tuple[str, str]:
+    """A task or scenario file's ``name`` (1 to 64 of :data:`NAME`'s characters) and its optional
+    ``description`` ("" when there is none); ``kind`` ("task", "scenario") is what the message calls it."""
+    name = data["name"]
+    if not isinstance(name, str) or not NAME.fullmatch(name):
+        raise InputError(
+            file,
+            "name",
+            f"the {kind} name must be 1 to 64 letters, digits, '_', '.' or '-', got {describe(name)}",
+        )
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise InputError(file, "description", f"must be a string, got {describe(description)}")
+    return name, description
+
+
 def join(path: str, key: object) -> str:
     text = key if isinstance(key, str) else show(key)
     return f"{path}.{text}" if path else text

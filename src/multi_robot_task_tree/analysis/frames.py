@@ -20,10 +20,10 @@ import numpy as np
 from multi_robot_task_tree.analysis.bag import BagRun
 from multi_robot_task_tree.analysis.bagfile import open_bag
 from multi_robot_task_tree.analysis.step_states import STATE_COLOURS, StepEvent, StepState, step_states
+from multi_robot_task_tree.camera import CameraIntrinsics, world_to_pixels
 from multi_robot_task_tree.errors import InputError
-from multi_robot_task_tree.vision.camera import CameraIntrinsics, Pose, compose
+from multi_robot_task_tree.geometry import Pose, compose
 from multi_robot_task_tree.vision.labels import FONT, PAD, SCALE, THICKNESS, place_labels
-from multi_robot_task_tree.vision.localise import world_to_pixels
 
 CAMERA = "/pr2/head_camera"
 WORLD = "world"

@@ -12,9 +12,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
+from ..geometry import Point, horizontal_distance  # Point: the protocol's type, importable from here too
 from ..tree.nodes import Behaviour
-
-Point = tuple[float, float, float]
 
 
 @dataclass
@@ -57,5 +56,4 @@ def carry_work(obj: Point, place: Point, handling_m: float = 0.1) -> float:
 
 def inverse_horizontal_distance(gripper: Point, obj: Point) -> float:
     """The default potential: closer objects are cheaper (1 / horizontal distance in metres)."""
-    distance = math.hypot(gripper[0] - obj[0], gripper[1] - obj[1])
-    return 1.0 / max(distance, 1e-3)
+    return 1.0 / max(horizontal_distance(gripper, obj), 1e-3)

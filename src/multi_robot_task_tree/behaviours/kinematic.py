@@ -10,12 +10,12 @@ than real time.
 
 from __future__ import annotations
 
+from ..geometry import Point
 from ..tree.nodes import Behaviour
 from .base import BehaviourResult
 from .kinematic_world import KinematicWorld
 from .motion import MotionPlan
 from .registry import behaviour_for
-from .world import Point
 
 
 class KinematicExecutor:

@@ -45,16 +45,13 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from ..errors import InputError
+from ..geometry import Point, as_point
+from ..objects import OBJECTS
 from ..sim.robots import model_for
+from ..tolerances import within_place_tolerance
 from .motion import DEFAULT_ROBOT_SPEED, MotionModel, MotionPlan
-from .world import Point, within_place_tolerance
 
 WORLD_FORMAT = "multi_robot_task_tree/kinematic-world/1"
-
-
-def _point(values: Any) -> Point:
-    x, y, z = (float(v) for v in values)
-    return (x, y, z)
 
 
 @dataclass(frozen=True)
@@ -202,8 +199,7 @@ def _sim_reach_now(scenario: Any) -> dict[str, list[str] | None]:
     robots = [r.name for r in scenario.robots]
     if not any(model_for(name) is not None for name in robots):
         return {name: None for name in robots}
-    from ..sim.objects import OBJECTS  # pybullet: loaded only for robots the sim has
-    from ..sim.reach import reach_table
+    from ..sim.reach import reach_table  # pybullet: loaded only for robots the sim has
 
     table = reach_table(scenario)
     reach: dict[str, list[str] | None] = {}
@@ -352,7 +348,7 @@ class KinematicWorld:
         entry = doc["objects"].get(name)
         if entry is None:
             return None
-        resting = _point(entry["resting"])
+        resting = as_point(entry["resting"])
         motion = self._latest_motion_of(doc, name)
         return motion.object_at(self.clock(), resting) if motion is not None else resting
 
@@ -368,7 +364,7 @@ class KinematicWorld:
 
     def place_of(self, name: str) -> Point | None:
         entry = self.store.read()["objects"].get(name)
-        return _point(entry["place"]) if entry is not None else None
+        return as_point(entry["place"]) if entry is not None else None
 
     def at_place(self, name: str) -> bool:
         position, place = self.object_position(name), self.place_of(name)
@@ -378,7 +374,7 @@ class KinematicWorld:
 
     def arm(self, robot: str) -> ArmRest:
         entry = self.store.read()["robots"][robot]
-        return ArmRest(_point(entry["base"]), _point(entry["home"]), _point(entry["gripper"]))
+        return ArmRest(as_point(entry["base"]), as_point(entry["home"]), as_point(entry["gripper"]))
 
     def reaches(self, robot: str, obj: str) -> bool:
         """Can ``robot``'s arm do ``obj`` (pick it where it lay at the start, put it at its place)?"""
@@ -394,7 +390,7 @@ class KinematicWorld:
         motion = self._motions(doc).get(robot)
         if motion is not None:
             return motion.gripper_at(self.clock())
-        return _point(doc["robots"][robot]["gripper"])
+        return as_point(doc["robots"][robot]["gripper"])
 
     def busy(self, robot: str) -> bool:
         motion = self.motion(robot)
@@ -414,8 +410,8 @@ class KinematicWorld:
             self._settle(doc, now)
             rest = doc["robots"][robot]
             model = self._model_in(doc)
-            plan = model.plan(robot, _point(rest["base"]), self._gripper_in(doc, robot, now), obj,
-                              _point(doc["objects"][obj]["resting"]), _point(place), _point(rest["home"]), now)
+            plan = model.plan(robot, as_point(rest["base"]), self._gripper_in(doc, robot, now), obj,
+                              as_point(doc["objects"][obj]["resting"]), as_point(place), as_point(rest["home"]), now)
             doc["motions"][robot] = plan.to_dict()
             outcome["result"] = plan
 
@@ -433,7 +429,7 @@ class KinematicWorld:
             plan, now = self._plan(robot, data), self.clock()
             if now >= plan.end:
                 return
-            resting = _point(doc["objects"][plan.obj]["resting"])
+            resting = as_point(doc["objects"][plan.obj]["resting"])
             cut = plan.cut(now, reason, resting)
             doc["motions"][robot] = cut.to_dict()
             outcome["result"] = cut
@@ -461,7 +457,7 @@ class KinematicWorld:
 
     def _gripper_in(self, doc: dict, robot: str, now: float) -> Point:
         data = doc["motions"].get(robot)
-        return self._plan(robot, data).gripper_at(now) if data else _point(doc["robots"][robot]["gripper"])
+        return self._plan(robot, data).gripper_at(now) if data else as_point(doc["robots"][robot]["gripper"])
 
     def _settle(self, doc: dict, now: float) -> None:
         """Fold every finished motion into where objects and arms rest, before a new motion starts."""
@@ -473,7 +469,7 @@ class KinematicWorld:
             doc["robots"][robot]["gripper"] = list(plan.gripper_at(plan.end))
             if latest[plan.obj] is plan:  # the object's latest motion says where it rests
                 entry = doc["objects"][plan.obj]
-                entry["resting"] = list(plan.object_at(plan.end, _point(entry["resting"])))
+                entry["resting"] = list(plan.object_at(plan.end, as_point(entry["resting"])))
 
 
 def _latest_by_object(plans: Mapping[str, MotionPlan]) -> dict[str, MotionPlan]:

@@ -31,9 +31,9 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ..errors import InputError
+from ..geometry import Point, as_point
 from ..resources import package_file
 from ..sim.robots import base_yaw, model_for
-from .world import Point
 
 PHASES = ("approach", "grasp", "lift", "carry", "place", "retreat")
 MODEL_FORMAT = "multi_robot_task_tree/motion-model/1"
@@ -51,11 +51,6 @@ def default_model_path() -> Path:
 
 def _lerp(a: Point, b: Point, t: float) -> Point:
     return (a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t)
-
-
-def _point(values) -> Point:
-    x, y, z = (float(v) for v in values)
-    return (x, y, z)
 
 
 def right_of(base: Point) -> Point:
@@ -226,10 +221,10 @@ class MotionPlan:
 
     @classmethod
     def from_dict(cls, data: Mapping) -> MotionPlan:
-        return cls(str(data["robot"]), str(data["object"]), _point(data["place"]),
-                   tuple(PhaseSpan(str(p), float(a), float(b), _point(o), _point(g)) for p, a, b, o, g in data["spans"]),
+        return cls(str(data["robot"]), str(data["object"]), as_point(data["place"]),
+                   tuple(PhaseSpan(str(p), float(a), float(b), as_point(o), as_point(g)) for p, a, b, o, g in data["spans"]),
                    _infinite(data["grasped_at"]), _infinite(data["released_at"]), float(data["grasp_offset"]),
-                   str(data["outcome"]), _point(data["drop"]) if data.get("drop") is not None else None)
+                   str(data["outcome"]), as_point(data["drop"]) if data.get("drop") is not None else None)
 
 
 def _finite(t: float) -> float | None:

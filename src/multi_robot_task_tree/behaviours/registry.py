@@ -26,11 +26,13 @@ from __future__ import annotations
 import importlib
 from typing import Any, ClassVar
 
+from ..checks import HOLDS, Check
+from ..geometry import Point
 from ..tree.loader import BEHAVIOURS
 from ..tree.nodes import Behaviour
 from .kinematic_world import KinematicWorld
 from .motion import MotionPlan
-from .world import HOLDS, Check, Point, World
+from .world import World
 
 REGISTRY: dict[str, BehaviourType] = {}
 

@@ -10,26 +10,19 @@ there). Every mode has one world with the same meaning:
 - kinematic: one shared world for all robot processes of a run
   (:mod:`multi_robot_task_tree.behaviours.kinematic_world`), in which their behaviours move objects.
 
-Pure Python: the protocol, the tolerance and the two checks every implementation shares.
+Pure Python: the protocol and the seen world. What "at its place" means is the package's
+(:mod:`multi_robot_task_tree.tolerances`), and a check's answer is a :class:`~multi_robot_task_tree.checks.Check`.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from typing import Protocol
 
-Point = tuple[float, float, float]
+from ..geometry import Point
+from ..tolerances import LIFTED_M, within_place_tolerance
 
-# An object seen this far above its place's height is off the table: in a gripper (a carried object's
-# bottom is 11 cm above the table; the tallest object's centre at rest is 5 cm above it).
-LIFTED_M = 0.06
 SOMEONE = "a robot"  # what a world that only sees objects says holds a lifted one
-
-# An object whose centre is this close to its place, horizontally, is at its place. The sim's
-# pick-and-place calls a placement a success within the same distance (MotionSettings.place_tolerance).
-PLACE_TOLERANCE_M = 0.02
 
 
 class World(Protocol):
@@ -48,33 +41,16 @@ class World(Protocol):
         in the world only once the arm that did it has finished (as it is in the robots' records)."""
 
     def at_place(self, name: str) -> bool:
-        """The object rests at its place (horizontally within :data:`PLACE_TOLERANCE_M`, in no gripper)."""
-
-
-def within_place_tolerance(position: Point, place: Point, tolerance: float = PLACE_TOLERANCE_M) -> bool:
-    """The one definition of "at its place": horizontal distance within ``tolerance``."""
-    return math.hypot(position[0] - place[0], position[1] - place[1]) <= tolerance
-
-
-@dataclass(frozen=True)
-class Check:
-    """The answer of a check against the world: whether it holds, and if not, why (for events and logs)."""
-
-    ok: bool
-    reason: str = ""
-
-    def __bool__(self) -> bool:
-        return self.ok
-
-
-HOLDS = Check(True)
+        """The object rests at its place (horizontally within
+        :data:`~multi_robot_task_tree.tolerances.PLACE_TOLERANCE_M`, in no gripper)."""
 
 
 class SeenWorld:
     """The world as a robot that finds objects by looking knows it (the vision service).
 
     ``position_of``: where the object was last seen (None: never). Seeing cannot tell whose gripper
-    holds an object, only that it is off the table: an object seen more than :data:`LIFTED_M` above its
+    holds an object, only that it is off the table: an object seen more than
+    :data:`~multi_robot_task_tree.tolerances.LIFTED_M` above its
     place's height is held by :data:`SOMEONE`.
     """
 

@@ -38,7 +38,7 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Protocol
 
-from ..behaviours.base import Point
+from ..geometry import Point
 from ..tree import activation
 from ..tree.nodes import Behaviour, Node, TaskTree
 

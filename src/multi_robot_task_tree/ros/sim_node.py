@@ -56,7 +56,8 @@ from ..msg import ObjectHolders, ObjectPoses, PickAndPlaceAction, PickAndPlaceFe
 from ..scenario import check_starts_apart, check_task_against_scenario, load_scenario
 from ..sim import PickAndPlaceMotion, World, check_scenario_reach
 from ..sim.robots import model_for
-from ..sim.table import LEG_SIZE, TABLE_COLOUR, TABLE_SIZE, TABLE_THICKNESS, TABLE_TOP_Z
+from ..sim.table import LEG_SIZE, TABLE_COLOUR, TABLE_THICKNESS
+from ..table import TABLE
 from ..tree.loader import load_task
 from . import frames
 from .cli import init_node, start_node
@@ -257,7 +258,7 @@ class SimNode:
     def publish_static(self, places: dict[str, tuple[float, float, float]]) -> None:
         """The frames that never move, in one latched message (a second one would replace the first)."""
         stamp = rospy.Time.from_sec(self.world.sim_time)
-        transforms = [to_transform(frames.WORLD, frames.TABLE, (0.0, 0.0, TABLE_TOP_Z), (0, 0, 0, 1), stamp)]
+        transforms = [to_transform(frames.WORLD, frames.TABLE, (0.0, 0.0, TABLE.top_z), (0, 0, 0, 1), stamp)]
         for robot in self.world.robot_names:
             base, yaw = self.world.base_pose(robot)
             transforms.append(to_transform(frames.WORLD, frames.robot_frame(robot, frames.ROBOT_ROOT), base,
@@ -336,9 +337,9 @@ class SimNode:
 def scene_markers() -> MarkerArray:
     """The table (top and legs) for rviz, in the ``table`` frame: what no URDF describes."""
     array = MarkerArray()
-    half_x, half_y = TABLE_SIZE[0] / 2, TABLE_SIZE[1] / 2
-    leg = TABLE_TOP_Z - TABLE_THICKNESS
-    boxes = [((0.0, 0.0, -TABLE_THICKNESS / 2), (TABLE_SIZE[0], TABLE_SIZE[1], TABLE_THICKNESS))]
+    half_x, half_y = TABLE.size[0] / 2, TABLE.size[1] / 2
+    leg = TABLE.top_z - TABLE_THICKNESS
+    boxes = [((0.0, 0.0, -TABLE_THICKNESS / 2), (TABLE.size[0], TABLE.size[1], TABLE_THICKNESS))]
     boxes += [((sx * (half_x - LEG_SIZE), sy * (half_y - LEG_SIZE), -TABLE_THICKNESS - leg / 2),
                (LEG_SIZE, LEG_SIZE, leg)) for sx in (-1, 1) for sy in (-1, 1)]
     for k, (centre, size) in enumerate(boxes):
@@ -359,7 +360,7 @@ def show_table(world: World) -> None:
     import pybullet as p
 
     p.resetDebugVisualizerCamera(cameraDistance=1.2, cameraYaw=0.0, cameraPitch=-52.0,
-                                 cameraTargetPosition=(0.0, 0.0, TABLE_TOP_Z), physicsClientId=world.client)
+                                 cameraTargetPosition=(0.0, 0.0, TABLE.top_z), physicsClientId=world.client)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -15,8 +15,9 @@ import time
 
 import rospy
 
-from ..behaviours.world import Point, within_place_tolerance
+from ..geometry import Point
 from ..msg import ObjectHolders, ObjectPoses
+from ..tolerances import within_place_tolerance
 
 
 class SimWorldClient:

@@ -41,11 +41,13 @@ import tf2_ros
 from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import CameraInfo, Image
 
+from ..camera import CameraIntrinsics
 from ..errors import InputError
+from ..geometry import Pose
 from ..msg import Detection as DetectionMsg
 from ..msg import ObjectPoses
 from ..srv import GetObjectPose, GetObjectPoseResponse, ListObjects, ListObjectsResponse
-from ..vision.camera import CameraIntrinsics, Pose
+from ..table import TABLE
 from ..vision.frames import Frame
 from ..vision.model_file import default_model_path
 from ..vision.pipeline import Detection, FrameResult, annotate
@@ -55,8 +57,6 @@ from ..vision.table import TableTop
 from . import frames
 from .cli import init_node, start_node
 from .conversions import image_array, image_msg, to_pose, transform_to_tuple
-
-DEFAULT_TABLE_SIZE = (0.9, 1.2)  # the sim's table (sim/table.py); a test keeps the two equal
 
 
 class TopicCamera:
@@ -287,7 +287,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         camera_ns = args.camera or rospy.get_param("~camera", "/pr2/head_camera")
         world_frame = rospy.get_param("~world_frame", frames.WORLD)
-        table_size = _table_size(rospy.get_param("~table_size", list(DEFAULT_TABLE_SIZE)))
+        table_size = _table_size(rospy.get_param("~table_size", list(TABLE.size)))
         robots_param = args.robots if args.robots is not None else rospy.get_param("~robots", None)
         robots = ([r.strip() for r in str(robots_param).split(",") if r.strip()] if robots_param is not None
                   else described_robots())

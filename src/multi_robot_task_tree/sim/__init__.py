@@ -15,14 +15,12 @@ from typing import Any
 
 _EXPORTS = {
     "CameraFrame": "camera",
-    "CameraIntrinsics": "camera",
     "HeadCamera": "camera",
     "MotionResult": "pick_and_place",
     "MotionSettings": "pick_and_place",
     "Phase": "pick_and_place",
     "PickAndPlaceMotion": "pick_and_place",
     "ReachChecker": "reach",
-    "ReachVerdict": "reach",
     "check_scenario_reach": "reach",
     "reach_table": "reach",
     "reachable": "reach",

@@ -20,7 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 
-from multi_robot_task_tree.sim.geometry import Pose, Quat, Vec3, lerp, min_jerk, quat_angle, slerp, vec3
+from multi_robot_task_tree.geometry import Point, Pose, Quat, as_point
+from multi_robot_task_tree.sim.geometry import lerp, min_jerk, quat_angle, slerp
 from multi_robot_task_tree.sim.robots import RobotModel
 
 POSITION_TOLERANCE = 0.005  # m: an IK solution further than this from the target is a failure
@@ -61,7 +62,7 @@ class IkSolution:
 class IkSolver:
     """Inverse and forward kinematics of one robot's right arm, on a private shadow copy."""
 
-    def __init__(self, model: RobotModel, base_position: Vec3, base_orientation: Quat):
+    def __init__(self, model: RobotModel, base_position: Point, base_orientation: Quat):
         self.model = model
         self.client = p.connect(p.DIRECT)
         self.body = p.loadURDF(
@@ -105,9 +106,9 @@ class IkSolver:
         """Tool pose in the world frame for the arm joint values ``arm_q``."""
         self._set(arm_q)
         state = p.getLinkState(self.body, self.tool, computeForwardKinematics=True, physicsClientId=self.client)
-        return vec3(state[4]), (state[5][0], state[5][1], state[5][2], state[5][3])
+        return as_point(state[4]), (state[5][0], state[5][1], state[5][2], state[5][3])
 
-    def solve(self, position: Vec3, orientation: Quat, seed: Sequence[float] | None = None,
+    def solve(self, position: Point, orientation: Quat, seed: Sequence[float] | None = None,
               iterations: int = 20) -> IkSolution:
         """Joint values putting the tool at ``position`` with ``orientation``, starting from ``seed``."""
         q = np.array(seed if seed is not None else self.model.rest_pose, dtype=float)
@@ -176,7 +177,7 @@ class PlanningError(Exception):
 class Arm:
     """The right arm of one robot in the world: reads joints, plans, and drives the joint motors."""
 
-    def __init__(self, client: int, body: int, model: RobotModel, base_position: Vec3, base_orientation: Quat):
+    def __init__(self, client: int, body: int, model: RobotModel, base_position: Point, base_orientation: Quat):
         self.client = client
         self.body = body
         self.model = model
@@ -208,7 +209,7 @@ class Arm:
 
     def tool_pose(self) -> Pose:
         state = p.getLinkState(self.body, self.tool, computeForwardKinematics=True, physicsClientId=self.client)
-        return vec3(state[4]), (state[5][0], state[5][1], state[5][2], state[5][3])
+        return as_point(state[4]), (state[5][0], state[5][1], state[5][2], state[5][3])
 
     def finger_opening(self) -> float:
         return float(p.getJointState(self.body, self.finger_joints[0], physicsClientId=self.client)[0])

@@ -17,24 +17,16 @@ by :data:`LINK_TO_OPTICAL`.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
 import pybullet as p
 
-from multi_robot_task_tree.sim.geometry import Pose, Vec3, compose, vec3
-from multi_robot_task_tree.sim.table import TABLE_SIZE, TABLE_TOP_Z
-from multi_robot_task_tree.vision.camera import CameraIntrinsics
-from multi_robot_task_tree.vision.frames import Frame, RenderFn
-from multi_robot_task_tree.vision.table import TableTop
+from multi_robot_task_tree.camera import CameraIntrinsics, pixels_to_world
+from multi_robot_task_tree.geometry import Point, Pose, as_point, compose
 
 # optical frame in the camera link frame: optical z = link x, optical x = -link y, optical y = -link z
 LINK_TO_OPTICAL: Pose = ((0.0, 0.0, 0.0), (-0.5, 0.5, -0.5, 0.5))
-
-
-# the sim's table, as the vision pipeline is told it
-SIM_TABLE = TableTop(((0.0, 0.0, TABLE_TOP_Z), (0.0, 0.0, 0.0, 1.0)), TABLE_SIZE)
 
 
 @dataclass
@@ -81,7 +73,7 @@ class HeadCamera:
         return list(p.computeViewMatrix(eye, target.tolist(), up.tolist()))
 
     def render(self, client: int, link_pose: Pose, renderer: int = p.ER_TINY_RENDERER,
-               light_direction: Vec3 | None = None, segmentation: bool = True) -> CameraFrame:
+               light_direction: Point | None = None, segmentation: bool = True) -> CameraFrame:
         """One frame. Without ``segmentation`` (about 15% faster) the mask is all -1."""
         kwargs: dict[str, object] = {}
         if light_direction is not None:
@@ -106,33 +98,8 @@ class HeadCamera:
             mask = np.full((self.height, self.width), -1, dtype=np.int32)
         return CameraFrame(rgb, depth, mask, link_pose, self.intrinsics)
 
-    def pixel_to_world(self, frame: CameraFrame, u: float, v: float, depth: float) -> Vec3:
+    def pixel_to_world(self, frame: CameraFrame, u: float, v: float, depth: float) -> Point:
         """World point seen at pixel (u, v) (column, row) at ``depth`` metres along the optical axis."""
-        k = frame.intrinsics
-        point_optical = ((u - k.cx) * depth / k.fx, (v - k.cy) * depth / k.fy, depth)
-        world, _ = compose(frame.optical_pose, (vec3(point_optical), (0.0, 0.0, 0.0, 1.0)))
-        return world
+        return as_point(pixels_to_world(np.array([u]), np.array([v]), np.array([depth]), frame.intrinsics,
+                                        frame.optical_pose)[0])
 
-
-def frame_from_camera(frame: CameraFrame, robot_bodies: Iterable[int] = (), stamp: float = 0.0) -> Frame:
-    """A pipeline frame from a render; ``robot_bodies`` (their segmentation) become the self-filter mask."""
-    bodies = list(robot_bodies)
-    mask = np.isin(frame.segmentation, bodies) if bodies else None
-    return Frame(frame.rgb, frame.depth.astype(np.float32, copy=False), frame.intrinsics,
-                 frame.optical_pose, SIM_TABLE, self_mask=mask, stamp=stamp)
-
-
-def world_render_fn(world, robot: str = "pr2") -> RenderFn:
-    """Frames of ``robot``'s head camera in a sim :class:`~multi_robot_task_tree.sim.world.World`, in this
-    process (tests and evaluation; the ROS vision node reads the camera topics instead).
-
-    The world's lock is held while rendering (``World.render_head_camera`` takes it), so a thread stepping
-    physics sees one consistent scene per frame.
-    """
-    robot_names = set(world.robot_names)
-    robot_bodies = [body for body, name in world.body_names().items() if name in robot_names]
-
-    def render() -> Frame:
-        return frame_from_camera(world.render_head_camera(robot=robot), robot_bodies, world.sim_time)
-
-    return render

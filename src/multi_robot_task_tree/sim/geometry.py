@@ -1,4 +1,8 @@
-"""Small pose helpers shared by the arm, the motion and the camera (quaternions are pybullet's x, y, z, w)."""
+"""The sim's pose helpers: pybullet's own transforms where they feed physics, and the motion's time scaling.
+
+The types (:data:`~multi_robot_task_tree.geometry.Point`, ``Quat``, ``Pose``) and the numpy pose arithmetic are the
+package's (``multi_robot_task_tree.geometry``); quaternions are x, y, z, w there and here.
+"""
 
 from __future__ import annotations
 
@@ -7,18 +11,7 @@ from collections.abc import Sequence
 
 import pybullet as p
 
-Vec3 = tuple[float, float, float]
-Quat = tuple[float, float, float, float]
-Pose = tuple[Vec3, Quat]
-
-
-def vec3(values: Sequence[float]) -> Vec3:
-    x, y, z = (float(v) for v in values)
-    return (x, y, z)
-
-
-def distance(a: Sequence[float], b: Sequence[float]) -> float:
-    return math.dist(a, b)
+from multi_robot_task_tree.geometry import Point, Pose, Quat, as_point
 
 
 def top_down_quat(yaw: float) -> Quat:
@@ -43,8 +36,8 @@ def slerp(a: Sequence[float], b: Sequence[float], fraction: float) -> Quat:
     return (q[0], q[1], q[2], q[3])
 
 
-def lerp(a: Sequence[float], b: Sequence[float], fraction: float) -> Vec3:
-    return vec3([x + (y - x) * fraction for x, y in zip(a, b, strict=True)])
+def lerp(a: Sequence[float], b: Sequence[float], fraction: float) -> Point:
+    return as_point([x + (y - x) * fraction for x, y in zip(a, b, strict=True)])
 
 
 def yaw_of(quat: Sequence[float]) -> float:
@@ -66,9 +59,4 @@ def relative_pose(parent: Pose, child: Pose) -> Pose:
     """``child`` expressed in the frame of ``parent``."""
     inv_pos, inv_orn = p.invertTransform(parent[0], parent[1])
     pos, orn = p.multiplyTransforms(inv_pos, inv_orn, child[0], child[1])
-    return vec3(pos), (orn[0], orn[1], orn[2], orn[3])
-
-
-def compose(parent: Pose, local: Pose) -> Pose:
-    pos, orn = p.multiplyTransforms(parent[0], parent[1], local[0], local[1])
-    return vec3(pos), (orn[0], orn[1], orn[2], orn[3])
+    return as_point(pos), (orn[0], orn[1], orn[2], orn[3])

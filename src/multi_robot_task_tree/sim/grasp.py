@@ -9,15 +9,15 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+from multi_robot_task_tree.objects import OBJECTS, ObjectShape
 from multi_robot_task_tree.sim.geometry import wrap_angle
-from multi_robot_task_tree.sim.objects import OBJECTS, ObjectShape
-from multi_robot_task_tree.sim.table import TABLE_TOP_Z
+from multi_robot_task_tree.table import TABLE
 
 FINGERTIP_BELOW_TOOL = 0.02  # m: the tool frame sits this far up from the fingertips (see the URDFs)
 FINGERTIP_CLEARANCE = 0.006  # m the fingertips stay above the table
 MAX_GRIP_DEPTH = 0.03  # m: the tool goes at most this far below the object's top
-TRAVEL_Z = TABLE_TOP_Z + 0.17  # tool height for moves over the table: fingertips clear a standing cup
-GRASP_FLOOR_Z = TABLE_TOP_Z + FINGERTIP_BELOW_TOOL + FINGERTIP_CLEARANCE
+TRAVEL_Z = TABLE.top_z + 0.17  # tool height for moves over the table: fingertips clear a standing cup
+GRASP_FLOOR_Z = TABLE.top_z + FINGERTIP_BELOW_TOOL + FINGERTIP_CLEARANCE
 
 
 def grasp_tool_z(top: float, bottom: float) -> float:
@@ -29,7 +29,7 @@ def grasp_tool_z(top: float, bottom: float) -> float:
 def resting_grasp_tool_z(name: str) -> float:
     """:func:`grasp_tool_z` for ``name`` standing upright on the table."""
     height = OBJECTS[name].size[2]
-    return grasp_tool_z(TABLE_TOP_Z + height, TABLE_TOP_Z)
+    return grasp_tool_z(TABLE.top_z + height, TABLE.top_z)
 
 
 def finger_yaw(shape: ObjectShape, object_yaw: float, natural_yaw: float) -> float:

@@ -31,18 +31,10 @@ from enum import StrEnum
 
 import pybullet as p
 
-from multi_robot_task_tree.behaviours.world import PLACE_TOLERANCE_M
+from multi_robot_task_tree.geometry import Point, Pose, Quat, as_point, compose, horizontal_distance
+from multi_robot_task_tree.objects import OBJECTS
 from multi_robot_task_tree.sim.arm import PlanningError
-from multi_robot_task_tree.sim.geometry import (
-    Pose,
-    Quat,
-    Vec3,
-    compose,
-    relative_pose,
-    top_down_quat,
-    vec3,
-    yaw_of,
-)
+from multi_robot_task_tree.sim.geometry import relative_pose, top_down_quat, yaw_of
 from multi_robot_task_tree.sim.grasp import (
     TRAVEL_Z,
     choose_finger_yaw,
@@ -50,10 +42,9 @@ from multi_robot_task_tree.sim.grasp import (
     grasp_tool_z,
     natural_yaw,
 )
-from multi_robot_task_tree.sim.objects import OBJECTS
 from multi_robot_task_tree.sim.reach import check_reach
-from multi_robot_task_tree.sim.table import TABLE_TOP_Z
 from multi_robot_task_tree.sim.world import World
+from multi_robot_task_tree.tolerances import PLACE_TOLERANCE_M
 
 
 class Phase(StrEnum):
@@ -98,16 +89,23 @@ class _Failure(Exception):
     pass
 
 
+@dataclass(frozen=True)
+class _Grip:
+    """How the held object hangs from the tool, measured as the grasp closed."""
+
+    object_pose: Pose  # the object's pose then (its tilt at the end is measured against it)
+    tool: Point  # the tool's position then
+    hang: float  # the tool's height above the object's bottom
+    centre_above_bottom: float  # the object's centre above its bottom
+    offset: tuple[float, float]  # the object's centre from the tool, horizontally (x, y)
+
+
 def _tilt(orientation: Quat, reference: Quat) -> float:
     """Angle between the object's up axis now and in ``reference`` (rotations about the vertical ignored)."""
     up_now = p.getMatrixFromQuaternion(orientation)[2::3]
     up_ref = p.getMatrixFromQuaternion(reference)[2::3]
     dot = sum(a * b for a, b in zip(up_now, up_ref, strict=True))
     return math.acos(max(-1.0, min(1.0, dot)))
-
-
-def _horizontal(a: Sequence[float], b: Sequence[float]) -> float:
-    return math.hypot(a[0] - b[0], a[1] - b[1])
 
 
 class PickAndPlaceMotion:
@@ -122,7 +120,7 @@ class PickAndPlaceMotion:
         self.world = world
         self.robot = robot
         self.object_name = object_name
-        self.place = vec3(place)
+        self.place = as_point(place)
         self.settings = settings or MotionSettings()
         self.phase: Phase | None = None
         self.result: MotionResult | None = None
@@ -152,12 +150,12 @@ class PickAndPlaceMotion:
             return f"{name} is held by {holder}"
         ik = world.arm(robot).ik
         base = world.base_pose(robot)[0]
-        verdict = check_reach(ik, base, self.place, name)
+        verdict = check_reach(ik, base, self.place, name, world.table)
         if not verdict:
             x, y, z = self.place
             return f"place pose ({x:.3f}, {y:.3f}, {z:.3f}) is out of reach of {robot}: {verdict.reason}"
         position, _ = world.object_pose(name)
-        verdict = check_reach(ik, base, position, name)
+        verdict = check_reach(ik, base, position, name, world.table)
         if not verdict:
             return (f"{name} at ({position[0]:.3f}, {position[1]:.3f}, {position[2]:.3f}) is out of reach of "
                     f"{robot}: {verdict.reason}")
@@ -217,10 +215,25 @@ class PickAndPlaceMotion:
 
     # -- the motion --------------------------------------------------------------------------------------
     def _run(self) -> Generator[None, None, None]:
+        """The whole motion, phase by phase; each phase is a generator the world advances a physics step a time."""
+        base = self.world.base_pose(self.robot)[0]
+        down, opening = yield from self._approach(base)
+        grip = yield from self._grasp()
+        carry_z = yield from self._lift(grip, down)
+        place_tool, bottom_at_release = yield from self._carry(grip, down, carry_z)
+        yield from self._place(place_tool, down, opening)
+        yield from self._retreat(place_tool, down, base)
+        self._check_placed(grip, bottom_at_release)
+        self._finish(True)
+
+    def _approach(self, base: Point) -> Generator[None, None, tuple[Quat, float]]:
+        """Open the fingers, go over the object at travel height, descend to the grasp pose.
+
+        Returns the top-down tool orientation (its finger yaw chosen for the object and its neighbours)
+        and the finger opening, which the rest of the motion keeps.
+        """
         s, world, arm, name = self.settings, self.world, self.arm, self.object_name
         shape = OBJECTS[name]
-        base = world.base_pose(self.robot)[0]
-
         self.phase = Phase.APPROACH
         opening = finger_opening(shape, arm.model.finger_open)
         arm.command_fingers(opening)
@@ -233,67 +246,91 @@ class PickAndPlaceMotion:
         down = top_down_quat(yaw)
         grasp_z = grasp_tool_z(high[2], low[2])
         tool = arm.tool_pose()[0]
-        if tool[2] < TRAVEL_Z - 0.01 and _horizontal(tool, position) > 0.03:
+        if tool[2] < TRAVEL_Z - 0.01 and horizontal_distance(tool, position) > 0.03:
             yield from self._move((tool[0], tool[1], TRAVEL_Z), down, "travel height", s.coarse_tolerance)
         yield from self._move((position[0], position[1], max(grasp_z + s.hover, TRAVEL_Z)), down,
                               "above the object", s.coarse_tolerance)
         position, _ = world.object_pose(name)  # where it is now, in case it was nudged
         yield from self._move((position[0], position[1], grasp_z), down, "the grasp pose", s.fine_tolerance)
+        return down, opening
 
+    def _grasp(self) -> Generator[None, None, _Grip]:
+        """Close the fingers, then hold the object with a fixed constraint; how it hangs from the tool."""
+        world, arm, name = self.world, self.arm, self.object_name
         self.phase = Phase.GRASP
         world.set_gripper_contacts(self.robot, name, False)
-        arm.command_fingers(max(0.0, shape.grasp_width / 2 - 0.002))
-        yield from self._wait(s.grasp_time)
+        arm.command_fingers(max(0.0, OBJECTS[name].grasp_width / 2 - 0.002))
+        yield from self._wait(self.settings.grasp_time)
         world.grasp(self.robot, name)
         tool_pose, object_pose = arm.tool_pose(), world.object_pose(name)
         self._hold = relative_pose(tool_pose, object_pose)
-        hang = tool_pose[0][2] - world.object_bottom(name)  # tool height above the object's bottom
-        centre_above_bottom = object_pose[0][2] - world.object_bottom(name)
-        offset = [object_pose[0][k] - tool_pose[0][k] for k in range(2)]
+        bottom = world.object_bottom(name)
+        return _Grip(object_pose, tool_pose[0], hang=tool_pose[0][2] - bottom,
+                     centre_above_bottom=object_pose[0][2] - bottom,
+                     offset=(object_pose[0][0] - tool_pose[0][0], object_pose[0][1] - tool_pose[0][1]))
 
+    def _lift(self, grip: _Grip, down: Quat) -> Generator[None, None, float]:
+        """Straight up to the carry height, where the object's bottom clears the others; returns that height."""
+        s = self.settings
         self.phase = Phase.LIFT
-        carry_z = max(TRAVEL_Z, TABLE_TOP_Z + s.carry_clearance + hang)
-        here = tool_pose[0]
-        yield from self._move((here[0], here[1], carry_z), down, "the lift pose", s.coarse_tolerance)
+        carry_z = max(TRAVEL_Z, self.world.table.top_z + s.carry_clearance + grip.hang)
+        yield from self._move((grip.tool[0], grip.tool[1], carry_z), down, "the lift pose", s.coarse_tolerance)
+        return carry_z
 
+    def _carry(self, grip: _Grip, down: Quat, carry_z: float) -> Generator[None, None, tuple[Point, float]]:
+        """To the pause point beside and above the place pose, a pause, then above the place pose.
+
+        Returns the tool's place pose and the height of the object's bottom at release.
+        """
+        s, place = self.settings, self.place
         self.phase = Phase.CARRY
-        bottom_at_release = max(self.place[2] - centre_above_bottom, TABLE_TOP_Z) + s.release_gap
-        place_tool = (self.place[0] - offset[0], self.place[1] - offset[1], bottom_at_release + hang)
-        right = world.right_direction(self.robot)
+        bottom_at_release = max(place[2] - grip.centre_above_bottom, self.world.table.top_z) + s.release_gap
+        place_tool = (place[0] - grip.offset[0], place[1] - grip.offset[1], bottom_at_release + grip.hang)
+        right = self.world.right_direction(self.robot)
         pause = (place_tool[0] + s.pause_right * right[0], place_tool[1] + s.pause_right * right[1],
                  carry_z + s.pause_up)
         yield from self._move(pause, down, "the pause point beside the place pose", s.coarse_tolerance)
         yield from self._wait(s.pause_time)
         yield from self._move((place_tool[0], place_tool[1], max(carry_z, place_tool[2] + s.hover)), down,
                               "above the place pose", s.coarse_tolerance)
+        return place_tool, bottom_at_release
 
+    def _place(self, place_tool: Point, down: Quat, opening: float) -> Generator[None, None, None]:
+        """Down to the place pose, open, let go."""
         self.phase = Phase.PLACE
-        yield from self._move(place_tool, down, "the place pose", s.fine_tolerance)
-        world.release(self.robot)
+        yield from self._move(place_tool, down, "the place pose", self.settings.fine_tolerance)
+        self.world.release(self.robot)
         self._hold = None
-        arm.command_fingers(opening)
-        yield from self._wait(s.release_time)
+        self.arm.command_fingers(opening)
+        yield from self._wait(self.settings.release_time)
 
+    def _retreat(self, place_tool: Point, down: Quat, base: Point) -> Generator[None, None, None]:
+        """Straight up, then (``park``) back to the robot's home pose, out of the others' way."""
+        s = self.settings
         self.phase = Phase.RETREAT
         yield from self._move((place_tool[0], place_tool[1], place_tool[2] + s.retreat_up), down,
                               "the retreat pose", s.coarse_tolerance)
         if s.park:
-            home = world.home_position(self.robot)
+            home = self.world.home_position(self.robot)
             yield from self._move(home, top_down_quat(natural_yaw(base, home)), "its home pose",
                                   s.coarse_tolerance)
+
+    def _check_placed(self, grip: _Grip, bottom_at_release: float) -> None:
+        """Where the object ended: at its place, upright, on the table (unless it was put on something)."""
+        s, world, name = self.settings, self.world, self.object_name
+        table_top = world.table.top_z
         final, _ = world.object_pose(name)
-        miss = _horizontal(final, self.place)
+        miss = horizontal_distance(final, self.place)
         if miss > s.place_tolerance:
             raise _Failure(f"{name} ended {100 * miss:.1f} cm from its place pose")
-        tilt = _tilt(world.object_pose(name)[1], object_pose[1])
+        tilt = _tilt(world.object_pose(name)[1], grip.object_pose[1])
         if tilt > s.max_tilt:
             raise _Failure(f"{name} tipped over at its place pose ({math.degrees(tilt):.0f} deg)")
         bottom = world.object_bottom(name)
-        if bottom_at_release - s.release_gap <= TABLE_TOP_Z + 0.005 and bottom > TABLE_TOP_Z + s.place_tolerance:
-            raise _Failure(f"{name} ended on top of something, {100 * (bottom - TABLE_TOP_Z):.1f} cm above the table")
-        self._finish(True)
+        if bottom_at_release - s.release_gap <= table_top + 0.005 and bottom > table_top + s.place_tolerance:
+            raise _Failure(f"{name} ended on top of something, {100 * (bottom - table_top):.1f} cm above the table")
 
-    def _move(self, position: Vec3, orientation: Quat, what: str, tolerance: float) -> Generator[None, None, None]:
+    def _move(self, position: Point, orientation: Quat, what: str, tolerance: float) -> Generator[None, None, None]:
         """Follow a straight tool line from where the tool is now to ``position``."""
         arm = self.arm
         try:

@@ -9,14 +9,16 @@ launch, before any node starts, with an error that names the file and the field.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import pybullet as p
 
+from multi_robot_task_tree.checks import Check
 from multi_robot_task_tree.errors import InputError
+from multi_robot_task_tree.geometry import Point, as_point
+from multi_robot_task_tree.objects import OBJECTS
 from multi_robot_task_tree.sim.arm import IkSolver
-from multi_robot_task_tree.sim.geometry import Vec3, top_down_quat, vec3
+from multi_robot_task_tree.sim.geometry import top_down_quat
 from multi_robot_task_tree.sim.grasp import (
     GRASP_FLOOR_Z,
     TRAVEL_Z,
@@ -24,24 +26,14 @@ from multi_robot_task_tree.sim.grasp import (
     resting_grasp_tool_z,
     yaw_candidates,
 )
-from multi_robot_task_tree.sim.objects import OBJECTS
 from multi_robot_task_tree.sim.robots import ROBOTS, base_yaw, model_for
-from multi_robot_task_tree.sim.table import TABLE_SIZE, TABLE_TOP_Z, on_table
+from multi_robot_task_tree.sim.table import ON_TABLE_INSET
+from multi_robot_task_tree.table import TABLE, Table
 
-DEFAULT_BASES: dict[str, Vec3] = {"pr2": (-0.75, 0.0, 0.0), "baxter": (0.75, 0.0, 0.0)}
-TABLE_MARGIN = 0.02
-
-
-@dataclass(frozen=True)
-class ReachVerdict:
-    ok: bool
-    reason: str = ""
-
-    def __bool__(self) -> bool:
-        return self.ok
+DEFAULT_BASES: dict[str, Point] = {"pr2": (-0.75, 0.0, 0.0), "baxter": (0.75, 0.0, 0.0)}
 
 
-def check_tool_positions(ik: IkSolver, base: Sequence[float], points: Iterable[Vec3]) -> ReachVerdict:
+def check_tool_positions(ik: IkSolver, base: Sequence[float], points: Iterable[Point]) -> Check:
     """Every point reachable top-down with one common finger yaw (tried: natural, +-45, 90 deg)."""
     points = list(points)
     nat = natural_yaw(base, points[0])
@@ -59,27 +51,27 @@ def check_tool_positions(ik: IkSolver, base: Sequence[float], points: Iterable[V
                 break
             seed = solution.q
         else:
-            return ReachVerdict(True)
-    return ReachVerdict(False, worst)
+            return Check(True)
+    return Check(False, worst)
 
 
 def check_reach(ik: IkSolver, base: Sequence[float], position: Sequence[float],
-                object_name: str | None = None) -> ReachVerdict:
-    """Can the arm grasp (or set down) ``object_name`` at ``position`` (its centre, world frame)?
+                object_name: str | None = None, table: Table = TABLE) -> Check:
+    """Can the arm grasp (or set down) ``object_name`` at ``position`` (its centre, world frame) on ``table``?
 
     Without an object name, ``position`` is taken as the tool position itself.
     """
-    x, y, z = vec3(position)
-    if not on_table(x, y, margin=TABLE_MARGIN):
-        return ReachVerdict(
+    x, y, z = as_point(position)
+    if not table.covers(x, y, inset=ON_TABLE_INSET):
+        return Check(
             False,
-            f"({x:.3f}, {y:.3f}) is not over the table (|x| <= {TABLE_SIZE[0] / 2 - TABLE_MARGIN:.2f}, "
-            f"|y| <= {TABLE_SIZE[1] / 2 - TABLE_MARGIN:.2f})",
+            f"({x:.3f}, {y:.3f}) is not over the table (|x| <= {table.length_x / 2 - ON_TABLE_INSET:.2f}, "
+            f"|y| <= {table.width_y / 2 - ON_TABLE_INSET:.2f})",
         )
-    if z < TABLE_TOP_Z - 0.005:
-        return ReachVerdict(False, f"z = {z:.3f} is below the table top ({TABLE_TOP_Z})")
+    if z < table.top_z - 0.005:
+        return Check(False, f"z = {z:.3f} is below the table top ({table.top_z})")
     if object_name is not None and object_name in OBJECTS:
-        resting_centre = TABLE_TOP_Z + OBJECTS[object_name].half_height
+        resting_centre = table.top_z + OBJECTS[object_name].half_height
         grasp_z = resting_grasp_tool_z(object_name) + max(0.0, z - resting_centre)
     else:
         grasp_z = max(z, GRASP_FLOOR_Z)
@@ -87,10 +79,12 @@ def check_reach(ik: IkSolver, base: Sequence[float], position: Sequence[float],
 
 
 class ReachChecker:
-    """Reach checks for robots at given bases, each with its own kinematic shadow (close() when done)."""
+    """Reach checks for robots at given bases over ``table``, each with its own kinematic shadow (close() when
+    done)."""
 
-    def __init__(self, bases: Mapping[str, Sequence[float]] | None = None):
-        self.bases = {name: vec3(base) for name, base in (bases or DEFAULT_BASES).items()}
+    def __init__(self, bases: Mapping[str, Sequence[float]] | None = None, table: Table = TABLE):
+        self.bases = {name: as_point(base) for name, base in (bases or DEFAULT_BASES).items()}
+        self.table = table
         self._solvers: dict[str, IkSolver] = {}
 
     def solver(self, robot: str) -> IkSolver:
@@ -103,8 +97,8 @@ class ReachChecker:
             self._solvers[robot] = IkSolver(model, base, orientation)
         return self._solvers[robot]
 
-    def check(self, robot: str, position: Sequence[float], object_name: str | None = None) -> ReachVerdict:
-        return check_reach(self.solver(robot), self.bases[robot], position, object_name)
+    def check(self, robot: str, position: Sequence[float], object_name: str | None = None) -> Check:
+        return check_reach(self.solver(robot), self.bases[robot], position, object_name, self.table)
 
     def close(self) -> None:
         for solver in self._solvers.values():
@@ -121,7 +115,7 @@ class ReachChecker:
 def reachable(robot: str, position: Sequence[float], base: Sequence[float] | None = None,
               object_name: str | None = None) -> bool:
     """True when ``robot`` (at ``base``, default its usual side of the table) can grasp at ``position``."""
-    base = vec3(base) if base is not None else DEFAULT_BASES[robot]
+    base = as_point(base) if base is not None else DEFAULT_BASES[robot]
     with ReachChecker({robot: base}) as checker:
         return checker.check(robot, position, object_name).ok
 
@@ -138,12 +132,16 @@ def may_do(can_do: Sequence[str] | None, object_name: str) -> bool:
     return can_do is None or object_name in can_do or any(entry.endswith(f"({object_name})") for entry in can_do)
 
 
-def reach_table(scenario: Any) -> dict[tuple[str, str, str], ReachVerdict]:
+def _table(scenario: Any) -> Table:
+    return _get(scenario, "table") or TABLE
+
+
+def reach_table(scenario: Any) -> dict[tuple[str, str, str], Check]:
     """(robot, object, "position" | "place") -> verdict, for every robot the scenario lets do the object."""
     robots = list(_get(scenario, "robots") or [])
     bases = {_get(r, "name"): _get(r, "base") for r in robots if model_for(_get(r, "name"))}
-    table: dict[tuple[str, str, str], ReachVerdict] = {}
-    with ReachChecker(bases) as checker:
+    table: dict[tuple[str, str, str], Check] = {}
+    with ReachChecker(bases, _table(scenario)) as checker:
         for robot in robots:
             name = _get(robot, "name")
             if model_for(name) is None:
@@ -169,11 +167,11 @@ def check_scenario_reach(scenario: Any, require_all: bool = False) -> None:
         if model_for(name) is None:
             raise InputError(file, f"robots.{name}",
                              f"unknown robot {name!r}; the sim has {', '.join(ROBOTS)} (a second one: e.g. 'pr2_2')")
-    with ReachChecker({_get(r, "name"): _get(r, "base") for r in robots}) as checker:
+    with ReachChecker({_get(r, "name"): _get(r, "base") for r in robots}, _table(scenario)) as checker:
         for robot in robots:
             name = _get(robot, "name")
             start = _get(robot, "gripper_start")
-            verdict = check_tool_positions(checker.solver(name), checker.bases[name], [vec3(start)])
+            verdict = check_tool_positions(checker.solver(name), checker.bases[name], [as_point(start)])
             if not verdict:
                 raise InputError(file, f"robots.{name}.gripper_start", f"out of reach of {name}: {verdict.reason}")
     table = reach_table(scenario)

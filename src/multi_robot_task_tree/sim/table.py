@@ -1,29 +1,24 @@
-"""The floor and the table between the robots.
+"""The floor and the table between the robots, as pybullet bodies.
 
-Scenario frame: table centre at the origin, table top at z = 0.62 m. The table is 0.9 m deep (along x,
-between the robots, whose bases stand at x = -/+0.75) and 1.2 m wide: :mod:`multi_robot_task_tree.scenario`
-defines these sizes, and checks scenario files against them. Only the top collides (the legs are drawn,
-they never meet anything). Its grey differs from every object's colour, and from the floor,
-so the vision node's background model of the empty table is easy to learn.
+The table's size and height are the scenario's :class:`~multi_robot_task_tree.table.Table`; this module
+only builds it. Only the top collides (the legs are drawn, they never meet anything). Its grey differs
+from every object's colour, and from the floor, so the vision node's background model of the empty
+table is easy to learn.
 """
 
 from __future__ import annotations
 
 import pybullet as p
 
-from multi_robot_task_tree.scenario import TABLE_LENGTH_X, TABLE_TOP_Z, TABLE_WIDTH_Y
+from multi_robot_task_tree.table import TABLE, Table
 
-TABLE_SIZE = (TABLE_LENGTH_X, TABLE_WIDTH_Y)  # x (between the robots), y
+# An object the sim puts on the table, or an arm grasps at or sets down at, has its centre at least
+# this far inside the top's edge.
+ON_TABLE_INSET = 0.02
 TABLE_THICKNESS = 0.04
 TABLE_COLOUR = (0.50, 0.50, 0.52, 1.0)
 FLOOR_COLOUR = (0.30, 0.27, 0.24, 1.0)
 LEG_SIZE = 0.05
-
-
-def on_table(x: float, y: float, margin: float = 0.0) -> bool:
-    """True when (x, y) lies on the table top, at least ``margin`` inside its edge."""
-    half_x, half_y = TABLE_SIZE[0] / 2 - margin, TABLE_SIZE[1] / 2 - margin
-    return abs(x) <= half_x and abs(y) <= half_y
 
 
 def spawn_floor(client: int) -> int:
@@ -35,10 +30,10 @@ def spawn_floor(client: int) -> int:
     return p.createMultiBody(0.0, col, vis, (0.0, 0.0, 0.0), physicsClientId=client)
 
 
-def spawn_table(client: int) -> int:
+def spawn_table(client: int, table: Table = TABLE) -> int:
     """A static body: the top collides, four legs are drawn."""
-    half_top = (TABLE_SIZE[0] / 2, TABLE_SIZE[1] / 2, TABLE_THICKNESS / 2)
-    top_centre_z = TABLE_TOP_Z - TABLE_THICKNESS / 2
+    half_top = (table.length_x / 2, table.width_y / 2, TABLE_THICKNESS / 2)
+    top_centre_z = table.top_z - TABLE_THICKNESS / 2
     col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half_top, physicsClientId=client)
     vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half_top, rgbaColor=TABLE_COLOUR, physicsClientId=client)
     leg_len = top_centre_z - TABLE_THICKNESS / 2

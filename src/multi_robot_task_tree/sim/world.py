@@ -7,7 +7,8 @@ physics step, whoever calls ``step``.
 
 Scenario input: anything with the fields of ``multi_robot_task_tree.scenario.Scenario`` (``robots``: a
 list of items with ``name``, ``base``, ``gripper_start``; ``objects``: a mapping name -> item with
-``position`` and ``place``; ``file``). Mappings with the same keys work too. Objects are put *on the
+``position`` and ``place``; ``file``; ``table``, a :class:`~multi_robot_task_tree.table.Table`, default
+today's). Mappings with the same keys work too. Objects are put *on the
 table* at their scenario (x, y): the z of a scenario position is not used, each object rests with its
 centre at :meth:`World.rest_height`.
 """
@@ -23,15 +24,19 @@ from typing import Any, Protocol
 import numpy as np
 import pybullet as p
 
-from multi_robot_task_tree.behaviours.world import within_place_tolerance
+from multi_robot_task_tree.camera import CameraIntrinsics
 from multi_robot_task_tree.errors import InputError
+from multi_robot_task_tree.geometry import Point, Pose, as_point
+from multi_robot_task_tree.objects import OBJECT_NAMES, OBJECTS
 from multi_robot_task_tree.sim.arm import Arm, link_index
-from multi_robot_task_tree.sim.camera import CameraFrame, CameraIntrinsics, HeadCamera
-from multi_robot_task_tree.sim.geometry import Pose, Quat, Vec3, relative_pose, top_down_quat, vec3
+from multi_robot_task_tree.sim.camera import CameraFrame, HeadCamera
+from multi_robot_task_tree.sim.geometry import relative_pose, top_down_quat
 from multi_robot_task_tree.sim.grasp import natural_yaw, yaw_candidates
-from multi_robot_task_tree.sim.objects import OBJECT_NAMES, OBJECTS, spawn_object
+from multi_robot_task_tree.sim.objects import spawn_object
 from multi_robot_task_tree.sim.robots import ROBOTS, base_yaw, model_for
-from multi_robot_task_tree.sim.table import TABLE_SIZE, TABLE_TOP_Z, on_table, spawn_floor, spawn_table
+from multi_robot_task_tree.sim.table import ON_TABLE_INSET, spawn_floor, spawn_table
+from multi_robot_task_tree.table import TABLE, Table
+from multi_robot_task_tree.tolerances import within_place_tolerance
 
 GRAVITY = -9.81
 SETTLE_TIME = 0.3  # s of physics run before sim_time 0, so objects start at rest
@@ -78,6 +83,7 @@ class World:
                  settle_time: float = SETTLE_TIME):
         self.file: str | None = _optional_field(scenario, "file")
         self.scenario_name: str = _optional_field(scenario, "name") or ""
+        self.table: Table = _optional_field(scenario, "table") or TABLE
         self.time_step = float(time_step)
         self.lock = threading.RLock()
         self.sim_time = 0.0
@@ -89,12 +95,12 @@ class World:
             p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=self.client)
             p.configureDebugVisualizer(p.COV_ENABLE_RENDERING, 0, physicsClientId=self.client)
         self._arms: dict[str, Arm] = {}
-        self._bases: dict[str, tuple[Vec3, float]] = {}
-        self._homes: dict[str, Vec3] = {}
+        self._bases: dict[str, tuple[Point, float]] = {}
+        self._homes: dict[str, Point] = {}
         self._robot_bodies: dict[str, int] = {}
         self._movable: dict[str, list[tuple[int, str]]] = {}  # robot -> (joint index, name), for joint_states
         self._objects: dict[str, int] = {}
-        self._places: dict[str, Vec3] = {}
+        self._places: dict[str, Point] = {}
         self._holds: dict[str, tuple[str, int]] = {}  # robot -> (object, constraint id)
         self._controllers: list[Controller] = []
         self._contacts_off: set[tuple[str, str]] = set()
@@ -116,7 +122,7 @@ class World:
         p.setTimeStep(self.time_step, physicsClientId=c)
         p.setPhysicsEngineParameter(numSolverIterations=SOLVER_ITERATIONS, physicsClientId=c)
         self.floor = spawn_floor(c)
-        self.table = spawn_table(c)
+        self.table_body = spawn_table(c, self.table)
         for spec in _field(scenario, "robots"):
             self._add_robot(spec)
         objects = _field(scenario, "objects")
@@ -136,7 +142,7 @@ class World:
                 self.file, where,
                 f"unknown robot {name!r}; the sim has {', '.join(ROBOTS)} (a second one: e.g. 'pr2_2')",
             )
-        base = vec3(_field(spec, "base"))
+        base = as_point(_field(spec, "base"))
         yaw = base_yaw(base)
         orientation = p.getQuaternionFromEuler((0.0, 0.0, yaw))
         body = p.loadURDF(str(model.urdf_path), base, orientation, useFixedBase=True, physicsClientId=self.client)
@@ -145,7 +151,7 @@ class World:
         self._arms[name] = arm
         self._bases[name] = (base, yaw)
         self._robot_bodies[name] = body
-        start = vec3(_field(spec, "gripper_start"))
+        start = as_point(_field(spec, "gripper_start"))
         solutions = [arm.ik.solve(start, top_down_quat(yaw)) for yaw in yaw_candidates(natural_yaw(base, start))]
         solution = min(solutions, key=lambda s: s.position_error)
         if not solution.ok:
@@ -161,18 +167,18 @@ class World:
         where = f"objects.{name}"
         if name not in OBJECTS:
             raise InputError(self.file, where, f"unknown object {name!r}; known objects: {', '.join(OBJECT_NAMES)}")
-        x, y, _ = vec3(_field(spec, "position"))
-        if not on_table(x, y, margin=0.02):
+        x, y, _ = as_point(_field(spec, "position"))
+        if not self.table.covers(x, y, inset=ON_TABLE_INSET):
             raise InputError(
                 self.file, f"{where}.position",
-                f"({x}, {y}) is not on the table (|x| <= {TABLE_SIZE[0] / 2 - 0.02:.2f}, "
-                f"|y| <= {TABLE_SIZE[1] / 2 - 0.02:.2f})",
+                f"({x}, {y}) is not on the table (|x| <= {self.table.length_x / 2 - ON_TABLE_INSET:.2f}, "
+                f"|y| <= {self.table.width_y / 2 - ON_TABLE_INSET:.2f})",
             )
         body = spawn_object(self.client, name, (x, y, self.rest_height(name) + SPAWN_GAP))
         self._objects[name] = body
         place = _optional_field(spec, "place")
         if place is not None:
-            self._places[name] = vec3(place)
+            self._places[name] = as_point(place)
 
     # -- names and static facts --------------------------------------------------------------------------
     @property
@@ -198,12 +204,12 @@ class World:
         except KeyError:
             raise UnknownName(f"unknown object {name!r}; objects here: {', '.join(self._objects)}") from None
 
-    def base_pose(self, robot: str) -> tuple[Vec3, float]:
+    def base_pose(self, robot: str) -> tuple[Point, float]:
         """Base position and yaw (the robot faces the table centre)."""
         self.arm(robot)
         return self._bases[robot]
 
-    def home_position(self, robot: str) -> Vec3:
+    def home_position(self, robot: str) -> Point:
         """Where the robot's gripper started (the scenario's ``gripper_start``); motions end there."""
         self.arm(robot)
         return self._homes[robot]
@@ -211,14 +217,14 @@ class World:
     @staticmethod
     def rest_height(name: str) -> float:
         """z of the object's centre when it stands upright on the table."""
-        return TABLE_TOP_Z + OBJECTS[name].half_height
+        return Table.top_z + OBJECTS[name].half_height
 
-    def right_direction(self, robot: str) -> Vec3:
+    def right_direction(self, robot: str) -> Point:
         """Unit vector to the robot's own right, in the world frame."""
         _, yaw = self.base_pose(robot)
         return (math.sin(yaw), -math.cos(yaw), 0.0)
 
-    def natural_grasp_yaw(self, robot: str, position: Vec3) -> float:
+    def natural_grasp_yaw(self, robot: str, position: Point) -> float:
         """Finger-axis yaw that suits the arm at ``position``: across the line from the base to it."""
         return natural_yaw(self.base_pose(robot)[0], position)
 
@@ -226,7 +232,7 @@ class World:
     def object_pose(self, name: str) -> Pose:
         with self.lock:
             pos, orn = p.getBasePositionAndOrientation(self.object_body(name), physicsClientId=self.client)
-        return vec3(pos), (orn[0], orn[1], orn[2], orn[3])
+        return as_point(pos), (orn[0], orn[1], orn[2], orn[3])
 
     def object_poses(self) -> dict[str, Pose]:
         return {name: self.object_pose(name) for name in self._objects}
@@ -241,7 +247,7 @@ class World:
         """Lowest z of the object's bounding box."""
         return self.object_aabb(name)[0][2]
 
-    def object_aabb(self, name: str) -> tuple[Vec3, Vec3]:
+    def object_aabb(self, name: str) -> tuple[Point, Point]:
         body = self.object_body(name)
         lows, highs = [], []
         with self.lock:
@@ -249,9 +255,9 @@ class World:
                 low, high = p.getAABB(body, link, physicsClientId=self.client)
                 lows.append(low)
                 highs.append(high)
-        return vec3(np.min(lows, axis=0)), vec3(np.max(highs, axis=0))
+        return as_point(np.min(lows, axis=0)), as_point(np.max(highs, axis=0))
 
-    def place_target(self, name: str, place: Sequence[float]) -> Vec3:
+    def place_target(self, name: str, place: Sequence[float]) -> Point:
         """Where the object's centre belongs when it stands at ``place``, taking the place's z as "on the table".
 
         A place z near the table (as scenario files write it, e.g. 0.65) means standing on the table, so
@@ -290,7 +296,7 @@ class World:
         link = link_index(self.client, arm.body, arm.model.camera_link)
         with self.lock:
             state = p.getLinkState(arm.body, link, computeForwardKinematics=True, physicsClientId=self.client)
-        return vec3(state[4]), (state[5][0], state[5][1], state[5][2], state[5][3])
+        return as_point(state[4]), (state[5][0], state[5][1], state[5][2], state[5][3])
 
     def camera_intrinsics(self) -> CameraIntrinsics:
         """The intrinsics of the head camera :meth:`render_head_camera` draws with by default."""
@@ -308,12 +314,12 @@ class World:
         """pybullet body id -> object or robot name, e.g. to read a camera frame's segmentation."""
         names = {body: name for name, body in self._objects.items()}
         names.update({body: name for name, body in self._robot_bodies.items()})
-        names[self.table] = "table"
+        names[self.table_body] = "table"
         names[self.floor] = "floor"
         return names
 
     # -- the World protocol (behaviours/world.py): what robots ask before they start or believe a step ----
-    def object_position(self, name: str) -> Vec3 | None:
+    def object_position(self, name: str) -> Point | None:
         """Where the object's centre is now; None for an object this world does not have."""
         if name not in self._objects:
             return None
@@ -331,7 +337,7 @@ class World:
                 return running.robot
         return self.holder_of(name)
 
-    def place_of(self, name: str) -> Vec3 | None:
+    def place_of(self, name: str) -> Point | None:
         """The object's place from the scenario, None when the scenario gives none."""
         return self._places.get(name)
 
@@ -386,7 +392,7 @@ class World:
             tool_state = p.getLinkState(arm.body, arm.tool, computeForwardKinematics=True,
                                         physicsClientId=self.client)
             # constraint frames are relative to the link's centre of mass frame (the tool's is its origin)
-            tool_com = (vec3(tool_state[0]), tuple(tool_state[1]))
+            tool_com = (as_point(tool_state[0]), tuple(tool_state[1]))
             local_pos, local_orn = relative_pose(tool_com, self.object_pose(name))  # type: ignore[arg-type]
             constraint = p.createConstraint(
                 arm.body, arm.tool, body, -1, p.JOINT_FIXED, (0, 0, 0),
@@ -465,4 +471,4 @@ class World:
         self.close()
 
 
-__all__ = ["World", "UnknownName", "Controller", "Quat"]
+__all__ = ["World", "UnknownName", "Controller"]

@@ -30,10 +30,10 @@ from multi_robot_task_tree.tree.goals import GOAL_KINDS
 from multi_robot_task_tree.tree.nodes import Behaviour, Node, TaskTree
 from multi_robot_task_tree.validation import (
     IDENTIFIER,
-    NAME,
     check_keys,
     describe,
     did_you_mean,
+    name_and_description,
     read_yaml,
     show,
 )
@@ -63,15 +63,7 @@ def parse_task(data: object, file: str | None = None) -> TaskTree:
             file, "", f"a task file must be a mapping with keys 'name' and 'root', got {describe(data)}"
         )
     check_keys(data, file, "", TOP_LEVEL_REQUIRED, TOP_LEVEL_OPTIONAL)
-    name = data["name"]
-    if not isinstance(name, str) or not NAME.fullmatch(name):
-        raise InputError(
-            file,
-            "name",
-            f"the task name must be 1 to 64 letters, digits, '_', '.' or '-', got {describe(name)}",
-        )
-    if "description" in data and not isinstance(data["description"], str):
-        raise InputError(file, "description", f"must be a string, got {describe(data['description'])}")
+    name, _ = name_and_description(data, file, "task")
     builder = _TreeBuilder(file)
     root = builder.build(data["root"], "root", depth=1)
     return TaskTree(name, root)

@@ -8,8 +8,9 @@ wherever it is and needs no look at a cleared table.
 
 from __future__ import annotations
 
+from multi_robot_task_tree.camera import CameraIntrinsics
+from multi_robot_task_tree.geometry import Pose
 from multi_robot_task_tree.vision.background import BackgroundSettings, DepthBackground
-from multi_robot_task_tree.vision.camera import CameraIntrinsics, Pose
 from multi_robot_task_tree.vision.table import TableTop
 
 

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from multi_robot_task_tree.vision.camera import CameraIntrinsics, Pose
+from multi_robot_task_tree.camera import CameraIntrinsics
+from multi_robot_task_tree.geometry import Pose
 from multi_robot_task_tree.vision.table import TableTop
 
 BodyTest = Callable[[np.ndarray], np.ndarray]  # (N, 3) world points -> (N,) bool: on a robot's body

@@ -1,7 +1,7 @@
-"""From a region's pixels to a position in the world frame, through the depth image and the camera model.
+"""From a region's world points to a position: where the object's centre is, and which way it turns.
 
-Each pixel (u, v) with depth d back-projects to the optical-frame point ((u - cx) d / fx, (v - cy) d / fy, d),
-and the optical frame's world pose takes it to the world. The mean of a region's points (its "3D centroid")
+The region's pixels come back to the world through the depth image and the camera model
+(:func:`multi_robot_task_tree.camera.pixels_to_world`). The mean of a region's points (its "3D centroid")
 lies on the visible surface, biased towards the camera and upwards; the robots need the object's centre.
 So the position is taken from the *top face*: objects stand upright, their top face is seen whole from
 the head, and its centroid lies above the body's centre. The centre is then half the object's height
@@ -16,37 +16,17 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from multi_robot_task_tree.vision.camera import CameraIntrinsics, Pose, rotation_matrix
+from multi_robot_task_tree.geometry import Point
 
 TOP_FACE_TOLERANCE = 0.005  # m below the highest points that still count as the top face
 TOP_PERCENTILE = 98.0  # robust "highest point": ignores a stray pixel or two
-
-
-def rotation(pose: Pose) -> np.ndarray:
-    return rotation_matrix(pose[1])
-
-
-def pixels_to_world(cols: np.ndarray, rows: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
-                    optical_pose: Pose) -> np.ndarray:
-    """(N, 3) world points of the pixels (column, row) at depth metres along the optical axis."""
-    z = depth.astype(np.float64)
-    optical = np.stack(((cols - intrinsics.cx) * z / intrinsics.fx, (rows - intrinsics.cy) * z / intrinsics.fy, z),
-                       axis=1)
-    return optical @ rotation(optical_pose).T + np.asarray(optical_pose[0], dtype=np.float64)
-
-
-def world_to_pixels(points: np.ndarray, intrinsics: CameraIntrinsics, optical_pose: Pose) -> np.ndarray:
-    """(N, 2) pixel coordinates (column, row) of world points (the inverse of :func:`pixels_to_world`)."""
-    optical = (np.asarray(points, dtype=np.float64) - np.asarray(optical_pose[0])) @ rotation(optical_pose)
-    return np.stack((optical[:, 0] * intrinsics.fx / optical[:, 2] + intrinsics.cx,
-                     optical[:, 1] * intrinsics.fy / optical[:, 2] + intrinsics.cy), axis=1)
 
 
 @dataclass
 class Location:
     """Where a region is, in the world frame."""
 
-    centroid: tuple[float, float, float]  # mean of all the region's points (on the visible surface)
+    centroid: Point  # mean of all the region's points (on the visible surface)
     top_centre: tuple[float, float]  # (x, y) centroid of the top face
     top_z: float  # height of the top face
     yaw: float  # direction of the top face's longer side (radians, modulo pi)
@@ -54,7 +34,7 @@ class Location:
     top_size: tuple[float, float]  # the top face's minimum-area rectangle, longer and shorter side (m)
     points: int
 
-    def centre(self, half_height: float | None, table_top: float) -> tuple[float, float, float]:
+    def centre(self, half_height: float | None, table_top: float) -> Point:
         """The object's centre: ``half_height`` below the top face (unknown: midway to the table top at
         height ``table_top``)."""
         z = self.top_z - half_height if half_height is not None else (self.top_z + table_top) / 2.0

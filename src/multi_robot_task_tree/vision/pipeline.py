@@ -14,17 +14,17 @@ from dataclasses import dataclass, field, fields
 import cv2
 import numpy as np
 
+from multi_robot_task_tree.camera import pixels_to_world
+from multi_robot_task_tree.geometry import Quat
 from multi_robot_task_tree.objects import OBJECTS
 from multi_robot_task_tree.vision.background import DepthBackground
 from multi_robot_task_tree.vision.classifier import UNKNOWN, Prediction
 from multi_robot_task_tree.vision.features import FeatureExtractor
 from multi_robot_task_tree.vision.frames import Frame
 from multi_robot_task_tree.vision.labels import FONT, PAD, SCALE, THICKNESS, place_labels
-from multi_robot_task_tree.vision.localise import Location, locate, pixels_to_world
+from multi_robot_task_tree.vision.localise import Location, locate
 from multi_robot_task_tree.vision.model_file import VisionModel
 from multi_robot_task_tree.vision.regions import Region, RegionSettings, find_regions
-
-Quat = tuple[float, float, float, float]
 
 
 def yaw_quat(yaw: float) -> Quat:

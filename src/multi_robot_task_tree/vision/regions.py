@@ -18,8 +18,8 @@ from dataclasses import asdict, dataclass
 import cv2
 import numpy as np
 
+from multi_robot_task_tree.camera import pixels_to_world
 from multi_robot_task_tree.vision.frames import Frame
-from multi_robot_task_tree.vision.localise import pixels_to_world
 
 
 @dataclass(frozen=True)

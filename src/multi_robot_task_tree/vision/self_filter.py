@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from multi_robot_task_tree.errors import InputError
-from multi_robot_task_tree.vision.camera import Pose, Quat, compose, to_frame
+from multi_robot_task_tree.geometry import Pose, Quat, compose, to_frame
 
 DEFAULT_PADDING_M = 0.01
 

@@ -23,13 +23,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from multi_robot_task_tree.geometry import Pose, Quat
 from multi_robot_task_tree.vision.background import DepthBackground
-from multi_robot_task_tree.vision.camera import Pose
 from multi_robot_task_tree.vision.classifier import UNKNOWN
 from multi_robot_task_tree.vision.empty_table import learn_empty_table
 from multi_robot_task_tree.vision.frames import RenderFn
 from multi_robot_task_tree.vision.model_file import VisionModel, load_model
-from multi_robot_task_tree.vision.pipeline import Detection, FrameResult, Quat, VisionPipeline
+from multi_robot_task_tree.vision.pipeline import Detection, FrameResult, VisionPipeline
 
 log = logging.getLogger(__name__)
 

@@ -15,7 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from multi_robot_task_tree.vision.camera import CameraIntrinsics, Pose, rotation_matrix, to_frame
+from multi_robot_task_tree.camera import CameraIntrinsics
+from multi_robot_task_tree.geometry import IDENTITY, Pose, rotation_matrix, to_frame
+from multi_robot_task_tree.table import Table
 
 NO_RETURN_M = 0.0  # depth where no surface is hit (a Kinect's "no reading")
 
@@ -25,6 +27,11 @@ class TableTop:
     pose: Pose  # the top's centre in the world frame, z up
     size: tuple[float, float]  # full extents along the top's x and y (m)
     floor_z: float = 0.0  # the floor's height in the world frame
+
+    @classmethod
+    def of(cls, table: Table) -> TableTop:
+        """A scenario's table (level, centred on the world's origin), as the pipeline is told it."""
+        return cls(((0.0, 0.0, table.top_z), IDENTITY), table.size)
 
     @property
     def top_z(self) -> float:

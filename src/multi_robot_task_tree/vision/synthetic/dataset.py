@@ -23,18 +23,27 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as p
 
-from multi_robot_task_tree.sim.camera import SIM_TABLE, HeadCamera, frame_from_camera
-from multi_robot_task_tree.sim.geometry import Pose, top_down_quat
-from multi_robot_task_tree.sim.objects import OBJECT_NAMES, OBJECTS, spawn_object
-from multi_robot_task_tree.sim.table import TABLE_SIZE, TABLE_TOP_Z
+from multi_robot_task_tree.camera import world_to_pixels
+from multi_robot_task_tree.geometry import Point, Pose
+from multi_robot_task_tree.objects import OBJECT_NAMES, OBJECTS
+from multi_robot_task_tree.sim.camera import HeadCamera
+from multi_robot_task_tree.sim.geometry import top_down_quat
+from multi_robot_task_tree.sim.objects import spawn_object
+from multi_robot_task_tree.sim.table import TABLE_COLOUR
 from multi_robot_task_tree.sim.world import World
+from multi_robot_task_tree.table import TABLE
 from multi_robot_task_tree.vision.background import DepthBackground
 from multi_robot_task_tree.vision.classifier import UNKNOWN
 from multi_robot_task_tree.vision.empty_table import learn_empty_table
 from multi_robot_task_tree.vision.frames import Frame
-from multi_robot_task_tree.vision.localise import world_to_pixels
 from multi_robot_task_tree.vision.regions import Region
-from multi_robot_task_tree.vision.synthetic.rendering import DEFAULT_LIGHTING, Lighting, render
+from multi_robot_task_tree.vision.synthetic.rendering import (
+    DEFAULT_LIGHTING,
+    Lighting,
+    frame_from_camera,
+    render,
+)
+from multi_robot_task_tree.vision.table import TableTop
 
 TRAIN_STREAM = 1
 EVAL_STREAM = 2
@@ -84,7 +93,7 @@ class Distractor:
 
 
 DISTRACTOR_COLOUR_DISTANCE = 0.3  # RGB distance (0..1 per channel) from every known object's colour
-TABLE_RGB = (0.50, 0.50, 0.52)
+TABLE_RGB = TABLE_COLOUR[:3]
 
 
 def distractor_colour(rng: np.random.Generator) -> tuple[float, float, float]:
@@ -112,8 +121,8 @@ class SceneLayout:
     objects: list[PlacedObject]
     lighting: Lighting = DEFAULT_LIGHTING
     pr2_base_y: float = 0.0
-    pr2_gripper: tuple[float, float, float] | None = None  # None: its home pose
-    baxter_gripper: tuple[float, float, float] | None = None
+    pr2_gripper: Point | None = None  # None: its home pose
+    baxter_gripper: Point | None = None
     self_filter: bool = True
     distractors: list[Distractor] = field(default_factory=list)
 
@@ -137,7 +146,7 @@ def random_layout(rng: np.random.Generator, optical_poses: dict[float, Pose], ca
     alone = rng.random() < alone_share
     count = 1 if alone else int(rng.integers(2, len(OBJECT_NAMES) + 1))
     names = [str(n) for n in rng.permutation(OBJECT_NAMES)[:count]]
-    half_x, half_y = TABLE_SIZE[0] / 2 - PLACE_MARGIN, TABLE_SIZE[1] / 2 - PLACE_MARGIN
+    half_x, half_y = TABLE.length_x / 2 - PLACE_MARGIN, TABLE.width_y / 2 - PLACE_MARGIN
     if alone:
         area = (-half_x, half_x, -half_y, half_y)
     else:  # a patch of the table, so that neighbours come close (as in the scenarios: 1 cm gaps)
@@ -184,7 +193,7 @@ class RenderedScene:
     frame: Frame
     segmentation: np.ndarray
     bodies: dict[int, str]  # body id -> object name (objects only)
-    truth: dict[str, tuple[tuple[float, float, float], float]]  # object -> (centre, yaw)
+    truth: dict[str, tuple[Point, float]]  # object -> (centre, yaw)
 
     def visible_objects(self) -> dict[str, int]:
         """Objects on view with at least :data:`VISIBLE_PIXELS` pixels (not hidden by others or by arms)."""
@@ -215,7 +224,7 @@ def spawn_distractor(client: int, d: Distractor) -> int:
     else:
         visual = p.createVisualShape(p.GEOM_CYLINDER, radius=d.size[0], length=d.size[1], rgbaColor=(*d.colour, 1.0),
                                      physicsClientId=client)
-    return p.createMultiBody(0.0, -1, visual, (d.x, d.y, TABLE_TOP_Z + d.half_height),
+    return p.createMultiBody(0.0, -1, visual, (d.x, d.y, TABLE.top_z + d.half_height),
                              p.getQuaternionFromEuler((0.0, 0.0, d.yaw)), physicsClientId=client)
 
 
@@ -249,14 +258,14 @@ class Studio:
             robot_bodies = [b for b, n in world.body_names().items() if n in world.robot_names]
             cam_frame = world.render_head_camera(self.camera)
             optical = cam_frame.optical_pose
-            background = learn_empty_table(SIM_TABLE, self.camera.intrinsics, optical)
+            background = learn_empty_table(TableTop.of(world.table), self.camera.intrinsics, optical)
             self._rigs[base_y] = _Rig(world, bodies, robot_bodies, optical, background)
         return self._rigs[base_y]
 
     def optical_poses(self) -> dict[float, Pose]:
         return {y: self.rig(y).optical_pose for y in PR2_BASE_YS}
 
-    def _reach(self, world: World, robot: str, target: tuple[float, float, float] | None, home) -> None:
+    def _reach(self, world: World, robot: str, target: Point | None, home: Point) -> None:
         goal = target if target is not None else home
         arm = world.arm(robot)
         yaw = world.natural_grasp_yaw(robot, goal)
@@ -284,7 +293,7 @@ class Studio:
         finally:
             for body in extra:
                 p.removeBody(body, physicsClientId=client)
-        frame = frame_from_camera(cam, rig.robot_bodies if layout.self_filter else ())
+        frame = frame_from_camera(cam, rig.robot_bodies if layout.self_filter else (), table=world.table)
         bodies = {body: name for name, body in rig.bodies.items()}
         return RenderedScene(layout, frame, cam.segmentation, bodies, truth)
 

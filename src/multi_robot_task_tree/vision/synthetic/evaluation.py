@@ -30,10 +30,9 @@ import numpy as np
 from tqdm import tqdm
 
 from multi_robot_task_tree.errors import InputError, exit_on_input_error
+from multi_robot_task_tree.objects import OBJECTS
 from multi_robot_task_tree.resources import package_dir
 from multi_robot_task_tree.scenario import load_scenario
-from multi_robot_task_tree.sim.camera import frame_from_camera
-from multi_robot_task_tree.sim.objects import OBJECTS
 from multi_robot_task_tree.sim.world import World
 from multi_robot_task_tree.vision.classifier import UNKNOWN
 from multi_robot_task_tree.vision.empty_table import learn_empty_table
@@ -46,6 +45,7 @@ from multi_robot_task_tree.vision.synthetic.dataset import (
     Studio,
     random_layout,
 )
+from multi_robot_task_tree.vision.synthetic.rendering import frame_from_camera
 
 DEFAULT_SCENES = 200
 
@@ -169,7 +169,7 @@ def scenario_scenes(files: list[str]):
             t0 = time.perf_counter()
             cam = world.render_head_camera()
             seconds = time.perf_counter() - t0
-            frame = frame_from_camera(cam, robot_bodies)
+            frame = frame_from_camera(cam, robot_bodies, table=world.table)
             bodies = {world.object_body(n): n for n in world.object_names}
             truth = {}
             for name, (pos, orn) in world.object_poses().items():

@@ -1,4 +1,5 @@
-"""Rendering the head camera under chosen lighting, for training and evaluation.
+"""Rendering the head camera under chosen lighting, for training and evaluation, and its frames as the
+pipeline takes them.
 
 :meth:`HeadCamera.render` exposes only the light direction; the training set also varies the light's
 colour, its ambient/diffuse/specular mix and shadows, so that the classifier does not learn one
@@ -9,17 +10,25 @@ Every light setting is passed explicitly on every render: TinyRenderer *keeps* a
 (per pybullet client), so a render "with the defaults" after a coloured one would silently reuse the
 colour. :data:`DEFAULT_LIGHTING` holds pybullet's own defaults (measured: a fresh client renders
 identically with them), which is what the sim node's ``World.render_head_camera`` draws with.
+
+:func:`frame_from_camera` turns a render into the pipeline's :class:`~multi_robot_task_tree.vision.frames.Frame`
+(the sim's table, the robots' pixels as the self-filter), and :func:`world_render_fn` gives frames of a
+sim world in this process, for tests and the evaluation; the ROS vision node reads camera topics instead.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
 import pybullet as p
 
+from multi_robot_task_tree.geometry import Pose
 from multi_robot_task_tree.sim.camera import CameraFrame, HeadCamera
-from multi_robot_task_tree.sim.geometry import Pose
+from multi_robot_task_tree.table import TABLE, Table
+from multi_robot_task_tree.vision.frames import Frame, RenderFn
+from multi_robot_task_tree.vision.table import TableTop
 
 
 @dataclass(frozen=True)
@@ -69,3 +78,29 @@ def render(camera: HeadCamera, client: int, link_pose: Pose, lighting: Lighting 
     depth = (far * near / (far - (far - near) * buffer)).astype(np.float32)
     segmentation = np.asarray(seg, dtype=np.int32).reshape(h, w)
     return CameraFrame(rgb, depth, segmentation, link_pose, camera.intrinsics)
+
+
+def frame_from_camera(frame: CameraFrame, robot_bodies: Iterable[int] = (), stamp: float = 0.0,
+                      table: Table = TABLE) -> Frame:
+    """A pipeline frame from a render of a sim world with ``table``; ``robot_bodies`` (their segmentation)
+    become the self-filter mask."""
+    bodies = list(robot_bodies)
+    mask = np.isin(frame.segmentation, bodies) if bodies else None
+    return Frame(frame.rgb, frame.depth.astype(np.float32, copy=False), frame.intrinsics,
+                 frame.optical_pose, TableTop.of(table), self_mask=mask, stamp=stamp)
+
+
+def world_render_fn(world, robot: str = "pr2") -> RenderFn:
+    """Frames of ``robot``'s head camera in a sim :class:`~multi_robot_task_tree.sim.world.World`, in this
+    process (tests and evaluation; the ROS vision node reads the camera topics instead).
+
+    The world's lock is held while rendering (``World.render_head_camera`` takes it), so a thread stepping
+    physics sees one consistent scene per frame.
+    """
+    robot_names = set(world.robot_names)
+    robot_bodies = [body for body, name in world.body_names().items() if name in robot_names]
+
+    def render() -> Frame:
+        return frame_from_camera(world.render_head_camera(robot=robot), robot_bodies, world.sim_time, world.table)
+
+    return render
