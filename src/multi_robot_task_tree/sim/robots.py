@@ -11,6 +11,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..geometry import Point
 from ..resources import package_file
 
 URDF_DIR_ENV = "MRTT_URDF_DIR"
@@ -82,7 +83,7 @@ def model_for(robot: str) -> RobotModel | None:
     return ROBOTS.get(kind) if sep else None
 
 
-def base_yaw(base: tuple[float, float, float]) -> float:
+def base_yaw(base: Point) -> float:
     """Robots face across the table, square to its edge: a base on the -x side faces +x, on +x faces -x.
 
     (A base beside the table, |y| > |x|, faces along y towards the centre line.)

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from multi_robot_task_tree.camera import pixels_to_world
-from multi_robot_task_tree.geometry import Quat
+from multi_robot_task_tree.geometry import Point, Quat
 from multi_robot_task_tree.objects import OBJECTS
 from multi_robot_task_tree.vision.background import DepthBackground
 from multi_robot_task_tree.vision.classifier import UNKNOWN, Prediction
@@ -55,7 +55,7 @@ class Detection:
 
     label: str  # object name, or UNKNOWN
     confidence: float
-    position: tuple[float, float, float]  # the object's centre
+    position: Point  # the object's centre
     orientation: Quat
     region: Region
     location: Location

@@ -2,8 +2,8 @@
 
 :class:`VisionService` takes a *frame source* (a render function) that returns a
 :class:`~multi_robot_task_tree.vision.frames.Frame`: the latest frame of the camera topics in the ROS
-node, or a render of a sim world in the same process (``sim.camera.world_render_fn(world)``, for tests
-and evaluation). Each :meth:`VisionService.look` takes a frame, learns the depth background of the empty
+node, or a render of a sim world in the same process
+(``vision.synthetic.rendering.world_render_fn(world)``, for tests and evaluation). Each :meth:`VisionService.look` takes a frame, learns the depth background of the empty
 table the first time (and again whenever the camera or the table has moved), runs the pipeline, keeps
 the result and hands it to the registered listeners (the ROS node publishes it). Queries reuse the latest
 result while it is younger than ``max_age`` seconds and look again otherwise.
@@ -23,7 +23,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from multi_robot_task_tree.geometry import Pose, Quat
+from multi_robot_task_tree.geometry import Point, Pose, Quat
 from multi_robot_task_tree.vision.background import DepthBackground
 from multi_robot_task_tree.vision.classifier import UNKNOWN
 from multi_robot_task_tree.vision.empty_table import learn_empty_table
@@ -43,7 +43,7 @@ class PoseAnswer:
 
     name: str
     found: bool
-    position: tuple[float, float, float] | None = None
+    position: Point | None = None
     orientation: Quat | None = None
     confidence: float = 0.0
     reason: str = ""  # why not found; empty when found
