@@ -6,8 +6,8 @@ offset, extent or direction is written as. A :data:`Quat` is ``(x, y, z, w)``, t
 pybullet both use, and a :data:`Pose` is a point with an orientation. They are plain tuples, so that
 they go into JSON, ROS messages and pybullet calls as they are, and come back from them equal.
 
-The pose arithmetic here is numpy's, with no simulator: the vision pipeline, the analysis of bags and
-the sim's camera share it. (The sim keeps pybullet's own transforms where they feed physics:
+The pose arithmetic here is numpy's, with no simulator: the vision pipeline and the analysis of bags
+share it. (The sim keeps pybullet's own transforms where they feed physics or run every physics step:
 ``sim/geometry.py``.)
 """
 

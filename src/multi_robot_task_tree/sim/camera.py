@@ -23,7 +23,8 @@ import numpy as np
 import pybullet as p
 
 from multi_robot_task_tree.camera import CameraIntrinsics, pixels_to_world
-from multi_robot_task_tree.geometry import Point, Pose, as_point, compose
+from multi_robot_task_tree.geometry import Point, Pose, as_point
+from multi_robot_task_tree.sim.geometry import absolute_pose
 
 # optical frame in the camera link frame: optical z = link x, optical x = -link y, optical y = -link z
 LINK_TO_OPTICAL: Pose = ((0.0, 0.0, 0.0), (-0.5, 0.5, -0.5, 0.5))
@@ -39,7 +40,7 @@ class CameraFrame:
 
     @property
     def optical_pose(self) -> Pose:
-        return compose(self.link_pose, LINK_TO_OPTICAL)
+        return absolute_pose(self.link_pose, LINK_TO_OPTICAL)
 
 
 class HeadCamera:

@@ -1,4 +1,5 @@
-"""The sim's pose helpers: pybullet's own transforms where they feed physics, and the motion's time scaling.
+"""The sim's pose helpers: pybullet's own transforms (where they feed physics, or run every physics step),
+the grasp orientation and the motion's time scaling.
 
 The types (:data:`~multi_robot_task_tree.geometry.Point`, ``Quat``, ``Pose``) and the numpy pose arithmetic are the
 package's (``multi_robot_task_tree.geometry``); quaternions are x, y, z, w there and here.
@@ -59,4 +60,15 @@ def relative_pose(parent: Pose, child: Pose) -> Pose:
     """``child`` expressed in the frame of ``parent``."""
     inv_pos, inv_orn = p.invertTransform(parent[0], parent[1])
     pos, orn = p.multiplyTransforms(inv_pos, inv_orn, child[0], child[1])
+    return as_point(pos), (orn[0], orn[1], orn[2], orn[3])
+
+
+def absolute_pose(parent: Pose, local: Pose) -> Pose:
+    """``local`` (given in ``parent``'s frame) in the frame ``parent`` is given in: the inverse of
+    :func:`relative_pose`, as pybullet computes it.
+
+    The same as :func:`multi_robot_task_tree.geometry.compose`, in one C call: a tenth of its time, which
+    counts where it runs once per physics step (the held object's check in ``pick_and_place.py``).
+    """
+    pos, orn = p.multiplyTransforms(parent[0], parent[1], local[0], local[1])
     return as_point(pos), (orn[0], orn[1], orn[2], orn[3])

@@ -31,10 +31,10 @@ from enum import StrEnum
 
 import pybullet as p
 
-from multi_robot_task_tree.geometry import Point, Pose, Quat, as_point, compose, horizontal_distance
+from multi_robot_task_tree.geometry import Point, Pose, Quat, as_point, horizontal_distance
 from multi_robot_task_tree.objects import OBJECTS
 from multi_robot_task_tree.sim.arm import PlanningError
-from multi_robot_task_tree.sim.geometry import relative_pose, top_down_quat, yaw_of
+from multi_robot_task_tree.sim.geometry import absolute_pose, relative_pose, top_down_quat, yaw_of
 from multi_robot_task_tree.sim.grasp import (
     TRAVEL_Z,
     choose_finger_yaw,
@@ -366,7 +366,7 @@ class PickAndPlaceMotion:
         if self.world.held_object(self.robot) != self.object_name:
             self._hold = None
             raise _Failure(f"{self.object_name} dropped: the grasp was released during {self.phase.value}")
-        expected, _ = compose(self.arm.tool_pose(), self._hold)
+        expected, _ = absolute_pose(self.arm.tool_pose(), self._hold)
         actual, _ = self.world.object_pose(self.object_name)
         slip = math.dist(expected, actual)
         if slip > self.settings.drop_distance:
