@@ -8,9 +8,9 @@ physics step, whoever calls ``step``.
 Scenario input: anything with the fields of ``multi_robot_task_tree.scenario.Scenario`` (``robots``: a
 list of items with ``name``, ``base``, ``gripper_start``; ``objects``: a mapping name -> item with
 ``position`` and ``place``; ``file``; ``table``, a :class:`~multi_robot_task_tree.table.Table`, default
-today's). Mappings with the same keys work too. Objects are put *on the
-table* at their scenario (x, y): the z of a scenario position is not used, each object rests with its
-centre at :meth:`World.rest_height`.
+today's). Mappings with the same keys work too. Objects are put *on the table* at their scenario
+(x, y): the z of a scenario position is not used, each object rests with its centre at
+:meth:`World.rest_height`.
 """
 
 from __future__ import annotations

@@ -1,9 +1,9 @@
 """What the pipeline sees: one camera frame, with its intrinsics, the optical frame's world pose and the
 table it looks at.
 
-A frame can come from the sim in the same process (``sim/camera.py`` makes them from a render), from ROS
-camera topics and TF (``ros/vision_node.py``), or from a bag. Robots are kept out of it in one of two
-ways, both a robot self-filter: ``self_mask``, the pixels known to show a robot (a renderer's
+A frame can come from the sim in the same process (``vision/synthetic/rendering.py`` makes them from a
+render), from ROS camera topics and TF (``ros/vision_node.py``), or from a bag. Robots are kept out of
+it in one of two ways, both a robot self-filter: ``self_mask``, the pixels known to show a robot (a renderer's
 segmentation, for training and evaluation), or ``on_robot``, a test of 3-D points against the robots'
 bodies (their URDF shapes placed by TF: ``self_filter.py``), which is what a real camera has. Object
 identities are never read from a renderer.
