@@ -20,7 +20,7 @@ from multi_robot_task_tree.scenario import (
     parse_scenario,
 )
 from multi_robot_task_tree.sim.table import ON_TABLE_INSET
-from multi_robot_task_tree.table import TABLE
+from multi_robot_task_tree.table import TABLE, Table
 from multi_robot_task_tree.tree.loader import load_task, parse_task
 
 REPO = Path(__file__).resolve().parents[1]
@@ -519,3 +519,11 @@ def test_capabilities_by_behaviour_name_or_label():
     check_task_against_scenario(
         tree, restricted(["PickAndPlace(Cup)", "PickAndPlace(Sugar)"], ["PickAndPlace(Tea)"])
     )
+
+
+def test_every_scenario_stands_on_todays_table():
+    assert scenario("simple_1").table == TABLE == Table(0.9, 1.2)
+    assert TABLE.top_z == 0.62 and TABLE.size == (0.9, 1.2)
+    assert TABLE.covers(0.45, -0.6) and not TABLE.covers(0.46, 0.0) and not TABLE.covers(0.0, 0.61)
+    assert TABLE.covers(0.43, 0.0, inset=0.02) and not TABLE.covers(0.44, 0.0, inset=0.02)
+    assert TABLE.covers(0.5, 0.65, inset=-0.05) and not TABLE.covers(0.51, 0.0, inset=-0.05)

@@ -16,7 +16,8 @@ from multi_robot_task_tree.scenario import ObjectSpec, RobotSpec, Scenario, load
 from multi_robot_task_tree.sim.camera import HeadCamera
 from multi_robot_task_tree.sim.reach import ReachChecker, check_scenario_reach, reach_table, reachable
 from multi_robot_task_tree.sim.world import World
-from multi_robot_task_tree.table import TABLE
+from multi_robot_task_tree.table import TABLE, Table
+from multi_robot_task_tree.vision.table import TableTop
 
 pytestmark = pytest.mark.slow  # pybullet worlds and IK
 
@@ -204,6 +205,26 @@ def test_bad_scenarios_are_located_errors(change, path, words):
     assert err.value.file == "config/scenarios/x.yaml"
     assert err.value.path == path
     assert words in err.value.reason
+
+
+def test_the_world_builds_and_checks_the_scenarios_table():
+    """A table of another size (the scenario's Table) reaches the body, the on-table check and the reach."""
+    narrow = Table(length_x=0.6)
+    scenario = two_robot_scenario({"Cup": (0.35, -0.1)}, file="config/scenarios/x.yaml")
+    assert reach_table(scenario)[("baxter", "Cup", "position")]  # on today's table, where the Baxter reaches
+    scenario.table = narrow
+    verdict = reach_table(scenario)[("baxter", "Cup", "position")]
+    assert not verdict and "|x| <= 0.28" in verdict.reason
+    with pytest.raises(InputError) as err:
+        World(scenario, settle_time=0.0)
+    assert err.value.path == "objects.Cup.position" and "|x| <= 0.28" in err.value.reason
+    scenario.objects["Cup"].position = (0.25, -0.1, 0.65)
+    with World(scenario, settle_time=0.0) as world:
+        assert world.table == narrow
+        low, high = p.getAABB(world.table_body, -1, physicsClientId=world.client)
+        assert (high[0] - low[0], high[1] - low[1]) == pytest.approx(narrow.size, abs=1e-3)
+        assert high[2] == pytest.approx(narrow.top_z, abs=1e-3)
+    assert TableTop.of(narrow).size == narrow.size and TableTop.of(narrow).top_z == narrow.top_z
 
 
 def test_a_world_closes_and_another_opens():

@@ -177,11 +177,13 @@ def sim_reach(scenario: Any) -> dict[str, list[str] | None]:
     """Robot -> the objects whose position and place its arm reaches, by the sim's IK; None: not known.
 
     Only robots the sim has a model of are checked (pybullet is loaded only then), and only objects
-    the sim has; any other object counts as reachable. Remembered per layout (about a second of IK
-    each), so a benchmark that runs one scenario many times pays once.
+    the sim has; any other object counts as reachable. The reach is over the scenario's table, as the sim
+    refuses an object or place too near its edge. Remembered per layout (about a second of IK each), so a
+    benchmark that runs one scenario many times pays once.
     """
     key = (tuple((r.name, tuple(r.base), None if r.can_do is None else tuple(r.can_do)) for r in scenario.robots),
-           tuple((name, tuple(o.position), tuple(o.place)) for name, o in scenario.objects.items()))
+           tuple((name, tuple(o.position), tuple(o.place)) for name, o in scenario.objects.items()),
+           scenario.table)  # the sim's reach is over the scenario's table
     return {name: (None if objs is None else list(objs)) for name, objs in _sim_reach(key, scenario)}
 
 
