@@ -1,9 +1,9 @@
 """What the pipeline sees: one camera frame, with its intrinsics, the optical frame's world pose and the
 table it looks at.
 
-A frame can come from the sim in the same process (``sim/camera.py`` makes them from a render), from ROS
-camera topics and TF (``ros/vision_node.py``), or from a bag. Robots are kept out of it in one of two
-ways, both a robot self-filter: ``self_mask``, the pixels known to show a robot (a renderer's
+A frame can come from the sim in the same process (``vision/synthetic/rendering.py`` makes them from a
+render), from ROS camera topics and TF (``ros/vision_node.py``), or from a bag. Robots are kept out of
+it in one of two ways, both a robot self-filter: ``self_mask``, the pixels known to show a robot (a renderer's
 segmentation, for training and evaluation), or ``on_robot``, a test of 3-D points against the robots'
 bodies (their URDF shapes placed by TF: ``self_filter.py``), which is what a real camera has. Object
 identities are never read from a renderer.
@@ -16,7 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from multi_robot_task_tree.vision.camera import CameraIntrinsics, Pose
+from multi_robot_task_tree.camera import CameraIntrinsics
+from multi_robot_task_tree.geometry import Pose
 from multi_robot_task_tree.vision.table import TableTop
 
 BodyTest = Callable[[np.ndarray], np.ndarray]  # (N, 3) world points -> (N,) bool: on a robot's body
