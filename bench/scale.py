@@ -24,6 +24,7 @@ import math
 import sys
 from pathlib import Path
 
+from multi_robot_task_tree.defaults import RUN
 from multi_robot_task_tree.tree import activation
 from multi_robot_task_tree.tree.activation import ActivationParams
 from multi_robot_task_tree.tree.loader import parse_task
@@ -133,9 +134,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--leaves", default="10,30,100,300,1000", help="tree sizes (team of --fixed-robots)")
     parser.add_argument("--fixed-leaves", type=int, default=30)
     parser.add_argument("--fixed-robots", type=int, default=4)
-    parser.add_argument("--wall-loop-hz", type=float, default=20.0,
+    parser.add_argument("--wall-loop-hz", type=float, default=RUN.loop_hz,
                         help="loop cycles per wall second (the robots' --loop-hz is this over the real-time factor, "
-                             f"{REAL_TIME_FACTOR:g}; default 20)")
+                             f"{REAL_TIME_FACTOR:g}; default {RUN.loop_hz:g}, the run default)")
     parser.add_argument("--window", type=float, default=3.0, help="measured wall seconds per point")
     parser.add_argument("--warmup", type=float, default=0.5, help="wall seconds before the window")
     parser.add_argument("--out-dir", type=Path, default=None)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from multi_robot_task_tree.analysis.timeline import check_executions, executions_from_dicts, makespan_of
 from multi_robot_task_tree.apps.team import Member, launch
+from multi_robot_task_tree.defaults import RUN
 from multi_robot_task_tree.peers.transport import free_ports
 from multi_robot_task_tree.robot.clocks import ScaledClock
 from multi_robot_task_tree.tree.loader import parse_task
@@ -22,7 +23,7 @@ from multi_robot_task_tree.tree.loader import parse_task
 from .common import REPO
 
 MAX_PROCESSES = 8
-HOST = "127.0.0.1"
+HOST = RUN.host
 
 
 class TeamError(RuntimeError):
@@ -35,9 +36,10 @@ def groups_of(names: list[str], max_processes: int) -> list[list[str]]:
     return [names[i::n] for i in range(n)]
 
 
-def run_team(case: dict, *, wall_loop_hz: float = 20.0, traffic: str = "changes", real_time_factor: float = 1.0,
+def run_team(case: dict, *, wall_loop_hz: float = RUN.loop_hz, traffic: str = RUN.traffic,
+             real_time_factor: float = RUN.real_time_factor,
              mode: str = "window", warmup: float = 0.25, window: float = 3.0, idle: float = 2.0,
-             timeout: float = 120.0, threshold: float | None = None, falloff: float | None = None,
+             timeout: float = RUN.timeout_s, threshold: float | None = None, falloff: float | None = None,
              max_processes: int = MAX_PROCESSES, profile: Path | None = None,
              profile_scope: str = "controller") -> dict:
     """Run ``case`` once; returns the processes' reports merged (see :func:`merge`).

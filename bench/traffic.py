@@ -24,6 +24,8 @@ from pathlib import Path
 
 import yaml
 
+from multi_robot_task_tree.defaults import RUN
+
 from .cases import REPO, tea_time_case
 from .common import Progress, mean, table, write_result
 from .team import robot_figures, run_team
@@ -61,9 +63,10 @@ def _types(figures: dict) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bench.traffic", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--wall-loop-hz", type=float, default=20.0,
+    # The published figures were measured at the published loop rate: the comparison runs at it.
+    parser.add_argument("--wall-loop-hz", type=float, default=float(PUBLISHED["loop_hz"]),
                         help="loop cycles per wall second, both modes (the robots' --loop-hz is this over the "
-                             "real-time factor; default 20, the published rate)")
+                             f"real-time factor; default {PUBLISHED['loop_hz']:g}, the published rate)")
     parser.add_argument("--real-time-factor", type=float, default=2.0,
                         help="simulated seconds per wall second (default 2)")
     parser.add_argument("--scenarios", default="1,2,3", help="tea_time_N scenarios to run")
@@ -79,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
         by_mode = {}
         for mode in MODES:
             run = run_team(case, wall_loop_hz=args.wall_loop_hz, traffic=mode, real_time_factor=args.real_time_factor,
-                           mode="complete", idle=args.idle, timeout=120.0)
+                           mode="complete", idle=args.idle, timeout=RUN.timeout_s)
             by_mode[mode] = {"run": phase_means(run, "run"), "idle": phase_means(run, "idle"),
                              "makespan": run["makespan"], "completed": run["completed"],
                              "violations": run["violations"], "allocation": allocation(run)}

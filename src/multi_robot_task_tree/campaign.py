@@ -34,6 +34,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from .defaults import RUN
 from .experiment import STARTUP_S, run_kinematic
 from .instances import random_case, write_case
 
@@ -49,7 +50,7 @@ class FaultCase:
     name: str
     faults: Callable[[random.Random, list[str], float], dict] | None = None
     process: str | None = None  # "kill", "restart" or "kill_after_step"
-    on_silence: str = "takeover"
+    on_silence: str = RUN.on_silence
     attacks: Callable[[random.Random, list[str]], list[dict]] | None = None  # flood.py arguments per attacker
     sim: str = "kinematic"  # "pybullet": the two-robot demo through a real master (slow: a few runs only)
     max_runs: int | None = None  # at most this many runs, whatever the campaign's runs per case

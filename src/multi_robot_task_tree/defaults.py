@@ -26,6 +26,12 @@ class RunDefaults:
     robot_speed: float = 0.1  # m/s of simulated time, robots the motion model has no calibration for
     timeout_s: float = 120.0  # wall seconds after which a kinematic run is stopped
     host: str = "127.0.0.1"  # the address robots bind and reach each other at
+    # Written out in run_experiment's flag, run_kinematic, the team launcher and the robot process's
+    # parameter table (four places):
+    log_level: str = "WARNING"  # the robot processes' log level
+    # A pybullet run takes longer than a kinematic one (the sim, the vision service, rendering): the
+    # launch file's timeout, run_pybullet's and the run monitor's ~timeout each wrote 300 out again.
+    pybullet_timeout_s: float = 300.0  # wall seconds after which the run monitor stops a pybullet run
 
 
 RUN = RunDefaults()

@@ -9,6 +9,9 @@ robot process, the ROS robot node, or both) and its check. From it come
 * the parameter tables in docs/api.md (:func:`markdown_table`, which a test compares with the page).
 
 A bad value is an :class:`~multi_robot_task_tree.errors.InputError` naming the flag or the parameter.
+The defaults a run shares with the other entry points (loop rate, allocation, traffic, clock, ...) come
+from :data:`~multi_robot_task_tree.defaults.RUN`; the protocol's own from ``ControllerParams`` and
+``ActivationParams``.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..defaults import RUN
 from ..errors import InputError
 from ..peers.faults import FaultConfig
 from ..robot.allocation import MODES as ALLOCATION_MODES
@@ -83,14 +87,14 @@ class RobotConfig:
     key: str = param("", "this robot's secret key file (default: <team file's dir>/<robot>.key_secret)")
     plain: bool = param(False, "plain ZeroMQ links without authentication (logged at start)")
     team: str = param("", "with plain links and no team file: every robot's endpoint, name@host:port,...")
-    loop_hz: float = param(20.0, "update-loop rate, cycles per simulated second", check=_positive)
+    loop_hz: float = param(RUN.loop_hz, "update-loop rate, cycles per simulated second", check=_positive)
     lease: float = param(ControllerParams.lease_s, "wall seconds of silence after which a teammate is "
                          "presumed gone", check=_positive)
-    on_silence: str = param("takeover", "a teammate silent for the lease: release its claims and carry on "
+    on_silence: str = param(RUN.on_silence, "a teammate silent for the lease: release its claims and carry on "
                             "(takeover), or keep waiting for it (wait: never a duplicate)", choices=SILENCE_POLICIES)
-    traffic: str = param("changes", "peer traffic: claims and dones as they happen (changes), or every "
+    traffic: str = param(RUN.traffic, "peer traffic: claims and dones as they happen (changes), or every "
                          "node's state to every peer every cycle as published (paper)", choices=TRAFFIC_MODES)
-    allocation: str = param("lookahead", "which free step a robot claims: every robot plans the team's "
+    allocation: str = param(RUN.allocation, "which free step a robot claims: every robot plans the team's "
                             "remaining work from the shared state and claims its own part (lookahead), or the "
                             "published nearest-first rule (paper)", choices=ALLOCATION_MODES)
     reserve_lead: float = param(ControllerParams.reserve_lead_s, "wall seconds before its step ends at which "
@@ -108,20 +112,20 @@ class RobotConfig:
     faults: str = param("", 'fault injection on this robot\'s sends, as JSON (e.g. {"drop": 0.2})',
                         check=_faults_json)
     # The kinematic robot process only.
-    real_time_factor: float = param(1.0, "simulated seconds per wall second of the kinematic clock",
+    real_time_factor: float = param(RUN.real_time_factor, "simulated seconds per wall second of the kinematic clock",
                                     where=frozenset({PROCESS}), check=_positive)
     world: str = param("", "the run's shared kinematic world, a file (run_experiment makes it); without it "
                        "the robot has a world of its own, which its teammates do not see", where=frozenset({PROCESS}))
-    robot_speed: float = param(0.1, "gripper speed, m/s of simulated time, of robots the kinematic motion "
+    robot_speed: float = param(RUN.robot_speed, "gripper speed, m/s of simulated time, of robots the kinematic motion "
                                "model has no calibration for (the sim's robots move as calibrated)",
                                where=frozenset({PROCESS}), check=_positive)
     t0: float = param(0.0, "the run's common start, UNIX time, at which the kinematic clock reads 0 "
                       "(0: when the process starts)", where=frozenset({PROCESS}), check=_non_negative)
-    timeout: float = param(120.0, "give up after this many wall seconds", where=frozenset({PROCESS}),
+    timeout: float = param(RUN.timeout_s, "give up after this many wall seconds", where=frozenset({PROCESS}),
                            check=_positive)
     out: str = param("", "write this robot's events, executions and statistics here (JSON)",
                      where=frozenset({PROCESS}))
-    log_level: str = param("WARNING", "log level", where=frozenset({PROCESS}),
+    log_level: str = param(RUN.log_level, "log level", where=frozenset({PROCESS}),
                            choices=("DEBUG", "INFO", "WARNING", "ERROR"))
     # The ROS robot node only.
     run_keys: str = param("", "without a team file: the node that makes this run's keys (ros/run_keys.py), "

@@ -25,6 +25,7 @@ from pathlib import Path
 from ..analysis.executions import executions_from_events, run_start_of
 from ..analysis.timeline import check_executions, makespan_of
 from ..behaviours.kinematic_world import KinematicWorld, check_reach_covers, sim_reach
+from ..defaults import RUN
 from ..peers.team import TEAM_FILE, write_team
 from ..peers.transport import Endpoint, free_ports
 from ..robot.clocks import ScaledClock
@@ -267,12 +268,13 @@ def journal_events(member: Member) -> list[Event]:
     return events
 
 
-def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real_time_factor: float = 1.0,
-                  robot_speed: float = 0.1, loop_hz: float = 20.0, traffic: str = "changes",
-                  host: str = "127.0.0.1", log_level: str = "WARNING", extra_args: dict | None = None,
+def kinematic_run(task: str, scenario_file: str, *, timeout: float = RUN.timeout_s,
+                  real_time_factor: float = RUN.real_time_factor, robot_speed: float = RUN.robot_speed,
+                  loop_hz: float = RUN.loop_hz, traffic: str = RUN.traffic, host: str = RUN.host,
+                  log_level: str = RUN.log_level, extra_args: dict | None = None,
                   faults: dict | None = None, kill: dict[str, float] | None = None,
                   kill_at_start: dict[str, int] | None = None, restart: dict[str, float] | None = None,
-                  plain: bool = False, allocation: str = "lookahead", kill_after_done: dict[str, int] | None = None,
+                  plain: bool = False, allocation: str = RUN.allocation, kill_after_done: dict[str, int] | None = None,
                   companions: Callable[[Path | None, list[Endpoint], float], list[subprocess.Popen]] | None = None,
                   ) -> dict:
     """Run the team once, kinematically, and return the run's JSON document (see README).

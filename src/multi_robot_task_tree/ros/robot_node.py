@@ -48,7 +48,7 @@ class VisionPoseCache:
     the update loop never waits for a camera frame; an object out of view keeps its last position.
     """
 
-    def __init__(self, period_s: float = 0.5, service: str = "/vision/list_objects"):
+    def __init__(self, period_s: float, service: str = "/vision/list_objects"):
         self._lock = threading.Lock()
         self._positions: dict[str, tuple[float, float, float]] = {}
         self.period_s = period_s
