@@ -158,133 +158,32 @@ def read_bag(path: str | Path) -> BagRun:
 
 
 def analyse(bag: BagFile) -> BagRun:
-    file = str(bag.path)
-    topics = bag.topics()
-    robots = sorted(m.group("robot") for t in topics if (m := STATE_TOPIC.match(t)))
-    wrong_type = [r for r in robots if topics[state_topic(r)].msgtype != msgtypes.TREE_STATE]
-    if wrong_type:
-        raise InputError(
-            file,
-            state_topic(wrong_type[0]),
-            f"has type {topics[state_topic(wrong_type[0])].msgtype}, expected {msgtypes.TREE_STATE}",
-        )
-    if not robots:
-        raise InputError(
-            file, "", f"no /<robot>/task_tree/state topic (TreeState); the bag has: {bag.describe_topics()}"
-        )
-    warnings = list(bag.warnings)
-    snapshots: dict[str, list[tuple[RawMessage, TreeSnapshot]]] = {}
-    for robot in robots:
-        topic = state_topic(robot)
-        items = []
-        for raw in bag.iter_topic(topic):
-            try:
-                snap = TreeSnapshot.from_msg(bag.deserialize(raw), where=topic, name=bag_stem(bag.path), file=file)
-            except InputError:
-                raise
-            except Exception as err:  # noqa: BLE001 - undecodable bytes: skip the message, say so
-                warnings.append(f"{file}: {topic}: a message could not be decoded ({err}); skipped")
-                continue
-            if snap.robot and snap.robot != robot:
-                warnings.append(f"{file}: {topic}: message names robot {snap.robot!r}, topic says {robot!r}")
-            items.append((raw, snap))
-        if items:
-            snapshots[robot] = items
-        else:
-            warnings.append(f"{file}: {topic}: no messages; robot {robot} left out")
-    if not snapshots:
-        raise InputError(file, "", f"the TreeState topics hold no messages; the bag has: {bag.describe_topics()}")
+    """The run in an open bag: the tree states first (which robots, what tree, which clock), then the
+    robots' events, the executions and timelines from them, and the side channels.
+
+    Warnings keep the order in which the reading meets what it warns about.
+    """
+    reading = _Reading(bag)
+    snapshots = reading.snapshots(reading.state_robots())
     robots = sorted(snapshots)
-
-    use_stamps = all(snap.stamp > 0 for items in snapshots.values() for _, snap in items)
-    if not use_stamps:
-        warnings.append(f"{file}: some TreeState header stamps are zero; using the bag's record times")
-
-    def when(raw: RawMessage, stamp: float) -> float:
-        return stamp if use_stamps and stamp > 0 else raw.time_ns * 1e-9
-
-    events = _events(bag, robots, topics, warnings, when)
-    begins = [e.time for e in events if e.kind is EventKind.BEGIN]
-    t0 = min(begins) if begins else min(when(raw, snap.stamp) for items in snapshots.values() for raw, snap in items)
-    events = [replace(e, time=e.time - t0) for e in events]
-    first = snapshots[robots[0]][0][1]
-    tree, threshold = first.tree, first.threshold
-    for robot in robots[1:]:
-        if snapshots[robot][0][1].structure() != first.structure():
-            raise InputError(
-                file, state_topic(robot), f"its tree differs from {robots[0]}'s: the robots ran different tasks"
-            )
-    thresholds = sorted({snap.threshold for items in snapshots.values() for _, snap in items})
-    if len(thresholds) > 1:
-        warnings.append(f"{file}: the robots ran with different activation thresholds {thresholds}; "
-                        f"each robot's nodes are judged with its own")
-
+    reading.choose_clock(snapshots)
+    events = reading.events(robots)
+    reading.clock = replace(reading.clock, t0=_run_start(events, snapshots, reading.clock))
+    events = [replace(e, time=e.time - reading.clock.t0) for e in events]
+    tree, threshold = reading.one_tree(snapshots, robots)
     series: dict[str, list[tuple[float, TreeSnapshot]]] = {
-        robot: sorted(((when(raw, snap.stamp) - t0, snap) for raw, snap in items), key=lambda x: x[0])
+        robot: sorted(((reading.clock.relative_to_stamp(raw, snap.stamp), snap) for raw, snap in items),
+                      key=lambda x: x[0])
         for robot, items in snapshots.items()
     }
-    def rel(raw: RawMessage, header: object) -> float:
-        stamp = getattr(header, "stamp", None)
-        sec = float(stamp.sec) + float(stamp.nanosec) * 1e-9 if stamp is not None else 0.0
-        return when(raw, sec) - t0
-
-    executions: list[Execution] = []
-    timelines: dict[str, dict[str, NodeTimeline]] = {}
-    completed_at: float | None = None
-    if events:
-        motions = arm_motions(_picking(bag, topics, warnings, rel))
-        executions = executions_from_events(events, run_start=0.0, motions=motions)
-    else:
-        warnings.append(f"{file}: no /<robot>/task_tree/events: executions are read from the tree states "
-                        f"(a bag recorded before the robots published their events)")
-    for robot, samples in series.items():
-        if not events:
-            executions += executions_from_samples(robot, samples, tree)
-        timelines[robot] = _timelines(robot, samples, tree)
-        for t, snap in samples:
-            root = snap.tree.root.state
-            if root.done or root.peer_done:
-                completed_at = t if completed_at is None else min(completed_at, t)
-                break
-    duration = max(samples[-1][0] for samples in series.values())
-
-    gripper, status = {}, {}
-    poses: dict[str, dict[str, list[tuple[float, float, float, float]]]] = {}
-    missing = []
-    for robot in robots:
-        topic = GRIPPER_TOPIC.format(robot=robot)
-        if topic not in topics:
-            missing.append(topic)
-        msgs = _decoded(bag, topic, warnings)
-        gripper[robot] = [
-            (rel(raw, m.header), m.pose.position.x, m.pose.position.y, m.pose.position.z) for raw, m in msgs
-        ]
-        topic = STATUS_TOPIC.format(robot=robot)
-        if topic not in topics:
-            missing.append(topic)
-        status[robot] = [
-            (rel(raw, m.header), s.goal_id.id, int(s.status))
-            for raw, m in _decoded(bag, topic, warnings)
-            for s in m.status_list
-        ]
-    for source, topic in OBJECT_POSE_TOPICS.items():
-        if topic not in topics:
-            missing.append(topic)
-        per_object: dict[str, list[tuple[float, float, float, float]]] = {}
-        for raw, m in _decoded(bag, topic, warnings):
-            t = rel(raw, m.header)
-            for name, pose in zip(m.names, m.poses, strict=False):
-                per_object.setdefault(name, []).append((t, pose.position.x, pose.position.y, pose.position.z))
-        poses[source] = per_object
-    if missing:
-        warnings.append(f"{file}: topics not recorded: {', '.join(missing)}")
-
+    executions, timelines, completed_at = reading.executions(events, series, tree)
+    gripper, status, poses = reading.side_channels(robots)
     return BagRun(
         path=bag.path,
         tree=tree,
         robots=robots,
-        t0=t0,
-        duration=duration,
+        t0=reading.clock.t0,
+        duration=max(samples[-1][0] for samples in series.values()),
         executions=sorted(executions, key=lambda e: (e.start, e.robot)),
         completed=completed_at is not None,
         completed_at=completed_at,
@@ -293,13 +192,190 @@ def analyse(bag: BagFile) -> BagRun:
         gripper=gripper,
         object_poses=poses,
         action_status=status,
-        topics=topics,
+        topics=reading.topics,
         truncated=bag.truncated,
-        warnings=warnings,
+        warnings=reading.warnings,
         threshold=threshold,
         events=events,
         states=series,
     )
+
+
+Snapshots = dict[str, list[tuple[RawMessage, TreeSnapshot]]]
+"""robot -> its TreeState messages, each with the record it came in."""
+Track = list[tuple[float, float, float, float]]
+"""(t, x, y, z) over time."""
+
+
+@dataclass(frozen=True)
+class _Clock:
+    """How a bag's records are put on the run's clock.
+
+    A message's time is its ``header.stamp`` (when the robot computed it) if every TreeState has one,
+    else the bag's record time; ``t0`` is the run's start on that clock, 0 until it is known.
+    """
+
+    use_stamps: bool = True
+    t0: float = 0.0
+
+    def absolute(self, raw: RawMessage, stamp: float) -> float:
+        return stamp if self.use_stamps and stamp > 0 else raw.time_ns * 1e-9
+
+    def relative_to_stamp(self, raw: RawMessage, stamp: float) -> float:
+        return self.absolute(raw, stamp) - self.t0
+
+    def relative(self, raw: RawMessage, header: object) -> float:
+        """A message with a ``std_msgs/Header``, in seconds from the run's start."""
+        stamp = getattr(header, "stamp", None)
+        sec = float(stamp.sec) + float(stamp.nanosec) * 1e-9 if stamp is not None else 0.0
+        return self.relative_to_stamp(raw, sec)
+
+
+def _run_start(events: list[Event], snapshots: Snapshots, clock: _Clock) -> float:
+    """The team's earliest BEGIN (the run monitor's time 0), or without events the first TreeState."""
+    begins = [e.time for e in events if e.kind is EventKind.BEGIN]
+    if begins:
+        return min(begins)
+    return min(clock.absolute(raw, snap.stamp) for items in snapshots.values() for raw, snap in items)
+
+
+class _Reading:
+    """One pass over a bag, in named steps that share the bag, its topics, the clock and the warnings."""
+
+    def __init__(self, bag: BagFile):
+        self.bag = bag
+        self.file = str(bag.path)
+        self.topics = bag.topics()
+        self.warnings = list(bag.warnings)
+        self.clock = _Clock()
+
+    def state_robots(self) -> list[str]:
+        """The robots with a TreeState topic; InputError for one of another type, or for none."""
+        topics = self.topics
+        robots = sorted(m.group("robot") for t in topics if (m := STATE_TOPIC.match(t)))
+        wrong_type = [r for r in robots if topics[state_topic(r)].msgtype != msgtypes.TREE_STATE]
+        if wrong_type:
+            raise InputError(
+                self.file,
+                state_topic(wrong_type[0]),
+                f"has type {topics[state_topic(wrong_type[0])].msgtype}, expected {msgtypes.TREE_STATE}",
+            )
+        if not robots:
+            raise InputError(
+                self.file, "", f"no /<robot>/task_tree/state topic (TreeState); the bag has: "
+                f"{self.bag.describe_topics()}"
+            )
+        return robots
+
+    def snapshots(self, robots: list[str]) -> Snapshots:
+        """Each robot's decodable TreeStates; a robot without any is left out, and said."""
+        out: Snapshots = {}
+        for robot in robots:
+            items = self._robot_snapshots(robot)
+            if items:
+                out[robot] = items
+            else:
+                self.warnings.append(f"{self.file}: {state_topic(robot)}: no messages; robot {robot} left out")
+        if not out:
+            raise InputError(self.file, "", f"the TreeState topics hold no messages; the bag has: "
+                             f"{self.bag.describe_topics()}")
+        return out
+
+    def _robot_snapshots(self, robot: str) -> list[tuple[RawMessage, TreeSnapshot]]:
+        topic, items = state_topic(robot), []
+        for raw in self.bag.iter_topic(topic):
+            try:
+                snap = TreeSnapshot.from_msg(self.bag.deserialize(raw), where=topic, name=bag_stem(self.bag.path),
+                                             file=self.file)
+            except InputError:
+                raise
+            except Exception as err:  # noqa: BLE001 - undecodable bytes: skip the message, say so
+                self.warnings.append(f"{self.file}: {topic}: a message could not be decoded ({err}); skipped")
+                continue
+            if snap.robot and snap.robot != robot:
+                self.warnings.append(f"{self.file}: {topic}: message names robot {snap.robot!r}, topic says {robot!r}")
+            items.append((raw, snap))
+        return items
+
+    def choose_clock(self, snapshots: Snapshots) -> None:
+        """Header stamps if every TreeState has one; else the record times, said."""
+        use_stamps = all(snap.stamp > 0 for items in snapshots.values() for _, snap in items)
+        if not use_stamps:
+            self.warnings.append(f"{self.file}: some TreeState header stamps are zero; using the bag's record times")
+        self.clock = _Clock(use_stamps)
+
+    def events(self, robots: list[str]) -> list[Event]:
+        return _events(self.bag, robots, self.topics, self.warnings, self.clock.absolute)
+
+    def one_tree(self, snapshots: Snapshots, robots: list[str]) -> tuple[TaskTree, float]:
+        """The tree every robot ran (InputError if they differ) and the first robot's threshold."""
+        first = snapshots[robots[0]][0][1]
+        for robot in robots[1:]:
+            if snapshots[robot][0][1].structure() != first.structure():
+                raise InputError(
+                    self.file, state_topic(robot), f"its tree differs from {robots[0]}'s: the robots ran different tasks"
+                )
+        thresholds = sorted({snap.threshold for items in snapshots.values() for _, snap in items})
+        if len(thresholds) > 1:
+            self.warnings.append(f"{self.file}: the robots ran with different activation thresholds {thresholds}; "
+                                 f"each robot's nodes are judged with its own")
+        return first.tree, first.threshold
+
+    def executions(self, events: list[Event], series: dict[str, list[tuple[float, TreeSnapshot]]],
+                   tree: TaskTree) -> tuple[list[Execution], dict[str, dict[str, NodeTimeline]], float | None]:
+        """The executions (from the events, else from the states), each robot's node timelines, and
+        when the root was first seen done."""
+        executions: list[Execution] = []
+        if events:
+            motions = arm_motions(_picking(self.bag, self.topics, self.warnings, self.clock.relative))
+            executions = executions_from_events(events, run_start=0.0, motions=motions)
+        else:
+            self.warnings.append(f"{self.file}: no /<robot>/task_tree/events: executions are read from the tree "
+                                 f"states (a bag recorded before the robots published their events)")
+        timelines: dict[str, dict[str, NodeTimeline]] = {}
+        completed_at: float | None = None
+        for robot, samples in series.items():
+            if not events:
+                executions += executions_from_samples(robot, samples, tree)
+            timelines[robot] = _timelines(robot, samples, tree)
+            done_at = next((t for t, snap in samples if snap.tree.root.state.done or snap.tree.root.state.peer_done),
+                           None)
+            if done_at is not None:
+                completed_at = done_at if completed_at is None else min(completed_at, done_at)
+        return executions, timelines, completed_at
+
+    def side_channels(self, robots: list[str]) -> tuple[dict[str, Track], dict[str, list[tuple[float, str, int]]],
+                                                         dict[str, dict[str, Track]]]:
+        """Gripper poses and action status per robot, object poses per source; unrecorded topics said."""
+        gripper, status = {}, {}
+        missing = []
+        for robot in robots:
+            topic = GRIPPER_TOPIC.format(robot=robot)
+            if topic not in self.topics:
+                missing.append(topic)
+            gripper[robot] = [(self.clock.relative(raw, m.header), m.pose.position.x, m.pose.position.y,
+                               m.pose.position.z) for raw, m in _decoded(self.bag, topic, self.warnings)]
+            topic = STATUS_TOPIC.format(robot=robot)
+            if topic not in self.topics:
+                missing.append(topic)
+            status[robot] = [(self.clock.relative(raw, m.header), s.goal_id.id, int(s.status))
+                             for raw, m in _decoded(self.bag, topic, self.warnings) for s in m.status_list]
+        poses = {}
+        for source, topic in OBJECT_POSE_TOPICS.items():
+            if topic not in self.topics:
+                missing.append(topic)
+            poses[source] = self._object_poses(topic)
+        if missing:
+            self.warnings.append(f"{self.file}: topics not recorded: {', '.join(missing)}")
+        return gripper, status, poses
+
+    def _object_poses(self, topic: str) -> dict[str, Track]:
+        per_object: dict[str, Track] = {}
+        for raw, m in _decoded(self.bag, topic, self.warnings):
+            t = self.clock.relative(raw, m.header)
+            for name, pose in zip(m.names, m.poses, strict=False):
+                per_object.setdefault(name, []).append((t, pose.position.x, pose.position.y, pose.position.z))
+        return per_object
 
 
 def _events(bag: BagFile, robots: list[str], topics: dict[str, TopicSummary], warnings: list[str],

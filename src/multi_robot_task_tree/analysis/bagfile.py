@@ -260,56 +260,77 @@ def _decompress_partial(compression: str, data: bytes) -> bytes:
 
 def _read_sequential(path: Path) -> BagFile:
     bag = BagFile(path, {}, [], indexed=False)
-    buf = memoryview(path.read_bytes())
-    end = len(buf)
-    pos = len(MAGIC)
-    cut_at: str | None = None
-    try:
-        fields, _, _, pos = _parse_record(buf, pos, end)
-        if _op(fields) != OP_BAGHEADER:
-            raise ValueError("the first record is not the bag header")
-        while pos < end:
-            record_at = pos
-            try:
-                fields, dstart, dlen, after = _parse_record(buf, pos, end)
-            except _Truncated:
-                cut_at = f"the file ends inside a record header at byte {record_at} of {end}"
-                break
-            op = _op(fields)
-            if op == OP_CHUNK:
-                compression = fields.get("compression", b"none").decode()
-                size = _U32.unpack(fields["size"])[0] if "size" in fields else 0
-                open_chunk = dlen == 0 and size == 0 and dstart < end
-                stop = end if open_chunk or after > end else after
-                where = f"chunk at byte {record_at}"
-                if compression == "none":
-                    _, short = _scan_records(buf, dstart, stop, bag, where)
-                else:
-                    inner = _decompress_partial(compression, bytes(buf[dstart:stop]))
-                    _, short = _scan_records(inner, 0, len(inner), bag, where)
-                if open_chunk:
-                    cut_at = f"the last chunk (byte {record_at}) was never closed by the recorder"
-                    break
-                if after > end or short:
-                    cut_at = f"the file ends inside the chunk at byte {record_at} (file size {end})"
-                    break
-            elif op == OP_CONNECTION:
-                c = _connection(fields, buf[dstart:after])
-                bag.connections.setdefault(c.id, c)
-            elif op == OP_MSGDATA:
-                _scan_records(buf, record_at, min(after, end), bag, f"record at byte {record_at}")
-            if after > end:
-                cut_at = f"the file ends inside a record at byte {record_at} (file size {end})"
-                break
-            pos = after
-    except _Truncated:
-        cut_at = f"the file ends inside a record at byte {pos} (file size {end})"
-    except (ValueError, KeyError, struct.error, OSError, EOFError, LookupError) as err:
-        cut_at = f"unreadable data at byte {pos}: {err}"
+    cut_at = _SequentialScan(memoryview(path.read_bytes()), bag).run()
     if cut_at:
         bag.warnings.append(f"{path}: bag is incomplete: {cut_at}; analysed up to there")
     bag.messages.sort(key=lambda m: m.time_ns)
     return bag
+
+
+class _SequentialScan:
+    """A bag read record by record from its start, without its index (a recording never closed, or cut
+    short): every message up to the first record that does not read, and why the reading stopped there."""
+
+    def __init__(self, buf: memoryview, bag: BagFile):
+        self.buf, self.bag, self.end = buf, bag, len(buf)
+        self.pos = len(MAGIC)  # the record being read
+
+    def run(self) -> str | None:
+        """Read to the end; the reason the file stops short, or None if it does not."""
+        try:
+            fields, _, _, self.pos = _parse_record(self.buf, self.pos, self.end)
+            if _op(fields) != OP_BAGHEADER:
+                raise ValueError("the first record is not the bag header")
+            while self.pos < self.end:
+                cut_at = self._record()
+                if cut_at:
+                    return cut_at
+        except _Truncated:
+            return f"the file ends inside a record at byte {self.pos} (file size {self.end})"
+        except (ValueError, KeyError, struct.error, OSError, EOFError, LookupError) as err:
+            return f"unreadable data at byte {self.pos}: {err}"
+        return None
+
+    def _record(self) -> str | None:
+        """The record at ``pos``: None, and ``pos`` past it; or the reason the file stops there."""
+        record_at, end = self.pos, self.end
+        try:
+            fields, dstart, dlen, after = _parse_record(self.buf, record_at, end)
+        except _Truncated:
+            return f"the file ends inside a record header at byte {record_at} of {end}"
+        op = _op(fields)
+        if op == OP_CHUNK:
+            cut_at = self._chunk(fields, record_at, dstart, dlen, after)
+            if cut_at:
+                return cut_at
+        elif op == OP_CONNECTION:
+            c = _connection(fields, self.buf[dstart:after])
+            self.bag.connections.setdefault(c.id, c)
+        elif op == OP_MSGDATA:
+            _scan_records(self.buf, record_at, min(after, end), self.bag, f"record at byte {record_at}")
+        if after > end:
+            return f"the file ends inside a record at byte {record_at} (file size {end})"
+        self.pos = after
+        return None
+
+    def _chunk(self, fields: dict[str, bytes], record_at: int, dstart: int, dlen: int, after: int) -> str | None:
+        """The messages of a chunk (as much of it as there is); why the file stops in it, if it does."""
+        end = self.end
+        compression = fields.get("compression", b"none").decode()
+        size = _U32.unpack(fields["size"])[0] if "size" in fields else 0
+        open_chunk = dlen == 0 and size == 0 and dstart < end
+        stop = end if open_chunk or after > end else after
+        where = f"chunk at byte {record_at}"
+        if compression == "none":
+            _, short = _scan_records(self.buf, dstart, stop, self.bag, where)
+        else:
+            inner = _decompress_partial(compression, bytes(self.buf[dstart:stop]))
+            _, short = _scan_records(inner, 0, len(inner), self.bag, where)
+        if open_chunk:
+            return f"the last chunk (byte {record_at}) was never closed by the recorder"
+        if after > end or short:
+            return f"the file ends inside the chunk at byte {record_at} (file size {end})"
+        return None
 
 
 # --- types --------------------------------------------------------------------------------------

@@ -107,33 +107,10 @@ def timing_figure(runs: Sequence[BagRun], all_nodes: bool = False) -> tuple[Figu
                         gridspec_kw={"height_ratios": ratios})
     for col, run in enumerate(runs):
         ids = _node_ids(run, all_nodes)
-        labels = [run.tree.by_id[i].label for i in ids]
-        horizon = _horizon(run)
         for row, robot in enumerate(robots):
             ax = axes[row][col]
-            ax.set_xlim(0.0, horizon)
-            ax.set_ylim(-0.5, len(ids) - 0.5)
-            ax.set_yticks(range(len(ids)))
-            ax.set_yticklabels(labels, fontsize=8)  # every column its own: the trees may differ
-            ax.invert_yaxis()
-            ax.grid(axis="x", color="#cccccc", linewidth=0.5)
-            ax.set_axisbelow(True)
-            if row == 0:
-                ax.set_title(run.name + (" (cut short)" if run.truncated else ""), fontsize=10, pad=14)
-            ax.set_ylabel(robot, fontsize=10, fontweight="bold")
-            if row == len(robots) - 1 and not talk:
-                ax.set_xlabel(TIME_LABEL)
-            _mark_makespan(ax, run, label=row == 0)
-            lines = run.timelines.get(robot)
-            if not lines:
-                ax.text(0.5, 0.5, f"no state messages from {robot}", transform=ax.transAxes, ha="center", va="center")
-                continue
-            for y, node_id in enumerate(ids):
-                line = lines[node_id]
-                for phase in NodePhase:
-                    spans = [(s, e - s) for s, e, p in line.segments(until=horizon) if p is phase and e > s]
-                    if spans:
-                        ax.broken_barh(spans, (y - 0.38, 0.76), facecolors=PHASE_COLOURS[phase], edgecolor="none")
+            _phase_axes(ax, run, ids, robot, top=row == 0, bottom=row == len(robots) - 1 and not talk)
+            _phase_bars(ax, run, ids, robot)
         if talk:
             ax = axes[len(robots)][col]
             conversation(ax, run, robots)
@@ -147,6 +124,39 @@ def timing_figure(runs: Sequence[BagRun], all_nodes: bool = False) -> tuple[Figu
     columns = max(1, min(len(handles), int(fig.get_figwidth() / 1.9)))
     fig.legend(handles=handles, loc="outside lower center", ncol=columns, fontsize=8, frameon=False)
     return fig, len(robots) * len(runs)
+
+
+def _phase_axes(ax, run: BagRun, ids: list[str], robot: str, top: bool, bottom: bool) -> None:
+    """One robot's panel of one run: a row per node (labelled, every column its own: the trees may
+    differ), the run's title on the top panel, the time axis's label on the bottom one, the makespan."""
+    ax.set_xlim(0.0, _horizon(run))
+    ax.set_ylim(-0.5, len(ids) - 0.5)
+    ax.set_yticks(range(len(ids)))
+    ax.set_yticklabels([run.tree.by_id[i].label for i in ids], fontsize=8)
+    ax.invert_yaxis()
+    ax.grid(axis="x", color="#cccccc", linewidth=0.5)
+    ax.set_axisbelow(True)
+    if top:
+        ax.set_title(run.name + (" (cut short)" if run.truncated else ""), fontsize=10, pad=14)
+    ax.set_ylabel(robot, fontsize=10, fontweight="bold")
+    if bottom:
+        ax.set_xlabel(TIME_LABEL)
+    _mark_makespan(ax, run, label=top)
+
+
+def _phase_bars(ax, run: BagRun, ids: list[str], robot: str) -> None:
+    """A bar per stretch of one phase of each node on the robot (or a note: no state messages)."""
+    lines = run.timelines.get(robot)
+    if not lines:
+        ax.text(0.5, 0.5, f"no state messages from {robot}", transform=ax.transAxes, ha="center", va="center")
+        return
+    horizon = _horizon(run)
+    for y, node_id in enumerate(ids):
+        line = lines[node_id]
+        for phase in NodePhase:
+            spans = [(s, e - s) for s, e, p in line.segments(until=horizon) if p is phase and e > s]
+            if spans:
+                ax.broken_barh(spans, (y - 0.38, 0.76), facecolors=PHASE_COLOURS[phase], edgecolor="none")
 
 
 @dataclass(frozen=True)

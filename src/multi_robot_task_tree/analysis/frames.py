@@ -135,54 +135,78 @@ def write_frames(run: BagRun, out_dir: str | Path, step: float = 1.0, camera: st
     """One annotated PNG per ``step`` simulated seconds of ``camera``'s images; InputError without images."""
     bag = open_bag(run.path, only_types=(IMAGE, CAMERA_INFO, TF))
     file = str(run.path)
-    rgb_topic, info_topic = f"{camera}/rgb/image_raw", f"{camera}/rgb/camera_info"
+    rgb_topic = f"{camera}/rgb/image_raw"
     images = list(bag.iter_topic(rgb_topic))
     if not images:
         raise InputError(file, rgb_topic, "no camera images in this bag (record with record:=true record_images:=true)")
+    k = _intrinsics(bag, f"{camera}/rgb/camera_info", file)
+    tf = _transforms(bag)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    next_t = -float("inf")
+    for raw in images:
+        if raw.time_ns * 1e-9 - run.t0 < next_t:
+            continue  # the record time says it is too soon: not even decoded
+        msg = bag.deserialize(raw)
+        t_abs = _seconds(msg.header.stamp) or raw.time_ns * 1e-9
+        t = t_abs - run.t0
+        if t < next_t:
+            continue
+        next_t = t + step
+        rgb = _rgb_pixels(msg)
+        if rgb is None:
+            run.warnings.append(f"{file}: {rgb_topic}: an image in {msg.encoding!r} (not rgb8) or short; skipped")
+            continue
+        positions, labels = _objects_at(run, t)
+        image = annotate_frame(rgb, k, tf.lookup(WORLD, msg.header.frame_id.lstrip("/"), t_abs), t, positions, labels)
+        path = out / f"{run.name}_frame_{t:08.2f}.png"  # before the run's start: a minus sign
+        cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+        written.append(path)
+    return written
+
+
+def _intrinsics(bag, info_topic: str, file: str) -> CameraIntrinsics:
+    """The camera's intrinsics from its last CameraInfo; InputError without one."""
     infos = [bag.deserialize(raw) for raw in bag.iter_topic(info_topic)]
     if not infos:
         raise InputError(file, info_topic, "no CameraInfo in this bag: the images cannot be projected into")
+    info = infos[-1]
+    return CameraIntrinsics(int(info.width), int(info.height), float(info.K[0]), float(info.K[4]),
+                            float(info.K[2]), float(info.K[5]))
+
+
+def _transforms(bag) -> Transforms:
+    """Every static and dynamic transform the bag holds."""
     tf = Transforms()
     for raw in bag.iter_topic("/tf_static"):
         tf.add(bag.deserialize(raw).transforms, static=True)
     for raw in bag.iter_topic("/tf"):
         tf.add(bag.deserialize(raw).transforms, static=False)
-    info = infos[-1]
-    k = CameraIntrinsics(int(info.width), int(info.height), float(info.K[0]), float(info.K[4]), float(info.K[2]),
-                         float(info.K[5]))
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    sim = run.object_poses.get("sim", {})
-    written: list[Path] = []
-    next_t = -float("inf")
-    for raw in images:
-        t_abs = raw.time_ns * 1e-9
-        if t_abs - run.t0 < next_t:
-            continue  # the record time says it is too soon: not even decoded
-        msg = bag.deserialize(raw)
-        t_abs = _seconds(msg.header.stamp) or t_abs
-        t = t_abs - run.t0
-        if t < next_t:
-            continue
-        next_t = t + step
-        if msg.encoding != "rgb8" or msg.height * msg.step > len(msg.data):
-            run.warnings.append(f"{file}: {rgb_topic}: an image in {msg.encoding!r} (not rgb8) or short; skipped")
-            continue
-        rgb = np.frombuffer(bytes(msg.data), np.uint8).reshape(msg.height, msg.step)[:, : msg.width * 3]
-        rgb = rgb.reshape(msg.height, msg.width, 3)
-        optical = tf.lookup(WORLD, msg.header.frame_id.lstrip("/"), t_abs)
-        positions = {}
-        for name, samples in sim.items():
-            sample = _latest(samples, t)
-            if sample is not None:
-                positions[name] = sample[1:]
-        snaps = {robot: s[1] for robot, series in run.states.items() if (s := _latest(series, t)) is not None}
-        events = [StepEvent(e.robot, e.kind.value, e.node, e.time) for e in run.events if e.time <= t]
-        statuses = {status.obj: status for status in step_states(snaps, events).values()}
-        labels = {name: (statuses[name].describe(), statuses[name].state) if name in statuses
-                  else (f"{name}: no step", None) for name in positions}
-        image = annotate_frame(rgb, k, optical, t, positions, labels)
-        path = out / f"{run.name}_frame_{t:08.2f}.png"  # before the run's start: a minus sign
-        cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
-        written.append(path)
-    return written
+    return tf
+
+
+def _rgb_pixels(msg) -> np.ndarray | None:
+    """An rgb8 image as a height x width x 3 array (rows' padding dropped); None for another encoding
+    or an image shorter than its header says."""
+    if msg.encoding != "rgb8" or msg.height * msg.step > len(msg.data):
+        return None
+    rgb = np.frombuffer(bytes(msg.data), np.uint8).reshape(msg.height, msg.step)[:, : msg.width * 3]
+    return rgb.reshape(msg.height, msg.width, 3)
+
+
+def _objects_at(run: BagRun, t: float) -> tuple[dict[str, tuple[float, float, float]],
+                                                 dict[str, tuple[str, StepState | None]]]:
+    """Where the sim had each object at run time ``t``, and its label: its step's state on the team
+    then (from the robots' latest tree states and the events so far)."""
+    positions = {}
+    for name, samples in run.object_poses.get("sim", {}).items():
+        sample = _latest(samples, t)
+        if sample is not None:
+            positions[name] = sample[1:]
+    snaps = {robot: s[1] for robot, series in run.states.items() if (s := _latest(series, t)) is not None}
+    events = [StepEvent(e.robot, e.kind.value, e.node, e.time) for e in run.events if e.time <= t]
+    statuses = {status.obj: status for status in step_states(snaps, events).values()}
+    labels = {name: (statuses[name].describe(), statuses[name].state) if name in statuses
+              else (f"{name}: no step", None) for name in positions}
+    return positions, labels

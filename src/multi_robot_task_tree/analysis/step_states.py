@@ -85,6 +85,27 @@ def step_states(snapshots: Mapping[str, TreeSnapshot], events: Iterable[StepEven
         for leaf in snap.tree.leaves:
             leaves.setdefault(leaf.id, leaf.label)
     status: dict[str, StepStatus] = {i: StepStatus(i, label, StepState.WAITING) for i, label in leaves.items()}
+    from_events = _states_from_events(events, leaves)
+    for node_id, label in leaves.items():
+        seen = _SeenInTrees.of(snapshots, node_id)
+        if seen.done_by is not None:
+            event = from_events.get(node_id)
+            status[node_id] = StepStatus(node_id, label, StepState.DONE, seen.done_by or (
+                event.robot if event and event.state is StepState.DONE else ""))
+        elif seen.running_on is not None:
+            status[node_id] = StepStatus(node_id, label, StepState.RUNNING, seen.running_on)
+        elif node_id in from_events and from_events[node_id].state is not StepState.WAITING:
+            status[node_id] = from_events[node_id]
+        elif seen.held_by is not None:
+            status[node_id] = StepStatus(node_id, label, StepState.HELD, seen.held_by)
+        elif any(_goal_done(snapshots, ancestor) for ancestor in _ancestors(node_id)):
+            status[node_id] = StepStatus(node_id, label, StepState.NOT_NEEDED)
+    return status
+
+
+def _states_from_events(events: Iterable[StepEvent], leaves: Mapping[str, str]) -> dict[str, StepStatus]:
+    """Each leaf's status by its events alone, applied in order: done stays done, and one robot losing
+    its claim does not free another robot's step."""
     from_events: dict[str, StepStatus] = {}
     for event in events:
         state = _EVENT_STATE.get(event.kind)
@@ -92,12 +113,25 @@ def step_states(snapshots: Mapping[str, TreeSnapshot], events: Iterable[StepEven
             continue
         current = from_events.get(event.node)
         if current is not None and current.state is StepState.DONE:
-            continue  # done stays done
+            continue
         if state is StepState.WAITING and current is not None and current.robot not in ("", event.robot):
-            continue  # one robot losing its claim does not free another robot's step
+            continue
         from_events[event.node] = StepStatus(event.node, leaves[event.node], state,
                                              "" if state is StepState.WAITING else event.robot)
-    for node_id, label in leaves.items():
+    return from_events
+
+
+@dataclass(frozen=True)
+class _SeenInTrees:
+    """What the robots' latest tree states say of one leaf (None: no robot says so)."""
+
+    done_by: str | None = None  # "" when done on the team but nobody names the robot
+    running_on: str | None = None
+    held_by: str | None = None
+
+    @classmethod
+    def of(cls, snapshots: Mapping[str, TreeSnapshot], node_id: str) -> _SeenInTrees:
+        """Robots in name order; a view of the leaf done here by its owner wins over a peer's report."""
         done_by = running_on = held_by = None
         for robot, snap in sorted(snapshots.items()):
             node = snap.tree.by_id.get(node_id)
@@ -111,19 +145,7 @@ def step_states(snapshots: Mapping[str, TreeSnapshot], events: Iterable[StepEven
                 running_on = robot
             if n.owner and (n.active or n.peer_active):
                 held_by = n.owner
-        if done_by is not None:
-            event = from_events.get(node_id)
-            status[node_id] = StepStatus(node_id, label, StepState.DONE,
-                                         done_by or (event.robot if event and event.state is StepState.DONE else ""))
-        elif running_on is not None:
-            status[node_id] = StepStatus(node_id, label, StepState.RUNNING, running_on)
-        elif node_id in from_events and from_events[node_id].state is not StepState.WAITING:
-            status[node_id] = from_events[node_id]
-        elif held_by is not None:
-            status[node_id] = StepStatus(node_id, label, StepState.HELD, held_by)
-        elif any(_goal_done(snapshots, ancestor) for ancestor in _ancestors(node_id)):
-            status[node_id] = StepStatus(node_id, label, StepState.NOT_NEEDED)
-    return status
+        return cls(done_by, running_on, held_by)
 
 
 def _ancestors(node_id: str) -> list[str]:

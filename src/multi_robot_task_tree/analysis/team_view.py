@@ -41,7 +41,6 @@ def render_team(snapshots: Mapping[str, TreeSnapshot], ages: Mapping[str, float]
                 stale_after: float = DEFAULT_STALE_S, ascii_only: bool = False, colour: bool = False) -> str:
     """Every robot's tree side by side; ``ages``: seconds since each robot's last state; ``missing``:
     robots watched that have sent nothing yet."""
-    symbols = PHASE_SYMBOLS_ASCII if ascii_only else PHASE_SYMBOLS
     robots = sorted(snapshots)
     stale = {robot: ages.get(robot, 0.0) > stale_after for robot in robots}
     lines = []
@@ -57,38 +56,52 @@ def render_team(snapshots: Mapping[str, TreeSnapshot], ages: Mapping[str, float]
     for robot in robots[1:]:
         if snapshots[robot].structure() != first.structure():
             lines.append(f"note: {robot} runs another tree than {robots[0]}; rows follow {robots[0]}'s, matched by id")
-    nodes = first.tree.nodes
-    names = [("    " * depth_of(n.id)) + f"{n.symbol} {n.label}" for n in nodes]
-    width = max(len(n) for n in names)
-    phase = {robot: phases(snap) for robot, snap in snapshots.items()}
-    cells: dict[str, list[str]] = {}
-    for robot in robots:
-        by_id = snapshots[robot].tree.by_id
-        column = []
-        for node in nodes:
-            n = by_id.get(node.id)
-            if n is None:
-                column.append("-")
-                continue
-            s = n.state
-            cell = f"[{symbols[phase[robot][n.id]]}] {s.activation_level:7.3f} {s.activation_potential:7.3f}"
-            column.append(cell + (f"  {s.owner}" if s.owner else ""))
-        cells[robot] = column
-    titles = {robot: robot + (" (stale)" if stale[robot] else "") for robot in robots}
-    widths = {robot: max(len(titles[robot]), 19, *(len(c) for c in cells[robot])) for robot in robots}
-    lines.append((" " * width + "  " + "  ".join(titles[r].ljust(widths[r]) for r in robots)).rstrip())
-    lines.append((" " * width + "  " + "  ".join(("      level potential").ljust(widths[r]) for r in robots)).rstrip())
-    for i, (node, name) in enumerate(zip(nodes, names, strict=True)):
-        parts = [name.ljust(width)]
-        for robot in robots:
-            cell = cells[robot][i].ljust(widths[robot])
-            n = snapshots[robot].tree.by_id.get(node.id)
-            if colour:
-                if stale[robot]:
-                    cell = DIM + cell + _RESET
-                elif n is not None and _ANSI[phase[robot][n.id]]:
-                    cell = _ANSI[phase[robot][n.id]] + cell + _RESET
-            parts.append(cell)
-        lines.append("  ".join(parts).rstrip())
+    lines += _TeamGrid(snapshots, robots, stale, PHASE_SYMBOLS_ASCII if ascii_only else PHASE_SYMBOLS).lines(colour)
     lines.append(LEGEND if not ascii_only else LEGEND.replace("✓", "v"))
     return "\n".join(lines)
+
+
+class _TeamGrid:
+    """The table under the robots' lines: a row per node of the first robot's tree (indented by depth,
+    with its kind's symbol), a column per robot (phase mark, level, potential, owner; "-" where that
+    robot's tree has no such node)."""
+
+    def __init__(self, snapshots: Mapping[str, TreeSnapshot], robots: list[str], stale: Mapping[str, bool],
+                 symbols: Mapping):
+        self.snapshots, self.robots, self.stale = snapshots, robots, stale
+        self.nodes = snapshots[robots[0]].tree.nodes
+        self.names = [("    " * depth_of(n.id)) + f"{n.symbol} {n.label}" for n in self.nodes]
+        self.phase = {robot: phases(snap) for robot, snap in snapshots.items()}
+        self.cells = {robot: [self._cell(robot, node.id, symbols) for node in self.nodes] for robot in robots}
+
+    def _cell(self, robot: str, node_id: str, symbols: Mapping) -> str:
+        n = self.snapshots[robot].tree.by_id.get(node_id)
+        if n is None:
+            return "-"
+        s = n.state
+        cell = f"[{symbols[self.phase[robot][n.id]]}] {s.activation_level:7.3f} {s.activation_potential:7.3f}"
+        return cell + (f"  {s.owner}" if s.owner else "")
+
+    def lines(self, colour: bool) -> list[str]:
+        robots, width = self.robots, max(len(n) for n in self.names)
+        titles = {robot: robot + (" (stale)" if self.stale[robot] else "") for robot in robots}
+        widths = {robot: max(len(titles[robot]), 19, *(len(c) for c in self.cells[robot])) for robot in robots}
+        out = [(" " * width + "  " + "  ".join(titles[r].ljust(widths[r]) for r in robots)).rstrip(),
+               (" " * width + "  " + "  ".join(("      level potential").ljust(widths[r]) for r in robots)).rstrip()]
+        for i, (node, name) in enumerate(zip(self.nodes, self.names, strict=True)):
+            parts = [name.ljust(width)]
+            parts += [self._coloured(robot, node.id, self.cells[robot][i].ljust(widths[robot]), colour)
+                      for robot in robots]
+            out.append("  ".join(parts).rstrip())
+        return out
+
+    def _coloured(self, robot: str, node_id: str, cell: str, colour: bool) -> str:
+        """Dimmed for a stale robot, in its phase's colour otherwise (with ``colour``)."""
+        if not colour:
+            return cell
+        if self.stale[robot]:
+            return DIM + cell + _RESET
+        n = self.snapshots[robot].tree.by_id.get(node_id)
+        if n is not None and _ANSI[self.phase[robot][n.id]]:
+            return _ANSI[self.phase[robot][n.id]] + cell + _RESET
+        return cell
