@@ -210,6 +210,52 @@ def run_stray_goal(case_name: str, seed: int) -> RunOutcome:
                       duplicates_of(run["executions"]), run["violations"], 0, None, run["makespan"], fault, crashes)
 
 
+@dataclass
+class FaultPlan:
+    """What one run of a case goes through, drawn from the run's seed: link faults, a kill (and a
+    restart), a kill right after a step, attackers; ``info`` is what the outcome records of it."""
+
+    faults: dict | None = None
+    kill: dict[str, float] | None = None
+    restart: dict[str, float] | None = None
+    kill_after_step: dict[str, int] | None = None
+    attacks: list[dict] = field(default_factory=list)
+    info: dict = field(default_factory=dict)
+
+    @classmethod
+    def draw(cls, case: FaultCase, rng: random.Random, robots: list[str], est: float) -> FaultPlan:
+        """In a fixed order of draws (link faults, attacks, the victim, its kill and restart times), so
+        a seed gives the same run whatever else changes."""
+        faults = case.faults(rng, robots, est) if case.faults else None
+        plan = cls(faults=faults, info=dict(faults or {}))
+        plan.attacks = case.attacks(rng, robots) if case.attacks else []
+        if plan.attacks:
+            plan.info["attacks"] = plan.attacks
+        if case.process == "kill_after_step":  # whichever robot finishes a step first (some do none)
+            plan.kill_after_step = {"*": 1}
+        elif case.process:
+            victim = rng.choice(robots)
+            plan.kill = {victim: round(rng.uniform(0.5, 0.8 * est), 2)}
+            plan.info.update(victim=victim, kill_at=plan.kill[victim])
+            if case.process == "restart":
+                plan.restart = {victim: round(rng.uniform(1.0, 15.0), 2)}
+                plan.info.update(restart_after=plan.restart[victim])
+        return plan
+
+    def fault_time(self, run: dict) -> float | None:
+        """The run time of the fault recovery is measured from: the kill, or the partition's heal."""
+        if self.kill_after_step:
+            victim = next(iter(run["kill_delays_ms"]), None)
+            fault_time = run["killed"].get(victim) if victim else None
+            self.info.update(victim=victim, killed_at=fault_time, kill_delay_ms=run["kill_delays_ms"].get(victim))
+            return fault_time
+        if self.kill:
+            return run["killed"].get(next(iter(self.kill)))
+        if self.faults and self.faults.get("partitions"):
+            return (self.faults["partition_end_s"] - STARTUP_S) * SPEED
+        return None
+
+
 def run_one(case_name: str, seed: int) -> RunOutcome:
     """One randomised run of one fault case (picklable: runs in a worker process)."""
     case = CASES[case_name]
@@ -221,51 +267,36 @@ def run_one(case_name: str, seed: int) -> RunOutcome:
     n_leaves = instance["leaves"]
     robots = list(instance["robots"])
     est = STEP_S * n_leaves / n_robots + STEP_S  # a rough makespan, to place faults inside the run
-    faults = case.faults(rng, robots, est) if case.faults else None
-    kill = restart = kill_after_step = None
-    fault_info: dict = dict(faults or {})
-    attacks = case.attacks(rng, robots) if case.attacks else []
-    if attacks:
-        fault_info["attacks"] = attacks
-    if case.process == "kill_after_step":  # whichever robot finishes a step first (some do none)
-        kill_after_step = {"*": 1}
-    elif case.process:
-        victim = rng.choice(robots)
-        kill = {victim: round(rng.uniform(0.5, 0.8 * est), 2)}
-        fault_info.update(victim=victim, kill_at=kill[victim])
-        if case.process == "restart":
-            restart = {victim: round(rng.uniform(1.0, 15.0), 2)}
-            fault_info.update(restart_after=restart[victim])
+    plan = FaultPlan.draw(case, rng, robots, est)
     with tempfile.TemporaryDirectory(prefix="mrtt_campaign_") as tmp:
         task_file, scenario_file = write_case(instance, Path(tmp))
         extra = {r: {"--on-silence": case.on_silence} for r in robots}
         run = run_kinematic(task_file, scenario_file, real_time_factor=SPEED, loop_hz=RATE_HZ, timeout=90.0,
-                            faults=faults, kill=kill, restart=restart, extra_args=extra,
-                            kill_after_done=kill_after_step,
-                            companions=attackers(attacks) if attacks else None)
+                            faults=plan.faults, kill=plan.kill, restart=plan.restart, extra_args=extra,
+                            kill_after_done=plan.kill_after_step,
+                            companions=attackers(plan.attacks) if plan.attacks else None)
     executions = run["executions"]
-    fault_time = None
-    if kill_after_step:
-        victim = next(iter(run["kill_delays_ms"]), None)
-        fault_time = run["killed"].get(victim) if victim else None
-        fault_info.update(victim=victim, killed_at=fault_time, kill_delay_ms=run["kill_delays_ms"].get(victim))
-    elif kill:
-        fault_time = run["killed"].get(next(iter(kill)))
-    elif faults and faults.get("partitions"):
-        fault_time = (faults["partition_end_s"] - STARTUP_S) * SPEED
+    fault_time = plan.fault_time(run)
     recovery = None
     if fault_time is not None:
         later = [e["start"] for e in executions if e["start"] > fault_time]
         recovery = round(min(later) - fault_time, 3) if later else None
     crashes = sum(1 for name, stats in run["robot_stats"].items() if stats is None and name not in run["killed"])
+    return RunOutcome(case_name, seed, n_robots, n_leaves, run["completed"], duplicates_of(executions),
+                      run["violations"], lost_steps(run), recovery, run["makespan"], plan.info, crashes,
+                      flooded_period(run, plan.attacks))
+
+
+def flooded_period(run: dict, attacks: list[dict]) -> dict | None:
+    """The flooded robot's loop period (median, p99, max), beside the median of the robots not flooded
+    on the same loaded machine; None without a flood."""
     flooded = next((a["target"] for a in attacks if a["kind"] == "junk"), None)
     period = (run["robot_stats"].get(flooded) or {}).get("loop_period_ms") if flooded else None
-    if period:  # beside the same figure of the robots not flooded, on the same loaded machine
-        others = [stats["loop_period_ms"]["median"] for name, stats in run["robot_stats"].items()
-                  if name != flooded and stats and stats.get("loop_period_ms")]
-        period = {**period, "others_median": round(statistics.median(others), 2) if others else None}
-    return RunOutcome(case_name, seed, n_robots, n_leaves, run["completed"], duplicates_of(executions),
-                      run["violations"], lost_steps(run), recovery, run["makespan"], fault_info, crashes, period)
+    if not period:
+        return period
+    others = [stats["loop_period_ms"]["median"] for name, stats in run["robot_stats"].items()
+              if name != flooded and stats and stats.get("loop_period_ms")]
+    return {**period, "others_median": round(statistics.median(others), 2) if others else None}
 
 
 def lost_steps(run: dict) -> int:

@@ -10,6 +10,7 @@ The benchmarks' team (``bench/team.py``) launches its measured robot processes w
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -30,8 +31,9 @@ from ..peers.team import TEAM_FILE, write_team
 from ..peers.transport import Endpoint, free_ports
 from ..robot.clocks import ScaledClock
 from ..robot.events import Event, EventKind
-from ..scenario import check_task_against_scenario, load_scenario
+from ..scenario import Scenario, check_task_against_scenario, load_scenario
 from ..tree.loader import load_task
+from ..tree.nodes import TaskTree
 from .journal import Journal
 from .params import PROCESS, RobotConfig
 
@@ -194,63 +196,99 @@ def launch(members: list[Member], clock: ScaledClock, deadline_s: float, *,
     still runs is stopped. The processes never outlive the call, also when it is interrupted. Returns,
     per member killed after a step, the milliseconds from its journal line to the SIGKILL.
     """
-    by_name = {member.name: member for member in members}
+    team = _Launch(members, clock, kill, kill_at_start, kill_after_done, restart)
     deadline = time.monotonic() + deadline_s
-    kill_plan, kill_on_start = dict(kill or {}), dict(kill_at_start or {})
-    run_start: float | None = None
-    watchers = [KillAfterDone(members if name == "*" else [by_name[name]], n, clock)
-                for name, n in (kill_after_done or {}).items()]
     try:
-        for member in members:
-            member.start()
-        for watcher in watchers:
-            watcher.start()
-        while time.monotonic() < deadline:
-            now = clock.now()
-            if kill_plan and run_start is None:
-                run_start = run_start_in(members)
-            due = [name for name, at in kill_plan.items() if run_start is not None and now - run_start >= at]
-            due += [name for name, n in kill_on_start.items() if by_name[name].starts() >= n]
-            for name in due:
-                by_name[name].kill(clock)
-                kill_plan.pop(name, None)
-                kill_on_start.pop(name, None)
-                # A robot that had already finished and left is not brought back: alone, with
-                # nobody left to tell it what was done, it would do the whole task again.
-                if restart and name in restart and by_name[name].killed_at is not None:
-                    by_name[name].restart_at = by_name[name].killed_at + restart[name]
-            for watcher in watchers:  # killed after a step: restarted like any other kill
-                victim = watcher.victim
-                if (victim is not None and victim.killed_at is not None and restart and victim.name in restart
-                        and not victim.restarts and victim.restart_at is None):
-                    victim.restart_at = victim.killed_at + restart[victim.name]
-            for member in members:
-                if member.restart_at is not None and now >= member.restart_at:
-                    member.restart_at = None
-                    if not any(other.running for other in members if other is not member):
-                        continue  # the rest of the team has finished and left: nobody to rejoin
-                    member.restarts += 1
-                    member._begins_at_restart = member.begins()
-                    member.start()
-                elif (member.restarts and member.running and not member.abandoned
-                      and member.begins() == member._begins_at_restart
-                      and not any(other.running for other in members if other is not member)):
-                    # Restarted, still forming its team, and the team has finished and left meanwhile:
-                    # alone, with nobody to tell it what was done, it would do the whole task again.
-                    member.abandoned = True
-                    member.stop()
-            pending = kill_plan or kill_on_start or any(m.restart_at is not None for m in members)
-            if not pending and not any(m.running for m in members):
-                break
+        team.start()
+        while time.monotonic() < deadline and team.step():
             time.sleep(0.02)
     finally:  # past the time budget, or interrupted: SIGTERM lets a robot write its report
-        for watcher in watchers:
+        team.stop()
+    return team.kill_delays()
+
+
+class _Launch:
+    """One launch under way: its members, what is still due to be killed or restarted, and when."""
+
+    def __init__(self, members: list[Member], clock: ScaledClock, kill: Mapping[str, float] | None,
+                 kill_at_start: Mapping[str, int] | None, kill_after_done: Mapping[str, int] | None,
+                 restart: Mapping[str, float] | None):
+        self.members, self.clock = members, clock
+        self.by_name = {member.name: member for member in members}
+        self.kill_plan, self.kill_on_start = dict(kill or {}), dict(kill_at_start or {})
+        self.restart = dict(restart or {})
+        self.run_start: float | None = None
+        self.watchers = [KillAfterDone(members if name == "*" else [self.by_name[name]], n, clock)
+                         for name, n in (kill_after_done or {}).items()]
+
+    def start(self) -> None:
+        for member in self.members:
+            member.start()
+        for watcher in self.watchers:
+            watcher.start()
+
+    def step(self) -> bool:
+        """One look at the team: the kills and restarts that are due. False once nothing is left to do
+        (no kill or restart pending, no member running)."""
+        now = self.clock.now()
+        self._kill_due(now)
+        self._restart_watched_victims()
+        for member in self.members:
+            self._restart_or_abandon(member, now)
+        pending = self.kill_plan or self.kill_on_start or any(m.restart_at is not None for m in self.members)
+        return bool(pending) or any(m.running for m in self.members)
+
+    def _kill_due(self, now: float) -> None:
+        if self.kill_plan and self.run_start is None:
+            self.run_start = run_start_in(self.members)
+        due = [name for name, at in self.kill_plan.items() if self.run_start is not None and now - self.run_start >= at]
+        due += [name for name, n in self.kill_on_start.items() if self.by_name[name].starts() >= n]
+        for name in due:
+            member = self.by_name[name]
+            member.kill(self.clock)
+            self.kill_plan.pop(name, None)
+            self.kill_on_start.pop(name, None)
+            # A robot that had already finished and left is not brought back: alone, with
+            # nobody left to tell it what was done, it would do the whole task again.
+            if name in self.restart and member.killed_at is not None:
+                member.restart_at = member.killed_at + self.restart[name]
+
+    def _restart_watched_victims(self) -> None:
+        """A member killed after a step is restarted like any other kill."""
+        for watcher in self.watchers:
+            victim = watcher.victim
+            if (victim is not None and victim.killed_at is not None and victim.name in self.restart
+                    and not victim.restarts and victim.restart_at is None):
+                victim.restart_at = victim.killed_at + self.restart[victim.name]
+
+    def _others_running(self, member: Member) -> bool:
+        return any(other.running for other in self.members if other is not member)
+
+    def _restart_or_abandon(self, member: Member, now: float) -> None:
+        if member.restart_at is not None and now >= member.restart_at:
+            member.restart_at = None
+            if not self._others_running(member):
+                return  # the rest of the team has finished and left: nobody to rejoin
+            member.restarts += 1
+            member._begins_at_restart = member.begins()
+            member.start()
+        elif (member.restarts and member.running and not member.abandoned
+              and member.begins() == member._begins_at_restart and not self._others_running(member)):
+            # Restarted, still forming its team, and the team has finished and left meanwhile:
+            # alone, with nobody to tell it what was done, it would do the whole task again.
+            member.abandoned = True
+            member.stop()
+
+    def stop(self) -> None:
+        for watcher in self.watchers:
             watcher.stop.set()
             if watcher.is_alive():
                 watcher.join()
-        for member in members:
+        for member in self.members:
             member.stop()
-    return {w.victim.name: w.delay_ms for w in watchers if w.victim is not None}
+
+    def kill_delays(self) -> dict[str, float]:
+        return {w.victim.name: w.delay_ms for w in self.watchers if w.victim is not None}
 
 
 def run_start_in(members: list[Member]) -> float | None:
@@ -301,34 +339,55 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = RUN.timeout
         world = Path(tmp, "world.json")
         KinematicWorld.create(world, scenario, t0=clock.t0, real_time_factor=real_time_factor,
                               robot_speed=robot_speed, reach=reach)
-        if plain:
-            links = {"plain": True, "team": ",".join(str(e) for e in team)}
-        else:
-            write_team(Path(tmp, "keys"), team)
-            links = {"team_file": str(Path(tmp, "keys", TEAM_FILE))}
-        members = []
-        for name in names:
-            journal, report = Path(tmp, f"{name}.journal"), Path(tmp, f"{name}.json")
-            config = RobotConfig(task=task, scenario=scenario_file, robot=name, **links, loop_hz=loop_hz,
-                                 traffic=traffic, allocation=allocation, journal=str(journal), faults=json.dumps(faults) if faults else "",
-                                 real_time_factor=real_time_factor, robot_speed=robot_speed, t0=clock.t0,
-                                 world=str(world),
-                                 timeout=timeout, out=str(report), log_level=log_level)
-            cmd = [sys.executable, "-m", "multi_robot_task_tree.apps.kinematic_robot", *config.to_argv(PROCESS)]
-            for flag, value in (extra_args or {}).get(name, {}).items():
-                cmd += [flag, str(value)]
-            members.append(Member(name, cmd, report, journal))
-        extra = companions(None if plain else Path(tmp, "keys", TEAM_FILE), team, clock.t0) if companions else []
+        team_file, links = team_links(Path(tmp), team, plain)
+        base = RobotConfig(task=task, scenario=scenario_file, robot=names[0], **links, loop_hz=loop_hz,
+                           traffic=traffic, allocation=allocation, faults=json.dumps(faults) if faults else "",
+                           real_time_factor=real_time_factor, robot_speed=robot_speed, t0=clock.t0,
+                           world=str(world), timeout=timeout, log_level=log_level)
+        members = [robot_member(base, name, Path(tmp), (extra_args or {}).get(name, {})) for name in names]
+        extra = companions(team_file, team, clock.t0) if companions else []
         try:
             kill_delays = launch(members, clock, STARTUP_S + timeout + EXTRA_WAIT_S, kill=kill,
                                  kill_at_start=kill_at_start, kill_after_done=kill_after_done, restart=restart)
         finally:
-            for proc in extra:
-                if proc.poll() is None:
-                    proc.kill()
-                proc.wait()
+            end_companions(extra)
         reports = {m.name: m.read_report() for m in members}
         events = [e for m in members for e in journal_events(m)]
+    return run_document(tree, scenario, members, reports, events, kill_delays)
+
+
+def team_links(run_dir: Path, team: list[Endpoint], plain: bool) -> tuple[Path | None, dict[str, object]]:
+    """How the robots learn their team: a team file with keys made for the run under ``run_dir`` (and
+    its path), or with plain links the endpoints on the command line (and None)."""
+    if plain:
+        return None, {"plain": True, "team": ",".join(str(e) for e in team)}
+    team_file = Path(run_dir, "keys", TEAM_FILE)
+    write_team(team_file.parent, team)
+    return team_file, {"team_file": str(team_file)}
+
+
+def end_companions(procs: list[subprocess.Popen]) -> None:
+    for proc in procs:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+
+
+def robot_member(base: RobotConfig, name: str, run_dir: Path, extra_args: Mapping[str, object]) -> Member:
+    """Robot ``name`` of a kinematic run as a team member: ``base`` for it, its journal and report in
+    ``run_dir``, ``extra_args`` ({flag: value}) added to its command line."""
+    journal, report = Path(run_dir, f"{name}.journal"), Path(run_dir, f"{name}.json")
+    config = dataclasses.replace(base, robot=name, journal=str(journal), out=str(report))
+    cmd = [sys.executable, "-m", "multi_robot_task_tree.apps.kinematic_robot", *config.to_argv(PROCESS)]
+    for flag, value in extra_args.items():
+        cmd += [flag, str(value)]
+    return Member(name, cmd, report, journal)
+
+
+def run_document(tree: TaskTree, scenario: Scenario, members: list[Member], reports: dict[str, dict | None],
+                 events: list[Event], kill_delays: dict[str, float]) -> dict:
+    """The run's JSON: the executions on one timeline from the journals, checked against the tree;
+    kills, restarts and what each robot reported."""
     run_start = run_start_of(events)  # time 0 of the tables: the team's earliest BEGIN
     records = executions_from_events(events, run_start)
     # The run is complete when the robots alive at the end all saw the task done.
@@ -342,7 +401,7 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = RUN.timeout
     return {
         "task": tree.name,
         "scenario": scenario.name,
-        "robots": names,
+        "robots": [robot.name for robot in scenario.robots],
         "executions": [e.to_dict() for e in records],
         "makespan": round(makespan_of(records), 3),
         "completed": completed,

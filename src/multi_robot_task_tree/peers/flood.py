@@ -24,6 +24,7 @@ import json
 import os
 import sys
 import time
+from dataclasses import dataclass
 
 import zmq
 
@@ -64,61 +65,93 @@ def costly_frame(robot: str) -> bytes:
                        "last_claim": 0, "tree": "ab"}, separators=(",", ":")).encode()
 
 
+@dataclass
+class _Sent:
+    """What an attack did: frames queued, frames ZeroMQ refused to queue, connections opened."""
+
+    sent: int = 0
+    refused: int = 0
+    connections: int = 0
+
+
 def flood(url: str, curve: tuple[bytes, bytes, bytes] | None, kind: str, seconds: float, *, robot: str = "",
           name: str = "", size: int = 60_000, reconnect_s: float = 0.06, rate: float = 0.0) -> dict:
     """Send for ``seconds`` (at most ``rate`` frames per second; 0: as fast as ZeroMQ takes them);
     returns counts of what was sent and what ZeroMQ refused to queue."""
     context = zmq.Context()
-    sent = refused = connections = 0
+    counts = _Sent()
     deadline = time.monotonic() + seconds
     try:
         if kind == "costly":
-            frame, open_socks = costly_frame(robot or "pr2"), []
-            while time.monotonic() < deadline:
-                sock = connect(context, url, curve, None)
-                sock.send(frame, copy=False)
-                sent += 1
-                connections += 1
-                open_socks.append((time.monotonic(), sock))
-                while open_socks and time.monotonic() - open_socks[0][0] > 1.0:  # its frame has gone by then
-                    open_socks.pop(0)[1].close(linger=0)
-                time.sleep(1.0 / (rate or 200.0))  # new connections per second: 200 unless told
-            for _, sock in open_socks:
-                sock.close(linger=0)
+            _costly(context, url, curve, costly_frame(robot or "pr2"), rate, deadline, counts)
         elif kind == "silent":
-            while time.monotonic() < deadline:
-                sock = connect(context, url, curve, name.encode() or None)
-                connections += 1
-                time.sleep(reconnect_s)
-                sock.close(linger=0)
+            _silent(context, url, curve, name, reconnect_s, deadline, counts)
         else:
             sock = connect(context, url, curve, name.encode() if kind == "spoof" and name else None)
-            connections = 1
-            if kind == "junk":
-                frames = [os.urandom(size)]
-            else:
-                sender = name if kind == "spoof" else robot
-                mtype = "release" if kind == "spoof" else "done"
-                frames = [encode({"v": WIRE_VERSION, "type": mtype, "robot": sender, "seq": seq, "time": 0.0, "node": node,
-                                  "claim": 1}) for seq, node in enumerate(node_ids())]
-            seq = 0
-            batch = 100 if rate <= 0 else max(1, int(rate / 100))
-            started = time.monotonic()
-            while time.monotonic() < deadline:
-                if rate > 0 and (ahead := seq / rate - (time.monotonic() - started)) > 0:
-                    time.sleep(ahead)
-                for _ in range(batch):
-                    try:
-                        sock.send(frames[seq % len(frames)], zmq.NOBLOCK, copy=False)
-                        sent += 1
-                    except zmq.Again:
-                        refused += 1
-                        time.sleep(0.0005)
-                    seq += 1
+            counts.connections = 1
+            _stream(sock, _frames(kind, robot, name, size), rate, deadline, counts)
             sock.close(linger=0)
     finally:
         context.term()
-    return {"kind": kind, "sent": sent, "not_queued": refused, "connections": connections, "seconds": seconds}
+    return {"kind": kind, "sent": counts.sent, "not_queued": counts.refused, "connections": counts.connections,
+            "seconds": seconds}
+
+
+def _costly(context: zmq.Context, url: str, curve: tuple[bytes, bytes, bytes] | None, frame: bytes, rate: float,
+            deadline: float, counts: _Sent) -> None:
+    """The dearest frame, each on a new connection (``rate`` connections per second, 200 unless told),
+    each connection closed a second later, when its frame has gone."""
+    open_socks: list[tuple[float, zmq.Socket]] = []
+    while time.monotonic() < deadline:
+        sock = connect(context, url, curve, None)
+        sock.send(frame, copy=False)
+        counts.sent += 1
+        counts.connections += 1
+        open_socks.append((time.monotonic(), sock))
+        while open_socks and time.monotonic() - open_socks[0][0] > 1.0:
+            open_socks.pop(0)[1].close(linger=0)
+        time.sleep(1.0 / (rate or 200.0))
+    for _, sock in open_socks:
+        sock.close(linger=0)
+
+
+def _silent(context: zmq.Context, url: str, curve: tuple[bytes, bytes, bytes] | None, name: str,
+            reconnect_s: float, deadline: float, counts: _Sent) -> None:
+    """Connections that say nothing, named ``name``, one after another."""
+    while time.monotonic() < deadline:
+        sock = connect(context, url, curve, name.encode() or None)
+        counts.connections += 1
+        time.sleep(reconnect_s)
+        sock.close(linger=0)
+
+
+def _frames(kind: str, robot: str, name: str, size: int) -> list[bytes]:
+    """junk: one random frame of ``size`` bytes; spoof: releases in ``name``'s name; done: dones in the
+    key's own robot's name, one per node id a tree could have."""
+    if kind == "junk":
+        return [os.urandom(size)]
+    sender = name if kind == "spoof" else robot
+    mtype = "release" if kind == "spoof" else "done"
+    return [encode({"v": WIRE_VERSION, "type": mtype, "robot": sender, "seq": seq, "time": 0.0, "node": node,
+                    "claim": 1}) for seq, node in enumerate(node_ids())]
+
+
+def _stream(sock: zmq.Socket, frames: list[bytes], rate: float, deadline: float, counts: _Sent) -> None:
+    """``frames`` in turn on one connection until ``deadline``, in batches, at most ``rate`` a second."""
+    seq = 0
+    batch = 100 if rate <= 0 else max(1, int(rate / 100))
+    started = time.monotonic()
+    while time.monotonic() < deadline:
+        if rate > 0 and (ahead := seq / rate - (time.monotonic() - started)) > 0:
+            time.sleep(ahead)
+        for _ in range(batch):
+            try:
+                sock.send(frames[seq % len(frames)], zmq.NOBLOCK, copy=False)
+                counts.sent += 1
+            except zmq.Again:
+                counts.refused += 1
+                time.sleep(0.0005)
+            seq += 1
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -349,6 +349,22 @@ class _Link:
         self.dealer.close(linger=0)
 
 
+def _team_of(me: Endpoint, peers: list[Endpoint], curve: CurveConfig | None) -> set[str]:
+    """The teammates' names; InputError for ``me`` among its peers, a peer twice, or a peer without a key."""
+    team = {peer.robot for peer in peers}
+    if me.robot in team:
+        raise InputError(None, "peers", f"robot {me.robot!r} is listed as its own peer")
+    if len(team) != len(peers):
+        names = [peer.robot for peer in peers]
+        twice = sorted({name for name in names if names.count(name) > 1})
+        raise InputError(None, "peers", f"robot {', '.join(twice)} listed more than once")
+    if curve is not None:
+        unknown = sorted(team - set(curve.team_public_keys))
+        if unknown:
+            raise InputError(None, "team", f"no public key for robot {', '.join(unknown)}")
+    return team
+
+
 class PeerTransport:
     """One robot's links to its teammates: ``send`` to them, ``poll`` what they sent.
 
@@ -374,18 +390,8 @@ class PeerTransport:
         self._faults = FaultInjector(fault, me.robot) if fault is not None and fault.enabled else None
         self._delayed: list[tuple[float, int, str, bytes, str]] = []  # (due, order, peer, data, type)
         self._order = itertools.count()
-        self._team = {peer.robot for peer in self.peers}
-        if me.robot in self._team:
-            raise InputError(None, "peers", f"robot {me.robot!r} is listed as its own peer")
-        if len(self._team) != len(self.peers):
-            names = [peer.robot for peer in self.peers]
-            twice = sorted({name for name in names if names.count(name) > 1})
-            raise InputError(None, "peers", f"robot {', '.join(twice)} listed more than once")
+        self._team = _team_of(me, self.peers, curve)
         self._curve = curve
-        if curve is not None:
-            unknown = sorted(self._team - set(curve.team_public_keys))
-            if unknown:
-                raise InputError(None, "team", f"no public key for robot {', '.join(unknown)}")
         self._closed = False
         self._context = zmq.Context()
         self._receiver: _Receiver | None = None
@@ -403,6 +409,11 @@ class PeerTransport:
         self._poller.register(self._receiver.fileno(), zmq.POLLIN)
         for link in self._links.values():
             self._poller.register(link.monitor, zmq.POLLIN)
+        self._log_start(fault)
+
+    def _log_start(self, fault: FaultConfig | None) -> None:
+        """Where it listens and whom it dials; loudly, links without authentication and injected faults."""
+        me, curve = self.me, self._curve
         log.info("robot %s listening on %s; peers: %s", me.robot, me.url,
                  ", ".join(str(peer) for peer in self.peers) or "none")
         if curve is None:

@@ -180,39 +180,18 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{PROG} {namespace_robot}: error: {err}", file=sys.stderr)
         return 2
     robot = config.robot
-
     # Every robot's reach (the sim's IK): this robot leaves alone what it cannot reach, and the
     # look-ahead plans its teammates' work with theirs.
     reach = sim_reach(scenario) if config.check_reach else {}
-    reachable = None if reach.get(robot) is None else set(reach[robot])
-    if reachable is not None:
-        rospy.loginfo(f"{robot}: can reach {', '.join(sorted(reachable)) or 'nothing'}")
-    # The world this robot checks steps and teammates' dones against, and reads object positions from:
-    # the sim's ground truth (poses and who holds what), or what the vision service sees.
-    places = {name: obj.place for name, obj in scenario.objects.items()}
-    if config.object_source == "vision":
-        poses = VisionPoseCache(config.vision_period)
-        world = SeenWorld(poses.object_position, places)
-    else:
-        poses = world = SimWorldClient(places)
-    rospy.loginfo(f"{robot}: object poses from {config.object_source}")
-    if isinstance(poses, VisionPoseCache) and not poses.wait_first_look():
-        rospy.logwarn(f"{robot}: no answer from the vision service yet; starting without object poses")
-    if isinstance(poses, SimWorldClient) and not poses.wait_ready():
-        rospy.logwarn(f"{robot}: no object poses or holders from the sim yet; starting without them")
+    if reach.get(robot) is not None:
+        rospy.loginfo(f"{robot}: can reach {', '.join(sorted(set(reach[robot]))) or 'nothing'}")
+    poses, world = object_sources(config, scenario)
     executor = ActionExecutor(robot, f"/{robot}/gripper_pose")
     if not executor.wait_for_gripper():
         rospy.logfatal(f"{robot}: no gripper pose on /{robot}/gripper_pose")
         return 1
     try:
-        layout = Layout.from_scenario(scenario, robot)
-        able = layout.team_can_do
-        layout = dataclasses.replace(layout, team_can_do=lambda r, leaf: able(r, leaf) and (
-            reach.get(r) is None or leaf.obj in reach[r]))
-        assembled = build_robot(
-            config, tree=tree, layout=layout, executor=executor, world=poses, checks=world,
-            team_clock=RosClock(), can_do=None if reachable is None else (lambda leaf: leaf.obj in reachable),
-            steps=PickAndPlaceSteps.for_scenario(MotionModel.load(), scenario))
+        assembled = assemble(config, tree, scenario, reach, executor, poses, world)
     except (InputError, TransportError) as err:
         print(f"{PROG} {robot}: error: {err}", file=sys.stderr)
         return 2
@@ -220,27 +199,10 @@ def main(argv: list[str] | None = None) -> int:
     state_pub = rospy.Publisher("~state", TreeState, queue_size=10)
     # Events are few and each matters (the run monitor builds the executions from them): a deep queue.
     events_pub = rospy.Publisher("~events", TaskEvent, queue_size=1000)
-    def publish_event(event: Event) -> None:
-        try:
-            events_pub.publish(task_event_msg(event))
-        except rospy.ROSException:  # the node is shutting down: its topics are closed (the END, say)
-            pass
-
-    assembled.on_event(publish_event)
+    assembled.on_event(lambda event: publish_event(events_pub, event))
     rospy.loginfo(f"{robot}: task {tree.name} ({len(tree.nodes)} nodes), "
                   f"{'PLAIN' if config.plain else 'CURVE'} links")
-
-    wanted = config.min_subscribers
-    deadline = time.monotonic() + 30.0
-
-    def listeners() -> int:
-        return min(state_pub.get_num_connections(), events_pub.get_num_connections())
-
-    while listeners() < wanted and time.monotonic() < deadline and not rospy.is_shutdown():
-        controller.keep_alive(0.05)
-    if listeners() < wanted:
-        rospy.logwarn(f"{robot}: only {listeners()} of {wanted} listeners on {state_pub.resolved_name} and "
-                      f"{events_pub.resolved_name} after 30 s; starting anyway")
+    wait_for_listeners(controller, state_pub, events_pub, config.min_subscribers)
     if not controller.form_team(timeout_s=30.0):
         rospy.logwarn(f"{robot}: not every teammate answered within 30 s; starting anyway")
     begin_at = agree_on_begin(controller)
@@ -255,6 +217,63 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         assembled.close("complete" if controller.complete else "stopped")
     return 0
+
+
+def object_sources(config: RobotConfig, scenario) -> tuple[VisionPoseCache | SimWorldClient, SeenWorld | SimWorldClient]:
+    """Where object positions come from, and the world this robot checks steps and teammates' dones
+    against: the sim's ground truth (poses and who holds what), or what the vision service sees.
+    Waits for the first answer, so the robot does not start blind (and says so if none comes)."""
+    robot = config.robot
+    places = {name: obj.place for name, obj in scenario.objects.items()}
+    if config.object_source == "vision":
+        poses = VisionPoseCache(config.vision_period)
+        world: SeenWorld | SimWorldClient = SeenWorld(poses.object_position, places)
+    else:
+        poses = world = SimWorldClient(places)
+    rospy.loginfo(f"{robot}: object poses from {config.object_source}")
+    if isinstance(poses, VisionPoseCache) and not poses.wait_first_look():
+        rospy.logwarn(f"{robot}: no answer from the vision service yet; starting without object poses")
+    if isinstance(poses, SimWorldClient) and not poses.wait_ready():
+        rospy.logwarn(f"{robot}: no object poses or holders from the sim yet; starting without them")
+    return poses, world
+
+
+def assemble(config: RobotConfig, tree, scenario, reach: dict, executor: ActionExecutor, poses, world):
+    """The robot with its ROS parts: the /clock team clock, the action executor, the object sources;
+    what it and its teammates may do narrowed to what their arms reach."""
+    robot = config.robot
+    reachable = None if reach.get(robot) is None else set(reach[robot])
+    layout = Layout.from_scenario(scenario, robot)
+    able = layout.team_can_do
+    layout = dataclasses.replace(layout, team_can_do=lambda r, leaf: able(r, leaf) and (
+        reach.get(r) is None or leaf.obj in reach[r]))
+    return build_robot(
+        config, tree=tree, layout=layout, executor=executor, world=poses, checks=world,
+        team_clock=RosClock(), can_do=None if reachable is None else (lambda leaf: leaf.obj in reachable),
+        steps=PickAndPlaceSteps.for_scenario(MotionModel.load(), scenario))
+
+
+def publish_event(events_pub: rospy.Publisher, event: Event) -> None:
+    try:
+        events_pub.publish(task_event_msg(event))
+    except rospy.ROSException:  # the node is shutting down: its topics are closed (the END, say)
+        pass
+
+
+def wait_for_listeners(controller: Controller, state_pub: rospy.Publisher, events_pub: rospy.Publisher,
+                       wanted: int, timeout_s: float = 30.0) -> None:
+    """Answer teammates (take nothing) until ``wanted`` nodes listen to both topics, so the record has
+    the first steps; after ``timeout_s`` wall seconds, start anyway and say so."""
+    deadline = time.monotonic() + timeout_s
+
+    def listeners() -> int:
+        return min(state_pub.get_num_connections(), events_pub.get_num_connections())
+
+    while listeners() < wanted and time.monotonic() < deadline and not rospy.is_shutdown():
+        controller.keep_alive(0.05)
+    if listeners() < wanted:
+        rospy.logwarn(f"{controller.robot}: only {listeners()} of {wanted} listeners on {state_pub.resolved_name} "
+                      f"and {events_pub.resolved_name} after {timeout_s:g} s; starting anyway")
 
 
 if __name__ == "__main__":
