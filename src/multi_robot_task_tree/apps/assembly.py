@@ -21,7 +21,7 @@ from ..behaviours.registry import LeafChecks
 from ..behaviours.world import World
 from ..errors import InputError
 from ..peers.curve import CurveConfig
-from ..peers.team import curve_for, load_team
+from ..peers.team import TeamFileWatch, curve_for, load_team
 from ..peers.transport import Endpoint, PeerTransport
 from ..robot import allocation
 from ..robot.clocks import TeamClock
@@ -98,13 +98,18 @@ def team_links(config: RobotConfig) -> tuple[list[Endpoint], CurveConfig | None]
 
 
 def open_link(config: RobotConfig) -> tuple[PeerTransport, list[str]]:
-    """This robot's transport to its teammates, and the team's names (this robot's included)."""
+    """This robot's transport to its teammates, and the team's names (this robot's included).
+
+    With a team file, the transport follows it: a teammate moved to another endpoint there is redialled.
+    """
     team, curve = team_links(config)
     me = next((e for e in team if e.robot == config.robot), None)
     if me is None:
         raise InputError(config.team_file or None, "robots", f"robot {config.robot!r} has no endpoint in the team")
-    link = PeerTransport(me, [e for e in team if e.robot != config.robot], curve=curve,
-                         fault=config.fault_config())
+    peers = [e for e in team if e.robot != config.robot]
+    watch = TeamFileWatch(config.team_file, config.robot, peers) if config.team_file else None
+    link = PeerTransport(me, peers, curve=curve, fault=config.fault_config(),
+                         moved=watch.moved if watch is not None else None)
     return link, [e.robot for e in team]
 
 

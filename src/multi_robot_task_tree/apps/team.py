@@ -6,12 +6,19 @@ has ended or the deadline passed. :func:`kinematic_run` is ``run_experiment``'s 
 it: one :mod:`~multi_robot_task_tree.apps.kinematic_robot` process per robot of the scenario, each with
 its own ZeroMQ endpoint, then one timeline from their journals of events, checked against the tree.
 The benchmarks' team (``bench/team.py``) launches its measured robot processes with :func:`launch` too.
+
+Ports are drawn free (``peers.transport.free_ports``), but another program on the machine (a second
+test suite, say) may take one before the robot binds it. A robot that finds its port held exits with
+``EXIT_ENDPOINT_TAKEN``; the launcher draws it another port, writes it into the run's team file (which
+every robot follows: its teammates redial it there) and starts it again, up to :data:`PORT_RETRIES`
+times, and says so; when they run out it says that, and the run's violations name the robot.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 import os
 import signal
 import subprocess
@@ -27,7 +34,7 @@ from ..analysis.executions import executions_from_events, run_start_of
 from ..analysis.timeline import check_executions, makespan_of
 from ..behaviours.kinematic_world import KinematicWorld, check_reach_covers, sim_reach
 from ..defaults import RUN
-from ..peers.team import TEAM_FILE, write_team
+from ..peers.team import TEAM_FILE, move_member, write_team
 from ..peers.transport import Endpoint, free_ports
 from ..robot.clocks import ScaledClock
 from ..robot.events import Event, EventKind
@@ -35,13 +42,18 @@ from ..scenario import Scenario, check_task_against_scenario, load_scenario
 from ..tree.loader import load_task
 from ..tree.nodes import TaskTree
 from .journal import Journal
+from .kinematic_robot import EXIT_ENDPOINT_TAKEN
 from .params import PROCESS, RobotConfig
+
+log = logging.getLogger("multi_robot_task_tree.team")
 
 STARTUP_S = 1.0
 """Wall time the robot processes get to import and bind before the run's clock starts."""
 EXTRA_WAIT_S = 10.0
 """After a run's timeout, how long processes get to write their reports before they are killed."""
 RAM_DIR = Path("/dev/shm")
+PORT_RETRIES = 3
+"""New ports a robot is given, one after another, when another process holds the one it was given."""
 
 
 def run_dir_base() -> str | None:
@@ -74,6 +86,11 @@ class Member:
     restart_at: float | None = None
     restarts: int = 0
     abandoned: bool = False  # restarted, but its team had left before it began: stopped, not a final
+    # Moves the member to a newly drawn port and tells its teammates (returns the old endpoint and the
+    # new one); None: a member the launcher cannot move (its port taken, it just ends).
+    move: Callable[[], tuple[Endpoint, Endpoint]] | None = None
+    moves: int = 0
+    gave_up: str | None = None  # why the launcher stopped starting it: its ports were all taken
     _begins_at_restart: int = 0
     _err: object = field(default=None, repr=False)
 
@@ -228,12 +245,14 @@ class _Launch:
             watcher.start()
 
     def step(self) -> bool:
-        """One look at the team: the kills and restarts that are due. False once nothing is left to do
-        (no kill or restart pending, no member running)."""
+        """One look at the team: the kills and restarts that are due, a member whose port was taken
+        started again on another. False once nothing is left to do (no kill or restart pending, no
+        member running)."""
         now = self.clock.now()
         self._kill_due(now)
         self._restart_watched_victims()
         for member in self.members:
+            self._move_if_port_taken(member)
             self._restart_or_abandon(member, now)
         pending = self.kill_plan or self.kill_on_start or any(m.restart_at is not None for m in self.members)
         return bool(pending) or any(m.running for m in self.members)
@@ -260,6 +279,23 @@ class _Launch:
             if (victim is not None and victim.killed_at is not None and victim.name in self.restart
                     and not victim.restarts and victim.restart_at is None):
                 victim.restart_at = victim.killed_at + self.restart[victim.name]
+
+    def _move_if_port_taken(self, member: Member) -> None:
+        """A member that exited because another process holds its port: on a new port, again."""
+        if (member.move is None or member.proc is None or member.gave_up is not None
+                or member.proc.poll() != EXIT_ENDPOINT_TAKEN):
+            return
+        if member.moves >= PORT_RETRIES:
+            member.gave_up = (f"robot {member.name} never ran: every port it was given was held by another "
+                              f"process ({PORT_RETRIES + 1} tries)")
+            log.error("team: %s", member.gave_up)
+            return
+        member.moves += 1
+        old, new = member.move()
+        log.warning("team: robot %s could not listen on %s:%d (another process holds the port); starting it "
+                    "again on %s:%d, its teammates told (new port %d of %d)", member.name, old.host, old.port,
+                    new.host, new.port, member.moves, PORT_RETRIES)
+        member.start()
 
     def _others_running(self, member: Member) -> bool:
         return any(other.running for other in self.members if other is not member)
@@ -314,7 +350,7 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = RUN.timeout
                   kill_at_start: dict[str, int] | None = None, restart: dict[str, float] | None = None,
                   plain: bool = False, allocation: str = RUN.allocation, kill_after_done: dict[str, int] | None = None,
                   companions: Callable[[Path | None, list[Endpoint], float], list[subprocess.Popen]] | None = None,
-                  ) -> dict:
+                  ports: Callable[[int, str], list[int]] = free_ports) -> dict:
     """Run the team once, kinematically, and return the run's JSON document (see README).
 
     ``faults``: fault injection for every robot's sends (peers/faults.py fields). ``kill``,
@@ -322,15 +358,15 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = RUN.timeout
     robot -> {flag: value} added to its command line. Links are CURVE-authenticated with keys made for
     this run, unless ``plain``. ``companions(team_file, endpoints, t0)`` starts processes beside the
     robots (the fault campaign's attackers; ``team_file`` is None with plain links); they are killed
-    when the run ends.
+    when the run ends. ``ports(n, host)``: where the robots' ports come from (n free ports on host), at
+    the start and for a robot whose port another process took before it bound it (see the module).
     """
     tree = load_task(task)
     scenario = load_scenario(scenario_file)
     check_task_against_scenario(tree, scenario)
     names = [robot.name for robot in scenario.robots]
-    for name in (*(kill or {}), *(kill_at_start or {}), *(set(kill_after_done or {}) - {"*"}), *(restart or {})):
-        scenario.robot(name)  # an unknown robot name is an InputError
-    team = [Endpoint(name, host, port) for name, port in zip(names, free_ports(len(names)), strict=True)]
+    check_plan_names(scenario, kill, kill_at_start, kill_after_done, restart)
+    team = [Endpoint(name, host, port) for name, port in zip(names, ports(len(names), host), strict=True)]
     reach = sim_reach(scenario)  # the sim's IK for the robots it has: about a second, before the clock starts
     check_reach_covers(tree, scenario, reach)
     clock = ScaledClock(time.time() + STARTUP_S, real_time_factor)
@@ -344,8 +380,9 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = RUN.timeout
                            traffic=traffic, allocation=allocation, faults=json.dumps(faults) if faults else "",
                            real_time_factor=real_time_factor, robot_speed=robot_speed, t0=clock.t0,
                            world=str(world), timeout=timeout, log_level=log_level)
-        members = [robot_member(base, name, Path(tmp), (extra_args or {}).get(name, {})) for name in names]
-        extra = companions(team_file, team, clock.t0) if companions else []
+        members = [robot_member(base, name, Path(tmp), (extra_args or {}).get(name, {}),
+                                port_mover(team_file, name, host, ports)) for name in names]
+        extra = companions(None if plain else team_file, team, clock.t0) if companions else []
         try:
             kill_delays = launch(members, clock, STARTUP_S + timeout + EXTRA_WAIT_S, kill=kill,
                                  kill_at_start=kill_at_start, kill_after_done=kill_after_done, restart=restart)
@@ -356,14 +393,31 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = RUN.timeout
     return run_document(tree, scenario, members, reports, events, kill_delays)
 
 
-def team_links(run_dir: Path, team: list[Endpoint], plain: bool) -> tuple[Path | None, dict[str, object]]:
-    """How the robots learn their team: a team file with keys made for the run under ``run_dir`` (and
-    its path), or with plain links the endpoints on the command line (and None)."""
-    if plain:
-        return None, {"plain": True, "team": ",".join(str(e) for e in team)}
+def check_plan_names(scenario: Scenario, kill, kill_at_start, kill_after_done, restart) -> None:
+    """An unknown robot in a kill or restart plan is an InputError (``"*"``: any robot, after a step)."""
+    for name in (*(kill or {}), *(kill_at_start or {}), *(set(kill_after_done or {}) - {"*"}), *(restart or {})):
+        scenario.robot(name)
+
+
+def team_links(run_dir: Path, team: list[Endpoint], plain: bool) -> tuple[Path, dict[str, object]]:
+    """How the robots learn their team: a team file with keys made for the run under ``run_dir``, which
+    every robot follows (so a robot moved to another port is found there), and its path. With plain
+    links the keys are there but unused."""
     team_file = Path(run_dir, "keys", TEAM_FILE)
     write_team(team_file.parent, team)
-    return team_file, {"team_file": str(team_file)}
+    return team_file, {"plain": True, "team_file": str(team_file)} if plain else {"team_file": str(team_file)}
+
+
+def port_mover(team_file: Path, robot: str, host: str,
+               ports: Callable[[int, str], list[int]]) -> Callable[[], tuple[Endpoint, Endpoint]]:
+    """A member's ``move``: a newly drawn port for ``robot``, written into the team file its teammates
+    follow; returns the endpoint it had and the new one."""
+
+    def move() -> tuple[Endpoint, Endpoint]:
+        new = Endpoint(robot, host, ports(1, host)[0])
+        return move_member(team_file, new), new
+
+    return move
 
 
 def end_companions(procs: list[subprocess.Popen]) -> None:
@@ -373,15 +427,16 @@ def end_companions(procs: list[subprocess.Popen]) -> None:
         proc.wait()
 
 
-def robot_member(base: RobotConfig, name: str, run_dir: Path, extra_args: Mapping[str, object]) -> Member:
+def robot_member(base: RobotConfig, name: str, run_dir: Path, extra_args: Mapping[str, object],
+                 move: Callable[[], tuple[Endpoint, Endpoint]] | None = None) -> Member:
     """Robot ``name`` of a kinematic run as a team member: ``base`` for it, its journal and report in
-    ``run_dir``, ``extra_args`` ({flag: value}) added to its command line."""
+    ``run_dir``, ``extra_args`` ({flag: value}) added to its command line; ``move``: see Member."""
     journal, report = Path(run_dir, f"{name}.journal"), Path(run_dir, f"{name}.json")
     config = dataclasses.replace(base, robot=name, journal=str(journal), out=str(report))
     cmd = [sys.executable, "-m", "multi_robot_task_tree.apps.kinematic_robot", *config.to_argv(PROCESS)]
     for flag, value in extra_args.items():
         cmd += [flag, str(value)]
-    return Member(name, cmd, report, journal)
+    return Member(name, cmd, report, journal, move=move)
 
 
 def run_document(tree: TaskTree, scenario: Scenario, members: list[Member], reports: dict[str, dict | None],
@@ -395,7 +450,8 @@ def run_document(tree: TaskTree, scenario: Scenario, members: list[Member], repo
               if (m.killed_at is None or m.restarts) and not m.abandoned}
     completed = bool(finals) and all(rep is not None and rep["completed"] for rep in finals.values())
     violations = check_executions(tree, records, completed=completed)
-    lost = [name for name in finals if reports[name] is None]
+    violations += [m.gave_up for m in members if m.gave_up is not None]
+    lost = [m.name for m in members if m.name in finals and reports[m.name] is None and m.gave_up is None]
     if lost:
         violations.append(f"no report from robot(s) {', '.join(lost)} (crashed)")
     return {

@@ -411,7 +411,8 @@ def main() -> int:
         try:
             inbox = Inbox(config, out)
         except zmq.ZMQError as err:
-            out.send({"error": f"cannot listen on {config['url']}: {err}"})
+            # errno too: the robot tells a port another process holds (EADDRINUSE) from other failures
+            out.send({"error": f"cannot listen on {config['url']}: {err}", "errno": err.errno})
             return 2
         out.send({"ready": True})
         inbox.run(stdin)

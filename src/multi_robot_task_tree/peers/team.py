@@ -10,14 +10,20 @@
 At start a robot loads the team file and its own secret key file (:func:`curve_for`). A secret key file
 that group or others can read is refused, saying so: a leaked key lets anyone speak as that robot.
 Keys never appear in messages or logs.
+
+While it runs, a robot follows its team file's endpoints (:class:`TeamFileWatch`): a teammate given
+another host or port there (:func:`move_member`: the team launcher moving a robot whose port another
+process took) is redialled there. Keys and the team's members are read at start only.
 """
 
 from __future__ import annotations
 
 import datetime
+import logging
 import os
 import re
 import stat
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +34,8 @@ from ..errors import InputError
 from ..validation import read_yaml
 from .curve import CurveConfig, check_key
 from .transport import Endpoint
+
+log = logging.getLogger("multi_robot_task_tree.peers")
 
 TEAM_FILE = "team.yaml"
 SECRET_SUFFIX = ".key_secret"
@@ -246,3 +254,67 @@ def write_team(out_dir: str | os.PathLike[str], endpoints: list[Endpoint], force
     written.append(team_file)
     parse_team(yaml.safe_load(team_file.read_text()), str(team_file))  # what we wrote reads back
     return written
+
+
+def move_member(team_file: str | os.PathLike[str], endpoint: Endpoint) -> Endpoint:
+    """Give ``endpoint.robot`` the host and port of ``endpoint`` in the team file (its key unchanged),
+    replacing the file at once, as a whole (its readers never see half of it); returns the old endpoint."""
+    path = Path(team_file)
+    team = load_team(path)
+    old = team.member(endpoint.robot).endpoint
+    data = read_yaml(str(path))
+    key = next(k for k in data["robots"] if str(k) == endpoint.robot)  # YAML may have read "7" as 7
+    data["robots"][key].update(host=endpoint.host, port=endpoint.port)
+    parse_team(data, str(path))  # still a team: e.g. no two robots on one host:port
+    lines = [line for line in path.read_text(encoding="ascii").splitlines(keepends=True) if line.startswith("#")]
+    body = yaml.safe_dump(data, sort_keys=False, default_flow_style=False, width=200)
+    tmp = path.with_suffix(".yaml.tmp")
+    tmp.write_text("".join(lines) + body, encoding="ascii")
+    tmp.replace(path)
+    return old
+
+
+WATCH_S = 0.1
+"""How often at most a robot looks at its team file's stamp (one ``stat``)."""
+
+
+class TeamFileWatch:
+    """A team file followed while the robot runs: ``moved()`` returns the teammates whose endpoint in
+    it is not the one last known (the transport redials them), each change once.
+
+    It looks at the file's stamp (size, modification time, inode) at most every ``every_s`` seconds and
+    reads it again only when that changed; the first look reads it, so a change made between the
+    robot's start and its first look is not missed. A file that does not read (an operator's typo) is
+    warned about once per change and changes nothing; robots added to it are ignored (the team is the
+    one the robot started with).
+    """
+
+    def __init__(self, path: str | os.PathLike[str], robot: str, known: list[Endpoint],
+                 every_s: float = WATCH_S, clock=time.monotonic):
+        self.path, self.robot, self.every_s, self._clock = str(path), robot, every_s, clock
+        self._known = {endpoint.robot: endpoint for endpoint in known if endpoint.robot != robot}
+        self._stamp: tuple[int, int, int] | None = None
+        self._next = 0.0
+
+    def moved(self) -> list[Endpoint]:
+        now = self._clock()
+        if now < self._next:
+            return []
+        self._next = now + self.every_s
+        try:
+            info = os.stat(self.path)
+        except OSError:
+            return []  # replaced right now, or gone: the robot keeps what it knows
+        stamp = (info.st_size, info.st_mtime_ns, info.st_ino)
+        if stamp == self._stamp:
+            return []
+        self._stamp = stamp
+        try:
+            endpoints = load_team(self.path).endpoints()
+        except InputError as err:
+            log.warning("robot %s: the team file changed and does not read (%s); keeping the endpoints known",
+                        self.robot, err)
+            return []
+        out = [e for e in endpoints if e.robot in self._known and self._known[e.robot] != e]
+        self._known.update((e.robot, e) for e in out)
+        return out

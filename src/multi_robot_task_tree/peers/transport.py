@@ -30,6 +30,7 @@ What the controller sees is only :meth:`PeerTransport.send` and :meth:`PeerTrans
 
 from __future__ import annotations
 
+import errno
 import heapq
 import itertools
 import json
@@ -58,7 +59,8 @@ from .faults import FaultConfig, FaultInjector
 from .inbox import COUNTERS, LogThrottle, ReceiveLimits, config_for, tcp_options
 from .wire import ROBOT_NAME, WIRE_VERSION, WireError, encode
 
-__all__ = ["Endpoint", "PeerTransport", "ReceiveLimits", "TransportError", "TransportStats", "free_ports"]
+__all__ = ["Endpoint", "EndpointTaken", "PeerTransport", "ReceiveLimits", "TransportError", "TransportStats",
+           "free_ports"]
 
 log = logging.getLogger("multi_robot_task_tree.peers")
 
@@ -77,6 +79,11 @@ _HOST_CHARS = re.compile(r"[A-Za-z0-9_.:-]+")
 
 class TransportError(RuntimeError):
     """The transport cannot run: e.g. its endpoint cannot be bound."""
+
+
+class EndpointTaken(TransportError):
+    """Another process listens on this robot's endpoint (EADDRINUSE): the port, not the robot, is at
+    fault, and a launcher that drew the port may start the robot again on another (apps/team.py)."""
 
 
 @dataclass(frozen=True)
@@ -227,7 +234,8 @@ class _Receiver:
                     return
                 if "error" in doc:
                     self._stop()
-                    raise TransportError(f"robot {self.robot} {doc['error']}")
+                    taken = doc.get("errno") == errno.EADDRINUSE
+                    raise (EndpointTaken if taken else TransportError)(f"robot {self.robot} {doc['error']}")
                 self._log(doc)
             if self.proc.poll() is not None or time.monotonic() > deadline:
                 code = self.proc.poll()
@@ -372,15 +380,20 @@ class PeerTransport:
     to. ``curve`` (a :class:`.curve.CurveConfig`) authenticates every link; ``fault`` (a
     :class:`.faults.FaultConfig`) injects loss, delay, duplication and partitions on the send side.
     ``clock`` stamps the ``time`` field of messages that do not carry one; ``limits`` bounds the work
-    of the receive side (:class:`ReceiveLimits`). Like a ZeroMQ socket, a transport belongs to one
-    thread: call it from the controller's loop only.
+    of the receive side (:class:`ReceiveLimits`). ``moved``, asked on every ``poll``, returns the
+    teammates that listen somewhere else now (their new endpoints: :class:`.team.TeamFileWatch` reads
+    them from the team file), and each is redialled (:meth:`redial`). Like a ZeroMQ socket, a transport
+    belongs to one thread: call it from the controller's loop only.
     """
 
     def __init__(self, me: Endpoint, peers: list[Endpoint], *, curve: CurveConfig | None = None,
                  fault: FaultConfig | None = None, clock: Callable[[], float] = time.time,
-                 send_hwm: int = SEND_HWM, limits: ReceiveLimits | None = None):
+                 send_hwm: int = SEND_HWM, limits: ReceiveLimits | None = None,
+                 moved: Callable[[], list[Endpoint]] | None = None):
         self.me = me
         self.peers = list(peers)
+        self._moved = moved
+        self._send_hwm = send_hwm
         self.stats = TransportStats()
         self._links: dict[str, _Link] = {}
         self._closed = True  # until the sockets exist
@@ -509,6 +522,8 @@ class PeerTransport:
         deadline = time.monotonic() + max(0.0, timeout_s)
         received: list[dict[str, Any]] = []
         ready: set[Any] = set()  # what the last wait found readable
+        for peer in self._moved() if self._moved is not None else ():
+            self.redial(peer)
         while True:
             self._flush_due()
             self._drain_monitors(ready)
@@ -578,6 +593,25 @@ class PeerTransport:
         else:
             self._throttle.warning(f"handshake {robot}", f"robot {self.me.robot}: handshake with {robot} at "
                                    f"{link.peer.url} failed ({_EVENT_NAMES.get(event, event)})")
+
+    def redial(self, peer: Endpoint) -> None:
+        """Reach teammate ``peer.robot`` at ``peer`` from now on (it moved: restarted on another port).
+
+        Its old link is closed with whatever was queued on it (the protocol tolerates loss, and a
+        moved robot is a new incarnation that learns the state from the next digest).
+        """
+        old = self._links.get(peer.robot)
+        if old is None:
+            raise ValueError(f"{peer.robot!r} is not a peer of {self.me.robot} (peers: {', '.join(self._links)})")
+        if old.peer == peer:
+            return
+        self._poller.unregister(old.monitor)
+        old.close()
+        link = _Link(self._context, self.me, peer, self._send_hwm, self._curve_client)
+        self._links[peer.robot] = link
+        self._poller.register(link.monitor, zmq.POLLIN)
+        self.peers = [peer if p.robot == peer.robot else p for p in self.peers]
+        log.warning("robot %s: %s moved from %s to %s; redialling", self.me.robot, peer.robot, old.peer.url, peer.url)
 
     def fileno(self) -> int:
         """A file descriptor that turns readable when messages arrive (for a caller's own poller or select).
