@@ -34,7 +34,7 @@
        doc="open rviz (needs a display) configured for the scenario's team (team_rviz, from config/rviz/team.rviz): every robot, TF, table, objects in their steps' states, places, the cameras' views"/>
   <arg name="markers" default="false" doc="publish /task_markers (on with rviz:=true): each object coloured by its step's state, with the robot's name"/>
   <arg name="json" default="none" doc="write the run's JSON to this file; none: do not write it"/>
-  <arg name="timeout" default="120.0" doc="wall seconds after which the run monitor stops an unfinished run"/>
+  <arg name="timeout" default="300.0" doc="wall seconds after which the run monitor stops an unfinished run"/>
 
   <!-- Paths as the user typed them, relative to the directory roslaunch runs in (nodes run in ROS_HOME). -->
   <arg name="here" value="$(optenv PWD .)"/>

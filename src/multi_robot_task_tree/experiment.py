@@ -79,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--plain", action="store_true",
                         help="plain ZeroMQ links; by default every link is CURVE-authenticated with keys "
                              "made for the run")
-    parser.add_argument("--log-level", default="WARNING", help="robots' log level (default WARNING)")
+    parser.add_argument("--log-level", default=RUN.log_level, help=f"robots' log level (default {RUN.log_level})")
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
     return parser
 
@@ -128,7 +128,7 @@ def interruptible():
 def run_kinematic(task: str, scenario_file: str, *, timeout: float = RUN.timeout_s,
                   real_time_factor: float = RUN.real_time_factor, robot_speed: float = RUN.robot_speed,
                   loop_hz: float = RUN.loop_hz, traffic: str = RUN.traffic, host: str = RUN.host,
-                  log_level: str = "WARNING", extra_args: dict | None = None,
+                  log_level: str = RUN.log_level, extra_args: dict | None = None,
                   faults: dict | None = None, kill: dict[str, float] | None = None,
                   kill_at_start: dict[str, int] | None = None,
                   restart: dict[str, float] | None = None, plain: bool = False,
@@ -161,7 +161,7 @@ def default_bag(task_name: str, scenario_name: str) -> str:
     return f"runs/{time.strftime('%Y%m%d_%H%M%S')}_{task_name}_{scenario_name}.bag"
 
 
-def run_pybullet(task: str, scenario_file: str, *, timeout: float = RUN.timeout_s,
+def run_pybullet(task: str, scenario_file: str, *, timeout: float = RUN.pybullet_timeout_s,
                  real_time_factor: float = RUN.real_time_factor, loop_hz: float = RUN.loop_hz,
                  host: str = RUN.host, plain: bool = False, gui: bool = False, record: bool = False,
                  bag: str | None = None, quiet: bool = True, vision: bool = False,

@@ -6,11 +6,19 @@ has ended or the deadline passed. :func:`kinematic_run` is ``run_experiment``'s 
 it: one :mod:`~multi_robot_task_tree.apps.kinematic_robot` process per robot of the scenario, each with
 its own ZeroMQ endpoint, then one timeline from their journals of events, checked against the tree.
 The benchmarks' team (``bench/team.py``) launches its measured robot processes with :func:`launch` too.
+
+Ports are drawn free (``peers.transport.free_ports``), but another program on the machine (a second
+test suite, say) may take one before the robot binds it. A robot that finds its port held exits with
+``EXIT_ENDPOINT_TAKEN``; the launcher draws it another port, writes it into the run's team file (which
+every robot follows: its teammates redial it there) and starts it again, up to :data:`PORT_RETRIES`
+times, and says so; when they run out it says that, and the run's violations name the robot.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import logging
 import os
 import signal
 import subprocess
@@ -25,20 +33,27 @@ from pathlib import Path
 from ..analysis.executions import executions_from_events, run_start_of
 from ..analysis.timeline import check_executions, makespan_of
 from ..behaviours.kinematic_world import KinematicWorld, check_reach_covers, sim_reach
-from ..peers.team import TEAM_FILE, write_team
+from ..defaults import RUN
+from ..peers.team import TEAM_FILE, move_member, write_team
 from ..peers.transport import Endpoint, free_ports
 from ..robot.clocks import ScaledClock
 from ..robot.events import Event, EventKind
-from ..scenario import check_task_against_scenario, load_scenario
+from ..scenario import Scenario, check_task_against_scenario, load_scenario
 from ..tree.loader import load_task
+from ..tree.nodes import TaskTree
 from .journal import Journal
+from .kinematic_robot import EXIT_ENDPOINT_TAKEN
 from .params import PROCESS, RobotConfig
+
+log = logging.getLogger("multi_robot_task_tree.team")
 
 STARTUP_S = 1.0
 """Wall time the robot processes get to import and bind before the run's clock starts."""
 EXTRA_WAIT_S = 10.0
 """After a run's timeout, how long processes get to write their reports before they are killed."""
 RAM_DIR = Path("/dev/shm")
+PORT_RETRIES = 3
+"""New ports a robot is given, one after another, when another process holds the one it was given."""
 
 
 def run_dir_base() -> str | None:
@@ -71,6 +86,11 @@ class Member:
     restart_at: float | None = None
     restarts: int = 0
     abandoned: bool = False  # restarted, but its team had left before it began: stopped, not a final
+    # Moves the member to a newly drawn port and tells its teammates (returns the old endpoint and the
+    # new one); None: a member the launcher cannot move (its port taken, it just ends).
+    move: Callable[[], tuple[Endpoint, Endpoint]] | None = None
+    moves: int = 0
+    gave_up: str | None = None  # why the launcher stopped starting it: its ports were all taken
     _begins_at_restart: int = 0
     _err: object = field(default=None, repr=False)
 
@@ -193,63 +213,118 @@ def launch(members: list[Member], clock: ScaledClock, deadline_s: float, *,
     still runs is stopped. The processes never outlive the call, also when it is interrupted. Returns,
     per member killed after a step, the milliseconds from its journal line to the SIGKILL.
     """
-    by_name = {member.name: member for member in members}
+    team = _Launch(members, clock, kill, kill_at_start, kill_after_done, restart)
     deadline = time.monotonic() + deadline_s
-    kill_plan, kill_on_start = dict(kill or {}), dict(kill_at_start or {})
-    run_start: float | None = None
-    watchers = [KillAfterDone(members if name == "*" else [by_name[name]], n, clock)
-                for name, n in (kill_after_done or {}).items()]
     try:
-        for member in members:
-            member.start()
-        for watcher in watchers:
-            watcher.start()
-        while time.monotonic() < deadline:
-            now = clock.now()
-            if kill_plan and run_start is None:
-                run_start = run_start_in(members)
-            due = [name for name, at in kill_plan.items() if run_start is not None and now - run_start >= at]
-            due += [name for name, n in kill_on_start.items() if by_name[name].starts() >= n]
-            for name in due:
-                by_name[name].kill(clock)
-                kill_plan.pop(name, None)
-                kill_on_start.pop(name, None)
-                # A robot that had already finished and left is not brought back: alone, with
-                # nobody left to tell it what was done, it would do the whole task again.
-                if restart and name in restart and by_name[name].killed_at is not None:
-                    by_name[name].restart_at = by_name[name].killed_at + restart[name]
-            for watcher in watchers:  # killed after a step: restarted like any other kill
-                victim = watcher.victim
-                if (victim is not None and victim.killed_at is not None and restart and victim.name in restart
-                        and not victim.restarts and victim.restart_at is None):
-                    victim.restart_at = victim.killed_at + restart[victim.name]
-            for member in members:
-                if member.restart_at is not None and now >= member.restart_at:
-                    member.restart_at = None
-                    if not any(other.running for other in members if other is not member):
-                        continue  # the rest of the team has finished and left: nobody to rejoin
-                    member.restarts += 1
-                    member._begins_at_restart = member.begins()
-                    member.start()
-                elif (member.restarts and member.running and not member.abandoned
-                      and member.begins() == member._begins_at_restart
-                      and not any(other.running for other in members if other is not member)):
-                    # Restarted, still forming its team, and the team has finished and left meanwhile:
-                    # alone, with nobody to tell it what was done, it would do the whole task again.
-                    member.abandoned = True
-                    member.stop()
-            pending = kill_plan or kill_on_start or any(m.restart_at is not None for m in members)
-            if not pending and not any(m.running for m in members):
-                break
+        team.start()
+        while time.monotonic() < deadline and team.step():
             time.sleep(0.02)
     finally:  # past the time budget, or interrupted: SIGTERM lets a robot write its report
-        for watcher in watchers:
+        team.stop()
+    return team.kill_delays()
+
+
+class _Launch:
+    """One launch under way: its members, what is still due to be killed or restarted, and when."""
+
+    def __init__(self, members: list[Member], clock: ScaledClock, kill: Mapping[str, float] | None,
+                 kill_at_start: Mapping[str, int] | None, kill_after_done: Mapping[str, int] | None,
+                 restart: Mapping[str, float] | None):
+        self.members, self.clock = members, clock
+        self.by_name = {member.name: member for member in members}
+        self.kill_plan, self.kill_on_start = dict(kill or {}), dict(kill_at_start or {})
+        self.restart = dict(restart or {})
+        self.run_start: float | None = None
+        self.watchers = [KillAfterDone(members if name == "*" else [self.by_name[name]], n, clock)
+                         for name, n in (kill_after_done or {}).items()]
+
+    def start(self) -> None:
+        for member in self.members:
+            member.start()
+        for watcher in self.watchers:
+            watcher.start()
+
+    def step(self) -> bool:
+        """One look at the team: the kills and restarts that are due, a member whose port was taken
+        started again on another. False once nothing is left to do (no kill or restart pending, no
+        member running)."""
+        now = self.clock.now()
+        self._kill_due(now)
+        self._restart_watched_victims()
+        for member in self.members:
+            self._move_if_port_taken(member)
+            self._restart_or_abandon(member, now)
+        pending = self.kill_plan or self.kill_on_start or any(m.restart_at is not None for m in self.members)
+        return bool(pending) or any(m.running for m in self.members)
+
+    def _kill_due(self, now: float) -> None:
+        if self.kill_plan and self.run_start is None:
+            self.run_start = run_start_in(self.members)
+        due = [name for name, at in self.kill_plan.items() if self.run_start is not None and now - self.run_start >= at]
+        due += [name for name, n in self.kill_on_start.items() if self.by_name[name].starts() >= n]
+        for name in due:
+            member = self.by_name[name]
+            member.kill(self.clock)
+            self.kill_plan.pop(name, None)
+            self.kill_on_start.pop(name, None)
+            # A robot that had already finished and left is not brought back: alone, with
+            # nobody left to tell it what was done, it would do the whole task again.
+            if name in self.restart and member.killed_at is not None:
+                member.restart_at = member.killed_at + self.restart[name]
+
+    def _restart_watched_victims(self) -> None:
+        """A member killed after a step is restarted like any other kill."""
+        for watcher in self.watchers:
+            victim = watcher.victim
+            if (victim is not None and victim.killed_at is not None and victim.name in self.restart
+                    and not victim.restarts and victim.restart_at is None):
+                victim.restart_at = victim.killed_at + self.restart[victim.name]
+
+    def _move_if_port_taken(self, member: Member) -> None:
+        """A member that exited because another process holds its port: on a new port, again."""
+        if (member.move is None or member.proc is None or member.gave_up is not None
+                or member.proc.poll() != EXIT_ENDPOINT_TAKEN):
+            return
+        if member.moves >= PORT_RETRIES:
+            member.gave_up = (f"robot {member.name} never ran: every port it was given was held by another "
+                              f"process ({PORT_RETRIES + 1} tries)")
+            log.error("team: %s", member.gave_up)
+            return
+        member.moves += 1
+        old, new = member.move()
+        log.warning("team: robot %s could not listen on %s:%d (another process holds the port); starting it "
+                    "again on %s:%d, its teammates told (new port %d of %d)", member.name, old.host, old.port,
+                    new.host, new.port, member.moves, PORT_RETRIES)
+        member.start()
+
+    def _others_running(self, member: Member) -> bool:
+        return any(other.running for other in self.members if other is not member)
+
+    def _restart_or_abandon(self, member: Member, now: float) -> None:
+        if member.restart_at is not None and now >= member.restart_at:
+            member.restart_at = None
+            if not self._others_running(member):
+                return  # the rest of the team has finished and left: nobody to rejoin
+            member.restarts += 1
+            member._begins_at_restart = member.begins()
+            member.start()
+        elif (member.restarts and member.running and not member.abandoned
+              and member.begins() == member._begins_at_restart and not self._others_running(member)):
+            # Restarted, still forming its team, and the team has finished and left meanwhile:
+            # alone, with nobody to tell it what was done, it would do the whole task again.
+            member.abandoned = True
+            member.stop()
+
+    def stop(self) -> None:
+        for watcher in self.watchers:
             watcher.stop.set()
             if watcher.is_alive():
                 watcher.join()
-        for member in members:
+        for member in self.members:
             member.stop()
-    return {w.victim.name: w.delay_ms for w in watchers if w.victim is not None}
+
+    def kill_delays(self) -> dict[str, float]:
+        return {w.victim.name: w.delay_ms for w in self.watchers if w.victim is not None}
 
 
 def run_start_in(members: list[Member]) -> float | None:
@@ -267,14 +342,15 @@ def journal_events(member: Member) -> list[Event]:
     return events
 
 
-def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real_time_factor: float = 1.0,
-                  robot_speed: float = 0.1, loop_hz: float = 20.0, traffic: str = "changes",
-                  host: str = "127.0.0.1", log_level: str = "WARNING", extra_args: dict | None = None,
+def kinematic_run(task: str, scenario_file: str, *, timeout: float = RUN.timeout_s,
+                  real_time_factor: float = RUN.real_time_factor, robot_speed: float = RUN.robot_speed,
+                  loop_hz: float = RUN.loop_hz, traffic: str = RUN.traffic, host: str = RUN.host,
+                  log_level: str = RUN.log_level, extra_args: dict | None = None,
                   faults: dict | None = None, kill: dict[str, float] | None = None,
                   kill_at_start: dict[str, int] | None = None, restart: dict[str, float] | None = None,
-                  plain: bool = False, allocation: str = "lookahead", kill_after_done: dict[str, int] | None = None,
+                  plain: bool = False, allocation: str = RUN.allocation, kill_after_done: dict[str, int] | None = None,
                   companions: Callable[[Path | None, list[Endpoint], float], list[subprocess.Popen]] | None = None,
-                  ) -> dict:
+                  ports: Callable[[int, str], list[int]] = free_ports) -> dict:
     """Run the team once, kinematically, and return the run's JSON document (see README).
 
     ``faults``: fault injection for every robot's sends (peers/faults.py fields). ``kill``,
@@ -282,15 +358,15 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real
     robot -> {flag: value} added to its command line. Links are CURVE-authenticated with keys made for
     this run, unless ``plain``. ``companions(team_file, endpoints, t0)`` starts processes beside the
     robots (the fault campaign's attackers; ``team_file`` is None with plain links); they are killed
-    when the run ends.
+    when the run ends. ``ports(n, host)``: where the robots' ports come from (n free ports on host), at
+    the start and for a robot whose port another process took before it bound it (see the module).
     """
     tree = load_task(task)
     scenario = load_scenario(scenario_file)
     check_task_against_scenario(tree, scenario)
     names = [robot.name for robot in scenario.robots]
-    for name in (*(kill or {}), *(kill_at_start or {}), *(set(kill_after_done or {}) - {"*"}), *(restart or {})):
-        scenario.robot(name)  # an unknown robot name is an InputError
-    team = [Endpoint(name, host, port) for name, port in zip(names, free_ports(len(names)), strict=True)]
+    check_plan_names(scenario, kill, kill_at_start, kill_after_done, restart)
+    team = [Endpoint(name, host, port) for name, port in zip(names, ports(len(names), host), strict=True)]
     reach = sim_reach(scenario)  # the sim's IK for the robots it has: about a second, before the clock starts
     check_reach_covers(tree, scenario, reach)
     clock = ScaledClock(time.time() + STARTUP_S, real_time_factor)
@@ -299,34 +375,74 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real
         world = Path(tmp, "world.json")
         KinematicWorld.create(world, scenario, t0=clock.t0, real_time_factor=real_time_factor,
                               robot_speed=robot_speed, reach=reach)
-        if plain:
-            links = {"plain": True, "team": ",".join(str(e) for e in team)}
-        else:
-            write_team(Path(tmp, "keys"), team)
-            links = {"team_file": str(Path(tmp, "keys", TEAM_FILE))}
-        members = []
-        for name in names:
-            journal, report = Path(tmp, f"{name}.journal"), Path(tmp, f"{name}.json")
-            config = RobotConfig(task=task, scenario=scenario_file, robot=name, **links, loop_hz=loop_hz,
-                                 traffic=traffic, allocation=allocation, journal=str(journal), faults=json.dumps(faults) if faults else "",
-                                 real_time_factor=real_time_factor, robot_speed=robot_speed, t0=clock.t0,
-                                 world=str(world),
-                                 timeout=timeout, out=str(report), log_level=log_level)
-            cmd = [sys.executable, "-m", "multi_robot_task_tree.apps.kinematic_robot", *config.to_argv(PROCESS)]
-            for flag, value in (extra_args or {}).get(name, {}).items():
-                cmd += [flag, str(value)]
-            members.append(Member(name, cmd, report, journal))
-        extra = companions(None if plain else Path(tmp, "keys", TEAM_FILE), team, clock.t0) if companions else []
+        team_file, links = team_links(Path(tmp), team, plain)
+        base = RobotConfig(task=task, scenario=scenario_file, robot=names[0], **links, loop_hz=loop_hz,
+                           traffic=traffic, allocation=allocation, faults=json.dumps(faults) if faults else "",
+                           real_time_factor=real_time_factor, robot_speed=robot_speed, t0=clock.t0,
+                           world=str(world), timeout=timeout, log_level=log_level)
+        members = [robot_member(base, name, Path(tmp), (extra_args or {}).get(name, {}),
+                                port_mover(team_file, name, host, ports)) for name in names]
+        extra = companions(None if plain else team_file, team, clock.t0) if companions else []
         try:
             kill_delays = launch(members, clock, STARTUP_S + timeout + EXTRA_WAIT_S, kill=kill,
                                  kill_at_start=kill_at_start, kill_after_done=kill_after_done, restart=restart)
         finally:
-            for proc in extra:
-                if proc.poll() is None:
-                    proc.kill()
-                proc.wait()
+            end_companions(extra)
         reports = {m.name: m.read_report() for m in members}
         events = [e for m in members for e in journal_events(m)]
+    return run_document(tree, scenario, members, reports, events, kill_delays)
+
+
+def check_plan_names(scenario: Scenario, kill, kill_at_start, kill_after_done, restart) -> None:
+    """An unknown robot in a kill or restart plan is an InputError (``"*"``: any robot, after a step)."""
+    for name in (*(kill or {}), *(kill_at_start or {}), *(set(kill_after_done or {}) - {"*"}), *(restart or {})):
+        scenario.robot(name)
+
+
+def team_links(run_dir: Path, team: list[Endpoint], plain: bool) -> tuple[Path, dict[str, object]]:
+    """How the robots learn their team: a team file with keys made for the run under ``run_dir``, which
+    every robot follows (so a robot moved to another port is found there), and its path. With plain
+    links the keys are there but unused."""
+    team_file = Path(run_dir, "keys", TEAM_FILE)
+    write_team(team_file.parent, team)
+    return team_file, {"plain": True, "team_file": str(team_file)} if plain else {"team_file": str(team_file)}
+
+
+def port_mover(team_file: Path, robot: str, host: str,
+               ports: Callable[[int, str], list[int]]) -> Callable[[], tuple[Endpoint, Endpoint]]:
+    """A member's ``move``: a newly drawn port for ``robot``, written into the team file its teammates
+    follow; returns the endpoint it had and the new one."""
+
+    def move() -> tuple[Endpoint, Endpoint]:
+        new = Endpoint(robot, host, ports(1, host)[0])
+        return move_member(team_file, new), new
+
+    return move
+
+
+def end_companions(procs: list[subprocess.Popen]) -> None:
+    for proc in procs:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+
+
+def robot_member(base: RobotConfig, name: str, run_dir: Path, extra_args: Mapping[str, object],
+                 move: Callable[[], tuple[Endpoint, Endpoint]] | None = None) -> Member:
+    """Robot ``name`` of a kinematic run as a team member: ``base`` for it, its journal and report in
+    ``run_dir``, ``extra_args`` ({flag: value}) added to its command line; ``move``: see Member."""
+    journal, report = Path(run_dir, f"{name}.journal"), Path(run_dir, f"{name}.json")
+    config = dataclasses.replace(base, robot=name, journal=str(journal), out=str(report))
+    cmd = [sys.executable, "-m", "multi_robot_task_tree.apps.kinematic_robot", *config.to_argv(PROCESS)]
+    for flag, value in extra_args.items():
+        cmd += [flag, str(value)]
+    return Member(name, cmd, report, journal, move=move)
+
+
+def run_document(tree: TaskTree, scenario: Scenario, members: list[Member], reports: dict[str, dict | None],
+                 events: list[Event], kill_delays: dict[str, float]) -> dict:
+    """The run's JSON: the executions on one timeline from the journals, checked against the tree;
+    kills, restarts and what each robot reported."""
     run_start = run_start_of(events)  # time 0 of the tables: the team's earliest BEGIN
     records = executions_from_events(events, run_start)
     # The run is complete when the robots alive at the end all saw the task done.
@@ -334,13 +450,14 @@ def kinematic_run(task: str, scenario_file: str, *, timeout: float = 120.0, real
               if (m.killed_at is None or m.restarts) and not m.abandoned}
     completed = bool(finals) and all(rep is not None and rep["completed"] for rep in finals.values())
     violations = check_executions(tree, records, completed=completed)
-    lost = [name for name in finals if reports[name] is None]
+    violations += [m.gave_up for m in members if m.gave_up is not None]
+    lost = [m.name for m in members if m.name in finals and reports[m.name] is None and m.gave_up is None]
     if lost:
         violations.append(f"no report from robot(s) {', '.join(lost)} (crashed)")
     return {
         "task": tree.name,
         "scenario": scenario.name,
-        "robots": names,
+        "robots": [robot.name for robot in scenario.robots],
         "executions": [e.to_dict() for e in records],
         "makespan": round(makespan_of(records), 3),
         "completed": completed,

@@ -12,7 +12,7 @@ Parameters (private):
     ~scenario   scenario file (its name and its team)        required
     ~robots     robot names, comma-separated                 default: the scenario's team
     ~json       where to write the run ("" = nowhere)        default ""
-    ~timeout    wall seconds before giving up                default 120
+    ~timeout    wall seconds before giving up                default 300
 """
 
 from __future__ import annotations
@@ -179,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         robots = [r.strip() for r in str(rospy.get_param("~robots", "")).split(",") if r.strip()]
         task_file, scenario_file = rospy.get_param("~task"), rospy.get_param("~scenario")
-        timeout = float(rospy.get_param("~timeout", RUN.timeout_s))
+        timeout = float(rospy.get_param("~timeout", RUN.pybullet_timeout_s))
         monitor = RunMonitor(robots, task_file, scenario_file)
         robots = monitor.robots
     except KeyError as err:
