@@ -38,6 +38,7 @@ from ..robot.events import Event, EventKind
 from ..scenario import load_scenario
 from ..tree.loader import load_task
 from .cli import init_node, start_node
+from .team import TREE_EVENTS, TREE_STATE, robot_topic
 
 PROG = "run_monitor"
 # After asking roslaunch to shut down, how long to wait for it to stop this node.
@@ -68,9 +69,9 @@ class RunMonitor:
         self.picking: list[tuple[float, dict[str, str]]] = []  # (sim time, {object: robot}), on change
         self._seen_publisher: set[str] = set()
         self.gone: set[str] = set()  # robots whose node is gone
-        self._subs = [rospy.Subscriber(f"/{r}/task_tree/state", TreeState, self._on_state, callback_args=r,
+        self._subs = [rospy.Subscriber(robot_topic(r, TREE_STATE), TreeState, self._on_state, callback_args=r,
                                        queue_size=100) for r in self.robots]
-        self._event_subs = {r: rospy.Subscriber(f"/{r}/task_tree/events", TaskEvent, self._on_event,
+        self._event_subs = {r: rospy.Subscriber(robot_topic(r, TREE_EVENTS), TaskEvent, self._on_event,
                                                 callback_args=r, queue_size=1000) for r in self.robots}
         self._pose_sub = rospy.Subscriber("/sim/object_poses", ObjectPoses, self._on_poses, queue_size=1)
         self._holder_sub = rospy.Subscriber("/sim/object_holders", ObjectHolders, self._on_holders, queue_size=100)
@@ -82,7 +83,7 @@ class RunMonitor:
 
     def _on_event(self, msg: TaskEvent, robot: str) -> None:
         try:
-            event = Event.from_message(msg, path=f"/{robot}/task_tree/events")
+            event = Event.from_message(msg, path=robot_topic(robot, TREE_EVENTS))
         except InputError as err:
             with self._lock:
                 self.bad_events += 1

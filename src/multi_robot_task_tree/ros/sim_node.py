@@ -62,6 +62,7 @@ from ..tree.loader import load_task
 from . import frames
 from .cli import init_node, start_node
 from .conversions import camera_info_msg, frustum_marker, image_msg, to_pose, to_transform
+from .team import ACTION, GRIPPER_POSE, HEAD_CAMERA, JOINT_STATES, robot_topic
 
 CLOCK_PERIOD_S = 0.01
 POLL_S = 0.005  # how often a goal's thread looks at its motion (wall seconds)
@@ -93,7 +94,7 @@ class PickAndPlaceServer:
         self._current = None  # the ServerGoalHandle being executed
         self._cancelled = threading.Event()
         self.rejected = 0
-        self.server = actionlib.ActionServer(f"/{robot}/pick_and_place", PickAndPlaceAction,
+        self.server = actionlib.ActionServer(robot_topic(robot, ACTION), PickAndPlaceAction,
                                              goal_cb=self.on_goal, cancel_cb=self.on_cancel, auto_start=False)
         self.server.start()
 
@@ -195,7 +196,7 @@ class HeadCameraPublisher:
         self.robot = robot
         self.period = 1.0 / rate if rate > 0 else math.inf
         self.frame_id = frames.robot_frame(robot, model.camera_optical_frame)
-        ns = f"/{robot}/head_camera"
+        ns = robot_topic(robot, HEAD_CAMERA)
         self.rgb_pub = rospy.Publisher(f"{ns}/rgb/image_raw", Image, queue_size=1)
         self.depth_pub = rospy.Publisher(f"{ns}/depth/image_raw", Image, queue_size=1)
         self.rgb_info_pub = rospy.Publisher(f"{ns}/rgb/camera_info", CameraInfo, queue_size=1)
@@ -238,9 +239,9 @@ class SimNode:
         self.clock_pub = rospy.Publisher("/clock", Clock, queue_size=10)
         self.object_pub = rospy.Publisher("/sim/object_poses", ObjectPoses, queue_size=10)
         self.holder_pub = rospy.Publisher("/sim/object_holders", ObjectHolders, queue_size=10)
-        self.gripper_pubs = {robot: rospy.Publisher(f"/{robot}/gripper_pose", PoseStamped, queue_size=10)
+        self.gripper_pubs = {robot: rospy.Publisher(robot_topic(robot, GRIPPER_POSE), PoseStamped, queue_size=10)
                              for robot in world.robot_names}
-        self.joint_pubs = {robot: rospy.Publisher(f"/{robot}/joint_states", JointState, queue_size=10)
+        self.joint_pubs = {robot: rospy.Publisher(robot_topic(robot, JOINT_STATES), JointState, queue_size=10)
                            for robot in world.robot_names}
         self.tf = tf2_ros.TransformBroadcaster()
         self.tf_static = tf2_ros.StaticTransformBroadcaster()

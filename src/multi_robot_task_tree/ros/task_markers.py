@@ -32,6 +32,7 @@ from ..objects import OBJECTS, ObjectShape
 from ..scenario import load_scenario
 from . import frames
 from .cli import init_node, start_node
+from .team import TREE_EVENTS, TREE_STATE, robot_topic
 
 NO_STEP = (0.75, 0.55, 0.85, 1.0)  # an object the task has no step for
 PLACE_ALPHA = 0.45
@@ -106,9 +107,10 @@ class TaskMarkers:
         self.objects: set[str] = set()
         self.period = 1.0 / rate
         self.pub = rospy.Publisher("/task_markers", MarkerArray, queue_size=1, latch=True)
-        self._subs = [rospy.Subscriber(f"/{robot}/task_tree/state", TreeState, self._on_state, robot, queue_size=1)
+        self._subs = [rospy.Subscriber(robot_topic(robot, TREE_STATE), TreeState, self._on_state, robot,
+                                      queue_size=1)
                       for robot in robots]
-        self._subs += [rospy.Subscriber(f"/{robot}/task_tree/events", TaskEvent, self._on_event, queue_size=100)
+        self._subs += [rospy.Subscriber(robot_topic(robot, TREE_EVENTS), TaskEvent, self._on_event, queue_size=100)
                        for robot in robots]
         self._subs.append(rospy.Subscriber("/sim/object_poses", ObjectPoses, self._on_objects, queue_size=1))
 
@@ -118,7 +120,7 @@ class TaskMarkers:
 
     def _on_state(self, msg: TreeState, robot: str) -> None:
         try:
-            snap = TreeSnapshot.from_msg(msg, where=f"/{robot}/task_tree/state")
+            snap = TreeSnapshot.from_msg(msg, where=robot_topic(robot, TREE_STATE))
         except InputError as err:
             rospy.logwarn_throttle(10.0, f"task_markers: {err}")
             return
