@@ -26,9 +26,6 @@
            command="rosrun multi_robot_task_tree robot_description --robot $(arg robot)"/>
     <param if="$(eval arg('description') and arg('urdf') != 'stand_in')" name="robot_description"
            command="rosrun multi_robot_task_tree robot_description $(arg urdf)"/>
-    <node name="robot_state_publisher" pkg="robot_state_publisher" type="robot_state_publisher" required="true">
-      <param name="tf_prefix" value="$(arg robot)"/>
-    </node>
     <node name="task_tree" pkg="multi_robot_task_tree" type="robot_node" output="screen" required="true">
       <param name="object_source" value="$(arg object_source)"/>
       <param name="task" value="$(arg task)"/>
@@ -40,6 +37,9 @@
       <param name="loop_hz" value="$(arg loop_hz)"/>
       <param name="allocation" value="$(arg allocation)"/>
       <param name="min_subscribers" value="$(arg min_subscribers)"/>
+    </node>
+    <node name="robot_state_publisher" pkg="robot_state_publisher" type="robot_state_publisher" required="true">
+      <param name="tf_prefix" value="$(arg robot)"/>
     </node>
   </group>
 

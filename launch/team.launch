@@ -47,22 +47,8 @@
 
   <param name="use_sim_time" value="true"/>
 
-  <node if="$(arg run_keys)" name="run_keys" pkg="multi_robot_task_tree" type="run_keys" output="screen"
-        required="true">
-    <param name="scenario" value="$(arg scenario_path)"/>
-    <param name="host" value="$(arg host)"/>
-    <param name="ports" type="str" value="$(arg ports)"/>
-  </node>
-
-  <node name="sim" pkg="multi_robot_task_tree" type="sim_node" output="screen" required="true">
-    <param name="scenario" value="$(arg scenario_path)"/>
-    <param name="task" value="$(arg task_path)"/>
-    <param name="gui" value="$(arg gui)"/>
-    <param name="real_time_factor" value="$(arg real_time_factor)"/>
-    <param name="vision_rate" value="$(arg vision_rate)"/>
-  </node>
-
-  <!-- launch/robot.launch for each robot of the scenario (and the vision node on the camera's robot). -->
+  <!-- launch/robot.launch for each robot of the scenario (and the vision node on the camera's robot); first,
+       since its robots are the slowest to come up (roslaunch starts nodes one after the other). -->
   <node name="robot_launcher" pkg="multi_robot_task_tree" type="robot_launcher" output="screen" required="true">
     <param name="task" value="$(arg task_path)"/>
     <param name="scenario" value="$(arg scenario_path)"/>
@@ -76,6 +62,21 @@
     <param name="vision" value="$(arg vision)"/>
     <param name="vision_all" value="$(arg baxter_vision)"/>
     <param name="min_subscribers" value="$(eval 2 if arg('record') else 1)"/>
+  </node>
+
+  <node if="$(arg run_keys)" name="run_keys" pkg="multi_robot_task_tree" type="run_keys" output="screen"
+        required="true">
+    <param name="scenario" value="$(arg scenario_path)"/>
+    <param name="host" value="$(arg host)"/>
+    <param name="ports" type="str" value="$(arg ports)"/>
+  </node>
+
+  <node name="sim" pkg="multi_robot_task_tree" type="sim_node" output="screen" required="true">
+    <param name="scenario" value="$(arg scenario_path)"/>
+    <param name="task" value="$(arg task_path)"/>
+    <param name="gui" value="$(arg gui)"/>
+    <param name="real_time_factor" value="$(arg real_time_factor)"/>
+    <param name="vision_rate" value="$(arg vision_rate)"/>
   </node>
 
   <node if="$(eval arg('markers') or arg('rviz'))" name="task_markers" pkg="multi_robot_task_tree"
