@@ -71,7 +71,8 @@ def robot_arguments(scenario: Scenario, params: dict) -> list[list[str]]:
               f"allocation:={params.get('allocation', RUN.allocation)}",
               f"min_subscribers:={int(params.get('min_subscribers', 1))}",
               f"self_filter:={','.join(scenario.robot_names)}"]
-    return [[f"robot:={name}", *shared, "description:=false", f"object_source:={'vision' if name in lookers else 'ground_truth'}",
+    shared.append("description:=false")  # set_descriptions sets every robot's at once
+    return [[f"robot:={name}", *shared, f"object_source:={'vision' if name in lookers else 'ground_truth'}",
              f"vision_node:={str(name == camera).lower()}"] for name in scenario.robot_names]
 
 
@@ -96,10 +97,13 @@ def set_descriptions(scenario: Scenario) -> None:
 def launch_team(run_id: str, launch_file: Path, arguments: list[list[str]]) -> int:
     """Run the robots' launches until they end; the status of the first node that exited (0: stopped)."""
     deaths = Deaths()
+    # From here roslaunch's process monitor takes SIGINT and SIGTERM (and chains to these, quietly).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     parent = roslaunch.parent.ROSLaunchParent(
         run_id, [(str(launch_file), args) for args in arguments], is_core=False, show_summary=False,
         process_listeners=[deaths], sigint_timeout=SIGINT_TIMEOUT_S, sigterm_timeout=SIGTERM_TIMEOUT_S)
-    parent.start()  # its process monitor takes SIGINT and SIGTERM: they stop the robots' nodes
+    parent.start()  # SIGINT or SIGTERM now stops the robots' nodes
     parent.spin()
     if not deaths.died:
         return 0
@@ -124,8 +128,26 @@ def wait_for_the_end() -> None:
     signal.sigwait(stops)
 
 
+class Stopped(Exception):
+    """SIGINT or SIGTERM before any robot was launched: nothing to stop, end quietly."""
+
+
+def _stopped(signum, frame):
+    raise Stopped
+
+
 def main(argv: list[str] | None = None) -> int:
     start_node(PROG, __doc__, argv)
+    for stop in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(stop, _stopped)
+    try:
+        return launch_scenario_team()
+    except (Stopped, KeyboardInterrupt):  # KeyboardInterrupt: in the instant before roslaunch takes over
+        return 0
+
+
+def launch_scenario_team() -> int:
+    """Read the parameters, set the descriptions, then run the robots' launches (or wait, for a replay)."""
     # rospy only to read the parameters: roslaunch's process monitor handles the signals
     rospy.init_node(PROG, disable_signals=True)
     try:
