@@ -27,16 +27,9 @@ def done_times(tree: TaskTree, executions: list[dict]) -> dict[str, float | None
 
 
 def allowed_time(leaf: Node, done: dict[str, float | None]) -> float:
-    """The latest done time of the predecessors of ``leaf``'s branch in every goal above it (the earlier
-    children of every THEN above it; 0 if none)."""
-    allowed, child = 0.0, leaf
-    for parent in leaf.ancestors():
-        for sibling in parent.predecessors(child):
-            t = done[sibling.id]
-            if t is not None:
-                allowed = max(allowed, t)
-        child = parent
-    return allowed
+    """The latest done time of ``leaf``'s prerequisites (the earlier children of every THEN above it; 0 if
+    none, and one never done does not count)."""
+    return max([0.0] + [t for node in leaf.prerequisites() if (t := done[node.id]) is not None])
 
 
 def decision_latencies(tree: TaskTree, executions: list[dict]) -> list[dict]:

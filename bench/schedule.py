@@ -22,12 +22,25 @@ Planners (all with zero decision latency, so they bound what a perfect protocol 
   nearest (free robot, allowed step) pair.
 * :func:`replay`: the makespan of a given assignment and order (e.g. what our robots did), with every
   step started as early as possible: the allocation's quality without the protocol's latency.
+
+**Why the optimum has a branch and bound of its own.** The robots' planner
+(:func:`multi_robot_task_tree.robot.allocation.plan`) is a branch and bound too, and this one is kept
+apart from it on purpose: the optimum is the judge of that planner. ``test/test_allocation.py`` checks
+that the planner, unbounded, finds the optimum's makespan, and ``bench/allocation`` reports the robots'
+makespans as ratios to it. Were the optimum the planner's own search, a flaw in it (a bound that prunes
+the best schedule, a dispatch rule that skips one) would raise both figures alike: the check would
+compare the code with itself and pass, and the ratios would look better for the flaw. Written apart, and
+itself checked against plain brute force on small trees (``test/test_bench_smoke.py``), it shows such a
+flaw as a difference. It also searches what the planner may not: every resolution (the planner keeps
+the 32 of least work) and no node budget. What both share are the tree's walks (which leaves complete
+the task, ``tree/resolutions.py``; their order, ``TaskTree.predecessors``): the task's meaning, not the
+search being judged, and tested on their own; the brute force decides what is allowed and complete
+from the activation rules instead, so it checks them too.
 """
 
 from __future__ import annotations
 
 import copy
-import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -40,7 +53,8 @@ from multi_robot_task_tree.behaviours.motion import (
 )
 from multi_robot_task_tree.robot.claims import conflict_sets
 from multi_robot_task_tree.tree import activation
-from multi_robot_task_tree.tree.nodes import Behaviour, Node, TaskTree
+from multi_robot_task_tree.tree.nodes import Behaviour, TaskTree
+from multi_robot_task_tree.tree.resolutions import resolutions
 
 Point = tuple[float, float, float]
 
@@ -110,14 +124,7 @@ class Schedule:
         return sorted(f"{robot}:{label}" for robot, label, _, _ in self.steps)
 
 
-# --- tree rules: the goals' own, on the team's view of the tree -----------------------------------------
-def node_done(node: Node, done: set[str]) -> bool:
-    """Is ``node`` complete when the leaves ``done`` (ids) are, each goal as its kind says."""
-    if node.is_leaf:
-        return node.id in done
-    return node.complete([node_done(c, done) for c in node.children])
-
-
+# --- the team's view of the tree ------------------------------------------------------------------
 def mark(tree: TaskTree, done: set[str], taken: set[str]) -> None:
     """Write the team's view into the tree's states: leaves ``taken`` (ids, started) and ``done`` (ids,
     finished; a subset of taken), and the goals' flags derived from them (as every robot does)."""
@@ -248,38 +255,11 @@ def _positions_before(model: Model, robot: str, leaf: Behaviour, leaves: list[Be
 
 
 # --- the optimum ---------------------------------------------------------------------------------------
-def resolutions(tree: TaskTree) -> list[frozenset[str]]:
-    """Every set of leaves (ids) that completes the tree choosing one child per OR."""
-    def options(node: Node) -> list[frozenset[str]]:
-        if node.is_leaf:
-            return [frozenset([node.id])]
-        child_options = [options(c) for c in node.children]
-        out = []  # each choice of as many children as the goal needs (an OR: one; THEN/AND: all) ...
-        for chosen in itertools.combinations(child_options, node.needed()):
-            out += [frozenset().union(*combo) for combo in itertools.product(*chosen)]  # ... and of their options
-        return out
-
-    return sorted(set(options(tree.root)), key=lambda s: sorted(s))
-
-
-def predecessors(tree: TaskTree, leaves: frozenset[str]) -> dict[str, frozenset[str]]:
-    """For each chosen leaf, the chosen leaves that must end before it starts (the goals' predecessors:
-    THEN order)."""
-    out = {}
-    for leaf_id in leaves:
-        leaf = tree.by_id[leaf_id]
-        before: set[str] = set()
-        child: Node = leaf
-        for parent in leaf.ancestors():
-            for sibling in parent.predecessors(child):
-                before |= {x.id for x in sibling.leaves() if x.id in leaves}
-            child = parent
-        out[leaf_id] = frozenset(before)
-    return out
-
-
 class _BranchAndBound:
-    """Optimal makespan for one resolution (a fixed set of leaves with THEN precedence)."""
+    """Optimal makespan for one resolution (a fixed set of leaves with THEN precedence).
+
+    Independent of the robots' planner by design (the module's docstring says why): do not fold the two.
+    """
 
     EPS = 1e-9
 
@@ -289,7 +269,7 @@ class _BranchAndBound:
         n, k = len(self.ids), len(self.robots)
         index = {leaf_id: i for i, leaf_id in enumerate(self.ids)}
         chosen = [tree.by_id[i] for i in self.ids]
-        preds = predecessors(tree, leaves)
+        preds = tree.predecessors(leaves)
         self.pred_mask = [sum(1 << index[p] for p in preds[i]) for i in self.ids]
         self.preds = [[index[p] for p in preds[i]] for i in self.ids]
         # Gripper positions, numbered: the robots' starts 0..k-1, then where a step leaves a robot (home).
@@ -382,7 +362,7 @@ def optimum(model: Model, tree: TaskTree, incumbent: Schedule | None = None) -> 
     best = incumbent
     best_span = incumbent.makespan if incumbent is not None else math.inf
     searched = 0
-    options = resolutions(tree)
+    options = resolutions(tree.root).options
     for leaves in options:
         solver = _BranchAndBound(model, tree, leaves, best_span)
         span = solver.solve()
@@ -398,7 +378,7 @@ def replay(model: Model, tree: TaskTree, executions: list[dict]) -> Schedule:
     """Each robot's steps in the order it ran them, every step as early as robot and predecessors allow."""
     done_leaves = frozenset(tree.by_label[e["behavior"]].id for e in executions
                             if e.get("end") is not None and e.get("outcome", "done") == "done")
-    preds = predecessors(tree, done_leaves)
+    preds = tree.predecessors(done_leaves)
     queues = {robot: [tree.by_label[e["behavior"]] for e in sorted(executions, key=lambda e: e["start"])
                       if e["robot"] == robot and tree.by_label[e["behavior"]].id in done_leaves]
               for robot in model.robots}

@@ -23,7 +23,7 @@ sys.path.insert(0, str(REPO))
 
 from bench.cases import random_instance, tea_time_case  # noqa: E402
 from bench.latency import decision_latencies  # noqa: E402
-from bench.schedule import Model, allowed, auction, greedy, node_done, optimum, replay  # noqa: E402
+from bench.schedule import Model, allowed, auction, greedy, optimum, replay  # noqa: E402
 from multi_robot_task_tree.tree.loader import parse_task  # noqa: E402
 
 STAMP_KEYS = {"benchmark", "machine", "date", "commit", "dirty", "command", "params", "results"}
@@ -133,19 +133,14 @@ def brute_force(model: Model, tree) -> float:
 
     def visit(done: set, taken: set, position: dict, free: dict, ends: dict, span: float) -> None:
         nonlocal best
-        if node_done(tree.root, done):
+        if tree.root.completed_by(done):
             best = min(best, span)
             return
         for leaf in tree.leaves:
             # allowed() needs its predecessors done: dispatch in time order is emulated with their ends.
             if not allowed(tree, leaf, set(ends), taken):
                 continue
-            ready = 0.0
-            child = leaf
-            for parent in leaf.ancestors():
-                for sibling in parent.predecessors(child):
-                    ready = max([ready] + [ends[x.id] for x in sibling.leaves() if x.id in ends])
-                child = parent
+            ready = max([0.0] + [ends[x.id] for node in leaf.prerequisites() for x in node.leaves() if x.id in ends])
             for robot in model.robots:
                 start = max(free[robot], ready)
                 end = start + model.duration(robot, position[robot], leaf)

@@ -24,6 +24,7 @@ from multi_robot_task_tree.tree.activation import ActivationParams
 from multi_robot_task_tree.tree.goals import GOAL_KINDS, register, unregister
 from multi_robot_task_tree.tree.loader import parse_task
 from multi_robot_task_tree.tree.nodes import Goal, Node, state_fields
+from multi_robot_task_tree.tree.resolutions import resolutions
 
 
 class AtLeastTwo(Goal):
@@ -130,15 +131,17 @@ def test_the_planners_choose_two_of_three(two_of_three):
     from pathlib import Path
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from bench.schedule import Model, auction, greedy, node_done, optimum, resolutions
+    from bench.schedule import Model, auction, greedy, optimum
 
     tree = two_of_three
-    assert len(resolutions(tree)) == 3  # {A, B}, {A, C}, {B, C}, each with D
+    ids = {obj: leaf(tree, obj).id for obj in "ABCD"}
+    assert resolutions(tree.root).options == tuple(frozenset(ids[o] for o in pair + "D") for pair in ("AB", "AC", "BC"))
+    assert resolutions(tree.root, {ids["A"]}).options == tuple(frozenset(ids[o] for o in x) for x in ("BD", "CD"))
     model = Model({"r0": (-0.4, 0.0, 0.85), "r1": (0.4, 0.0, 0.85)},
                   {o: (0.1 * i, 0.0, 0.65) for i, o in enumerate("ABCD")},
                   {o: (0.1 * i, 0.3, 0.65) for i, o in enumerate("ABCD")})
     best, _ = optimum(model, tree)
     for schedule in (best, auction(model, tree), greedy(model, tree)):
         done = {tree.by_label[label].id for _, label, _, _ in schedule.steps}
-        assert node_done(tree.root, done) and len(done) == 3
+        assert tree.root.completed_by(done) and len(done) == 3
         assert schedule.makespan >= best.makespan - 1e-9

@@ -154,24 +154,23 @@ def makespan_of(executions: Iterable[Execution]) -> float:
 def satisfied(tree: TaskTree, done_leaf_labels: Iterable[str]) -> bool:
     """True when the root is complete given the leaves done (each goal as its kind says: AND/THEN need
     every child, OR one)."""
-    done = set(done_leaf_labels)
-    return _satisfied(tree.root, done)
+    return tree.root.completed_by(_leaf_ids(tree, done_leaf_labels))
 
 
-def _satisfied(node: Node, done: set[str]) -> bool:
-    if node.is_leaf:
-        return node.label in done
-    return node.complete([_satisfied(child, done) for child in node.children])
+def _leaf_ids(tree: TaskTree, labels: Iterable[str]) -> set[str]:
+    """The ids of the leaves named (a label of no leaf of the tree names nothing)."""
+    ids = {leaf.label: leaf.id for leaf in tree.leaves}
+    return {ids[label] for label in labels if label in ids}
 
 
 def _missing(node: Node, done: set[str]) -> list[str]:
-    """Why ``node`` is not satisfied, as the deepest parts that are missing."""
-    if _satisfied(node, done):
+    """Why ``node`` is not satisfied, given the leaves done (ids), as the deepest parts that are missing."""
+    if node.completed_by(done):
         return []
     if node.is_leaf:
         return [f"{node.label} never ran successfully"]
     if node.needed() < len(node.children):  # a choice among alternatives: too few of them are satisfied
-        have = sum(_satisfied(child, done) for child in node.children)
+        have = sum(child.completed_by(done) for child in node.children)
         options = " | ".join(child.label for child in node.children)
         what = "no child" if have == 0 else f"{have} of the {node.needed()} children it needs"
         return [f"{node.label} has {what} satisfied (options: {options})"]
@@ -221,8 +220,7 @@ def check_executions(tree: TaskTree, executions: list[Execution], completed: boo
     violations += _check_exclusive(tree, by_leaf)
     violations += _check_robot_serial(known)
     if completed:
-        done = set(first_success_end)
-        for reason in _missing(tree.root, done):
+        for reason in _missing(tree.root, _leaf_ids(tree, first_success_end)):
             violations.append(f"run reported complete but the task is not satisfied: {reason}")
     return violations
 

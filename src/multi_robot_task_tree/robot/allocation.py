@@ -32,7 +32,6 @@ sockets, no clock but the ``now`` it is given.
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -40,7 +39,8 @@ from typing import Protocol
 
 from ..behaviours.base import Point
 from ..tree import activation
-from ..tree.nodes import Behaviour, Node, TaskTree
+from ..tree.nodes import Behaviour, Goal, Node, TaskTree
+from ..tree.resolutions import resolutions
 
 MODES = ("paper", "lookahead")
 DEFAULT_BUDGET = 1000  # search nodes per plan: about 10 ms here at most; exhaustive on most trees of 12 leaves
@@ -107,77 +107,14 @@ class Plan:
         return min((s for s in self.steps if s.robot == robot), key=lambda s: (s.start, s.leaf), default=None)
 
 
-# --- the tree's rules over sets of leaf ids (each goal kind's own) --------------------------------------
-def _complete(node: Node, done: frozenset[str]) -> bool:
-    if node.is_leaf:
-        return node.id in done
-    return node.complete([_complete(c, done) for c in node.children])
-
-
-def _touched(node: Node, taken: frozenset[str]) -> bool:
-    return node.id in taken if node.is_leaf else any(_touched(c, taken) for c in node.children)
-
-
-def _choices(node: Node, done: frozenset[str], taken: frozenset[str]) -> list[tuple[Node, ...]]:
-    """Which children of goal ``node`` may still complete it: every set of as many open children as it
-    still needs; under an exclusive goal (OR), only the child work has begun under, if any."""
-    open_children = [c for c in node.children if not _complete(c, done)]
-    wanted = node.needed() - (len(node.children) - len(open_children))
-    if node.exclusive:
-        begun = [c for c in open_children if _touched(c, taken)]
-        open_children = begun[:1] or open_children
-    return list(itertools.combinations(open_children, max(wanted, 0)))
-
-
-def _resolutions(node: Node, done: frozenset[str], taken: frozenset[str], cap: int,
-                 least: Mapping[str, float], truncated: list[bool]) -> list[frozenset[str]]:
-    """The sets of not-yet-done leaves that would complete ``node`` (one child of each open OR).
-
-    More than ``cap`` sets: the ``cap`` with the least work (``least``: each leaf's shortest duration),
-    so the count stays bounded (and ``truncated`` gets an entry).
-    """
-    if _complete(node, done):
-        return [frozenset()]
-    if node.is_leaf:
-        return [frozenset([node.id])]
-
-    def cheapest(options: Iterable[frozenset[str]]) -> list[frozenset[str]]:
-        ranked = sorted(set(options), key=lambda s: (sum(least[i] for i in s), sorted(s)))
-        if len(ranked) > cap:
-            truncated.append(True)
-        return ranked[:cap]
-
-    found: list[frozenset[str]] = []
-    for children in _choices(node, done, taken):
-        options = [frozenset()]
-        for child in children:  # combine the children one at a time, bounded at each step
-            options = cheapest(a | b for a in options for b in _resolutions(child, done, taken, cap, least, truncated))
-        found += options
-    return cheapest(found)
-
-
 def open_steps(node: Node, done: frozenset[str], taken: frozenset[str]) -> int:
     """How many steps are left to start under ``node``, at most (an open OR counts its largest child)."""
-    if _complete(node, done):
+    if node.completed_by(done):
         return 0
-    if node.is_leaf:
+    if not isinstance(node, Goal):
         return 0 if node.id in taken else 1
-    return max((sum(open_steps(c, done, taken) for c in children) for children in _choices(node, done, taken)),
+    return max((sum(open_steps(c, done, taken) for c in children) for children in node.choices(done, taken)),
                default=0)
-
-
-def _predecessors(tree: TaskTree, leaves: frozenset[str]) -> dict[str, frozenset[str]]:
-    """For each leaf of ``leaves``, those of ``leaves`` that must end before it starts (THEN order)."""
-    out = {}
-    for leaf_id in leaves:
-        before: set[str] = set()
-        child: Node = tree.by_id[leaf_id]
-        for parent in child.ancestors():
-            for sibling in parent.predecessors(child):
-                before.update(x.id for x in sibling.leaves() if x.id in leaves)
-            child = parent
-        out[leaf_id] = frozenset(before)
-    return out
 
 
 # --- the planner ------------------------------------------------------------------------------------------
@@ -266,28 +203,35 @@ class _Search:
         ends = [0.0] * self.n
         mask, span, plan = 0, 0.0, []
         while mask != (1 << self.n) - 1:
-            best = None
-            for u in range(self.n):
-                if mask >> u & 1 or (self.pred_mask[u] & mask) != self.pred_mask[u]:
-                    continue
-                ready = max([self.release[u]] + [ends[p] for p in self.preds[u]])
-                for r in range(self.k):
-                    start = max(free[r], ready)
-                    end = start + self.dur[r][pos[r] + 1][u]
-                    # Earliest start first (the dispatch order), then the longest chain behind, then
-                    # the earliest finish: who gets a step is who ends it first.
-                    key = (start, -self.tail[u], end, r, u)
-                    if end < math.inf and (best is None or key < best[0]):
-                        best = (key, r, u, start, end)
+            # Earliest start first (the dispatch order), then the longest chain behind, then the earliest
+            # finish: who gets a step is who ends it first.
+            best = min(((start, -self.tail[u], end, r, u) for start, end, r, u in self._next_steps(mask, pos, free, ends)),
+                       default=None)
             if best is None:
                 return  # some leaf nobody can do: no plan in this resolution
-            _, r, u, start, end = best
+            start, _, end, r, u = best
             mask |= 1 << u
             free[r], pos[r], ends[u] = end, u, end
             span = max(span, end)
             plan.append((r, u, start, end))
         if span < self.best - EPS:
             self.best, self.best_plan = span, plan
+
+    def _next_steps(self, mask: int, pos: list[int], free: list[float],
+                    ends: list[float]) -> list[tuple[float, float, int, int]]:
+        """Every step that may come next, as (start, end, robot, leaf): each leaf not in ``mask`` whose
+        predecessors are, by each robot that can do it, as early as the robot and the predecessors allow."""
+        steps = []
+        for u in range(self.n):
+            if mask >> u & 1 or (self.pred_mask[u] & mask) != self.pred_mask[u]:
+                continue
+            ready = max([self.release[u]] + [ends[p] for p in self.preds[u]])
+            for r in range(self.k):
+                start = max(free[r], ready)
+                end = start + self.dur[r][pos[r] + 1][u]
+                if end < math.inf:
+                    steps.append((start, end, r, u))
+        return steps
 
     def search(self, budget: int) -> bool:
         """Branch and bound from the incumbent; True if it finished within ``budget`` nodes."""
@@ -325,20 +269,9 @@ class _Search:
             return
         if self._bound(mask, free, ends, last[0], span) >= self.best - EPS:
             return
-        options = []
-        for u in range(self.n):
-            if mask >> u & 1 or (self.pred_mask[u] & mask) != self.pred_mask[u]:
-                continue
-            ready = max([self.release[u]] + [ends[p] for p in self.preds[u]])
-            for r in range(self.k):
-                start = max(free[r], ready)
-                # Each schedule once: its steps dispatched in (start, robot, leaf) order.
-                if start < last[0] - EPS or (abs(start - last[0]) <= EPS and (r, u) <= last[1:]):
-                    continue
-                end = start + self.dur[r][pos[r] + 1][u]
-                if end < math.inf:
-                    options.append((end, start, r, u))
-        options.sort()
+        # Each schedule once: its steps dispatched in (start, robot, leaf) order.
+        options = sorted((end, start, r, u) for start, end, r, u in self._next_steps(mask, pos, free, ends)
+                         if not (start < last[0] - EPS or (abs(start - last[0]) <= EPS and (r, u) <= last[1:])))
         for end, start, r, u in options:
             if max(span, end) >= self.best - EPS:
                 continue
@@ -378,20 +311,19 @@ def plan(tree: TaskTree, done: Iterable[str], running: Mapping[str, tuple[str, f
     if not robots:
         return None
     least = _least_durations(tree, done, robots, model)
-    truncated: list[bool] = []
-    options = _resolutions(tree.root, done, done | frozenset(running), MAX_RESOLUTIONS, least, truncated)
+    options = resolutions(tree.root, done, done | frozenset(running), cap=MAX_RESOLUTIONS, work=least)
     searches = []
     durations = _Durations(tree, robots, model, can_do)
-    for leaves in options:
+    for leaves in options.options:
         open_ids = sorted((i for i in leaves if i not in running), key=lambda i: tree.by_id[i].index)
         search = _Search(tree, open_ids, {i: running[i][1] for i in leaves if i in running}, robots, durations,
-                         _predecessors(tree, leaves))
+                         tree.predecessors(leaves))
         search.list_schedule()
         searches.append(search)
     # Search the resolutions best list schedule first, sharing the incumbent and the budget.
     searches.sort(key=lambda s: s.best)
     best_span, best_search, best_steps = math.inf, None, None
-    nodes, exact = 0, not truncated
+    nodes, exact = 0, not options.truncated
     for search in searches:
         if search.best_plan is not None and search.best < best_span - EPS:
             best_span, best_search, best_steps = search.best, search, search.best_plan

@@ -10,14 +10,22 @@ other. :class:`Goal` states these rules with the defaults most kinds share; the 
 AND, OR) and the registry that maps a task-file keyword to a kind are in
 :mod:`multi_robot_task_tree.tree.goals`. Everything else (activation, claims, the timeline checks, the
 planners, the views) asks the node and never tests its kind.
+
+Three walks over the whole tree are built here from those rules, because every part that plans or
+judges a team's work needs the same answers and must not work them out again: whether a subtree is
+complete given the leaves done (:meth:`Node.completed_by`), which nodes must be complete before work
+under a node may start (:meth:`Node.prerequisites`, and :meth:`TaskTree.predecessors` over a set of
+leaves), and which children of a goal may still complete it (:meth:`Goal.choices`, from which
+:mod:`~multi_robot_task_tree.tree.resolutions` builds the sets of leaves that complete a task).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
+import itertools
 import json
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -94,6 +102,30 @@ class Node:
             return [self]
         return [leaf for child in self.children for leaf in child.leaves()]
 
+    def completed_by(self, done: Collection[str]) -> bool:
+        """Is this subtree complete when the leaves ``done`` (ids) are? Each node answers for its own kind
+        (a leaf: it is among them; a goal: its :meth:`Goal.complete` over its children's answers), so a
+        kind registered anywhere is judged by its own rule."""
+        raise NotImplementedError
+
+    def begun(self, taken: Collection[str]) -> bool:
+        """Has work begun under this node, given the leaves ``taken`` (ids: started or done)?"""
+        return any(leaf.id in taken for leaf in self.leaves())
+
+    def prerequisites(self) -> list[Node]:
+        """The nodes that must be complete before work under this one may start: the predecessors that
+        each goal above gives the branch this node is in (THEN: its earlier children), nearest goal first.
+
+        One walk for everything that orders work (planners, the latency arithmetic), so a kind's
+        :meth:`Goal.predecessors` is the only place its order is stated.
+        """
+        before: list[Node] = []
+        child: Node = self
+        for parent in self.ancestors():
+            before += parent.predecessors(child)
+            child = parent
+        return before
+
     def structure(self) -> object:
         """A plain, canonical description of the subtree (for digests and messages)."""
         return {self.kind: [child.structure() for child in self.children]}
@@ -127,6 +159,9 @@ class Behaviour(Node):
     def label(self) -> str:
         return f"{self.behaviour}({self.obj})"
 
+    def completed_by(self, done: Collection[str]) -> bool:
+        return self.id in done
+
     def structure(self) -> object:
         return self.label
 
@@ -135,8 +170,8 @@ class Goal(Node):
     """A goal over its children. Subclasses are the goal kinds; each one states its rules here.
 
     Two groups of rules. What the *team* must achieve (read from the task alone, and checked on a run's
-    timeline): :meth:`needed`, :meth:`complete`, :meth:`done_time`, :meth:`predecessors` and
-    :attr:`exclusive`. What *one robot* does with it each cycle (reading the children's ``state`` and
+    timeline): :meth:`needed`, :meth:`complete`, :meth:`done_time`, :meth:`predecessors`,
+    :attr:`exclusive`, and :meth:`choices` (derived from them). What *one robot* does with it each cycle (reading the children's ``state`` and
     ``taken``, which the controller and :func:`~multi_robot_task_tree.tree.activation.refresh_goals`
     keep): :meth:`allowed_children`, :meth:`share`, :meth:`potential`, :meth:`work` and :meth:`detours`.
     """
@@ -167,6 +202,22 @@ class Goal(Node):
     def predecessors(self, child: Node) -> list[Node]:
         """The children that must be complete before work under ``child`` may start (default: none)."""
         return []
+
+    def completed_by(self, done: Collection[str]) -> bool:
+        return self.complete([child.completed_by(done) for child in self.children])
+
+    def choices(self, done: Collection[str], taken: Collection[str]) -> list[tuple[Node, ...]]:
+        """The sets of open children whose completion would complete this goal, given the leaves ``done``
+        and ``taken`` (ids; taken: started or done): every set of as many open children as it still
+        needs (:meth:`needed`), and under an :attr:`exclusive` goal only the child work has begun under,
+        if any. A kind whose :meth:`complete` is not a count of children overrides this too.
+        """
+        open_children = [c for c in self.children if not c.completed_by(done)]
+        wanted = self.needed() - (len(self.children) - len(open_children))
+        if self.exclusive:
+            begun = [c for c in open_children if c.begun(taken)]
+            open_children = begun[:1] or open_children
+        return list(itertools.combinations(open_children, max(wanted, 0)))
 
     # --- what one robot does with it, each cycle ------------------------------------------------------
     def allowed_children(self) -> list[Node]:
@@ -214,6 +265,14 @@ class TaskTree:
         self.nodes.append(node)
         for position, child in enumerate(node.children):
             self._number(child, node, f"{node_id}.{position}")
+
+    def predecessors(self, leaves: Collection[str]) -> dict[str, frozenset[str]]:
+        """For each of ``leaves`` (ids), those of ``leaves`` that must end before it starts: the ones under
+        its :meth:`~Node.prerequisites`. What a schedule of a chosen set of leaves (one resolution of the
+        task's alternatives) orders its steps by."""
+        return {leaf_id: frozenset(x.id for node in self.by_id[leaf_id].prerequisites() for x in node.leaves()
+                                   if x.id in leaves)
+                for leaf_id in leaves}
 
     def digest(self) -> str:
         """SHA-256 of the canonical structure: robots refuse a peer whose tree differs."""
