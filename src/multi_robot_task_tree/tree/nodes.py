@@ -208,16 +208,26 @@ class Goal(Node):
 
     def choices(self, done: Collection[str], taken: Collection[str]) -> list[tuple[Node, ...]]:
         """The sets of open children whose completion would complete this goal, given the leaves ``done``
-        and ``taken`` (ids; taken: started or done): every set of as many open children as it still
-        needs (:meth:`needed`), and under an :attr:`exclusive` goal only the child work has begun under,
-        if any. A kind whose :meth:`complete` is not a count of children overrides this too.
+        and ``taken`` (ids; taken: started or done), each in tree order: every set of as many open
+        children as it still needs (:meth:`needed`) that keeps the children work has begun under.
+
+        Begun work is kept because the kinds close the rest around it: under an :attr:`exclusive` goal
+        (OR) the first child work has begun under closes the others; a goal that needs k of its children
+        lets only the taken ones on once k are taken. A kind whose :meth:`complete` is not a count of
+        children overrides this too.
         """
         open_children = [c for c in self.children if not c.completed_by(done)]
-        wanted = self.needed() - (len(self.children) - len(open_children))
+        wanted = max(self.needed() - (len(self.children) - len(open_children)), 0)
+        begun = [c for c in open_children if c.begun(taken)]
         if self.exclusive:
-            begun = [c for c in open_children if c.begun(taken)]
-            open_children = begun[:1] or open_children
-        return list(itertools.combinations(open_children, max(wanted, 0)))
+            begun = begun[:1]
+            rest = [] if begun else open_children
+        else:
+            rest = [c for c in open_children if c not in begun]
+        if len(begun) >= wanted:
+            return list(itertools.combinations(begun, wanted))
+        return [tuple(c for c in open_children if c in begun or c in extra)
+                for extra in itertools.combinations(rest, wanted - len(begun))]
 
     # --- what one robot does with it, each cycle ------------------------------------------------------
     def allowed_children(self) -> list[Node]:
