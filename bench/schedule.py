@@ -32,10 +32,10 @@ the best schedule, a dispatch rule that skips one) would raise both figures alik
 compare the code with itself and pass, and the ratios would look better for the flaw. Written apart, and
 itself checked against plain brute force on small trees (``test/test_bench_smoke.py``), it shows such a
 flaw as a difference. It also searches what the planner may not: every resolution (the planner keeps
-the 32 of least work) and no node budget. What both share are the tree's walks (which leaves complete
-the task, ``tree/resolutions.py``; their order, ``TaskTree.predecessors``): the task's meaning, not the
-search being judged, and tested on their own; the brute force decides what is allowed and complete
-from the activation rules instead, so it checks them too.
+the 32 of least work) with no node budget. What both share are the tree's walks (which sets of leaves
+complete the task, ``tree/resolutions.py``; their order, ``TaskTree.predecessors``): the task's meaning,
+not the search being judged, and tested on their own (``test/test_tree_walks.py``); the brute force
+takes what may start from the activation rules rather than from the resolutions, so it checks them too.
 """
 
 from __future__ import annotations

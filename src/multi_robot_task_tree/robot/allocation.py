@@ -23,6 +23,10 @@ The planner (:func:`plan`) is a list schedule refined by a bounded branch and bo
   decision costs a bounded time whatever the tree; on the benchmark's trees (up to 12 leaves) it is
   usually exhaustive, so the plan is optimal for the model.
 
+Which sets of leaves would finish the task (one search each) and in what order their steps must run
+are the tree's walks (:mod:`~multi_robot_task_tree.tree.resolutions`, ``TaskTree.predecessors``). The
+benchmark's optimum, which judges this planner, has a search of its own (``bench/schedule.py`` says why).
+
 The duration model is the robot's, not the planner's: a :class:`StepModel` says how long a robot takes
 for a step from where it is and where it is afterwards (the kinematic robots and the robot nodes give
 their motion model's, ``behaviours/motion.PickAndPlaceSteps``; :class:`KinematicSteps` is the plain
