@@ -52,6 +52,7 @@ MAX_RESOLUTIONS = 32  # OR choices planned separately; beyond this the cheapest 
 STALL_S = 1.0  # wall seconds a robot waits for a teammate to take the step the plan gives it now
 MAX_OPEN_LEAVES = 16  # a plan over more open steps costs too much per decision: the paper's rule until then
 EPS = 1e-9
+FIRST = (-math.inf, -1, -1)  # (start, robot, leaf) before every step: where dispatch order begins
 
 
 class StepModel(Protocol):
@@ -209,7 +210,7 @@ class _Search:
         while mask != (1 << self.n) - 1:
             # Earliest start first (the dispatch order), then the longest chain behind, then the earliest
             # finish: who gets a step is who ends it first.
-            best = min(((start, -self.tail[u], end, r, u) for start, end, r, u in self._next_steps(mask, pos, free, ends)),
+            best = min(((start, -self.tail[u], end, r, u) for end, start, r, u in self._next_steps(mask, pos, free, ends)),
                        default=None)
             if best is None:
                 return  # some leaf nobody can do: no plan in this resolution
@@ -221,20 +222,25 @@ class _Search:
         if span < self.best - EPS:
             self.best, self.best_plan = span, plan
 
-    def _next_steps(self, mask: int, pos: list[int], free: list[float],
-                    ends: list[float]) -> list[tuple[float, float, int, int]]:
-        """Every step that may come next, as (start, end, robot, leaf): each leaf not in ``mask`` whose
-        predecessors are, by each robot that can do it, as early as the robot and the predecessors allow."""
+    def _next_steps(self, mask: int, pos: list[int], free: list[float], ends: list[float],
+                    after: tuple[float, int, int] = FIRST) -> list[tuple[float, float, int, int]]:
+        """Every step that may come next, as (end, start, robot, leaf): each leaf not in ``mask`` whose
+        predecessors are, by each robot that can do it, as early as the robot and the predecessors allow,
+        dispatched after the step ``after`` (start, robot, leaf) in (start, robot, leaf) order, so that the
+        search meets each schedule once (the list schedule, from :data:`FIRST`, sees them all)."""
         steps = []
+        last_start, last_step = after[0], after[1:]
         for u in range(self.n):
             if mask >> u & 1 or (self.pred_mask[u] & mask) != self.pred_mask[u]:
                 continue
             ready = max([self.release[u]] + [ends[p] for p in self.preds[u]])
             for r in range(self.k):
                 start = max(free[r], ready)
+                if start < last_start - EPS or (abs(start - last_start) <= EPS and (r, u) <= last_step):
+                    continue
                 end = start + self.dur[r][pos[r] + 1][u]
                 if end < math.inf:
-                    steps.append((start, end, r, u))
+                    steps.append((end, start, r, u))
         return steps
 
     def search(self, budget: int) -> bool:
@@ -242,8 +248,7 @@ class _Search:
         self._budget = budget
         self._exhausted = False
         if self.n:
-            self._dfs(0, [-1] * self.k, [r.free_at for r in self.robots], [0.0] * self.n, (-math.inf, -1, -1),
-                      0.0, [])
+            self._dfs(0, [-1] * self.k, [r.free_at for r in self.robots], [0.0] * self.n, FIRST, 0.0, [])
         return not self._exhausted
 
     def _bound(self, mask: int, free: list[float], ends: list[float], last_start: float, span: float) -> float:
@@ -273,9 +278,8 @@ class _Search:
             return
         if self._bound(mask, free, ends, last[0], span) >= self.best - EPS:
             return
-        # Each schedule once: its steps dispatched in (start, robot, leaf) order.
-        options = sorted((end, start, r, u) for start, end, r, u in self._next_steps(mask, pos, free, ends)
-                         if not (start < last[0] - EPS or (abs(start - last[0]) <= EPS and (r, u) <= last[1:])))
+        options = self._next_steps(mask, pos, free, ends, last)
+        options.sort()
         for end, start, r, u in options:
             if max(span, end) >= self.best - EPS:
                 continue
