@@ -110,7 +110,7 @@ class Node:
 
     def begun(self, taken: Collection[str]) -> bool:
         """Has work begun under this node, given the leaves ``taken`` (ids: started or done)?"""
-        return any(leaf.id in taken for leaf in self.leaves())
+        return any(child.begun(taken) for child in self.children)
 
     def prerequisites(self) -> list[Node]:
         """The nodes that must be complete before work under this one may start: the predecessors that
@@ -161,6 +161,9 @@ class Behaviour(Node):
 
     def completed_by(self, done: Collection[str]) -> bool:
         return self.id in done
+
+    def begun(self, taken: Collection[str]) -> bool:
+        return self.id in taken
 
     def structure(self) -> object:
         return self.label
@@ -218,6 +221,8 @@ class Goal(Node):
         """
         open_children = [c for c in self.children if not c.completed_by(done)]
         wanted = max(self.needed() - (len(self.children) - len(open_children)), 0)
+        if wanted >= len(open_children) and not self.exclusive:
+            return list(itertools.combinations(open_children, wanted))  # nothing to choose (THEN, AND)
         begun = [c for c in open_children if c.begun(taken)]
         if self.exclusive:
             begun = begun[:1]
