@@ -210,11 +210,11 @@ class _Search:
         while mask != (1 << self.n) - 1:
             # Earliest start first (the dispatch order), then the longest chain behind, then the earliest
             # finish: who gets a step is who ends it first.
-            best = min(((start, -self.tail[u], end, r, u) for end, start, r, u in self._next_steps(mask, pos, free, ends)),
-                       default=None)
-            if best is None:
+            tail = self.tail
+            steps = [(start, -tail[u], end, r, u) for end, start, r, u in self._next_steps(mask, pos, free, ends)]
+            if not steps:
                 return  # some leaf nobody can do: no plan in this resolution
-            start, _, end, r, u = best
+            start, _, end, r, u = min(steps)
             mask |= 1 << u
             free[r], pos[r], ends[u] = end, u, end
             span = max(span, end)
@@ -229,14 +229,17 @@ class _Search:
         dispatched after the step ``after`` (start, robot, leaf) in (start, robot, leaf) order, so that the
         search meets each schedule once (the list schedule, from :data:`FIRST`, sees them all)."""
         steps = []
-        last_start, last_step = after[0], after[1:]
+        last_start, last_r, last_u = after
+        too_early = last_start - EPS
         for u in range(self.n):
             if mask >> u & 1 or (self.pred_mask[u] & mask) != self.pred_mask[u]:
                 continue
             ready = max([self.release[u]] + [ends[p] for p in self.preds[u]])
             for r in range(self.k):
                 start = max(free[r], ready)
-                if start < last_start - EPS or (abs(start - last_start) <= EPS and (r, u) <= last_step):
+                # Not before ``after``: an earlier start, or the same start and (r, u) <= (last_r, last_u).
+                if start < too_early or ((r < last_r or (r == last_r and u <= last_u))
+                                         and abs(start - last_start) <= EPS):
                     continue
                 end = start + self.dur[r][pos[r] + 1][u]
                 if end < math.inf:
