@@ -51,12 +51,11 @@ from multi_robot_task_tree.behaviours.motion import (
     MotionModel,
     PickAndPlaceSteps,
 )
+from multi_robot_task_tree.geometry import Point
 from multi_robot_task_tree.robot.claims import conflict_sets
 from multi_robot_task_tree.tree import activation
 from multi_robot_task_tree.tree.nodes import Behaviour, TaskTree
 from multi_robot_task_tree.tree.resolutions import resolutions
-
-Point = tuple[float, float, float]
 
 
 @dataclass
