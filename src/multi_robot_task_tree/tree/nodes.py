@@ -174,9 +174,10 @@ class Goal(Node):
 
     Two groups of rules. What the *team* must achieve (read from the task alone, and checked on a run's
     timeline): :meth:`needed`, :meth:`complete`, :meth:`done_time`, :meth:`predecessors`,
-    :attr:`exclusive`, and :meth:`choices` (derived from them). What *one robot* does with it each cycle (reading the children's ``state`` and
-    ``taken``, which the controller and :func:`~multi_robot_task_tree.tree.activation.refresh_goals`
-    keep): :meth:`allowed_children`, :meth:`share`, :meth:`potential`, :meth:`work` and :meth:`detours`.
+    :attr:`exclusive`, and :meth:`choices` (derived from them). What *one robot* does with it each cycle
+    (reading the children's ``state`` and ``taken``, which the controller and
+    :func:`~multi_robot_task_tree.tree.activation.refresh_goals` keep): :meth:`allowed_children`,
+    :meth:`share`, :meth:`potential`, :meth:`work` and :meth:`detours`.
     """
 
     # The children's subtrees exclude each other on the team: once work under one child has begun
