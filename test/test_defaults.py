@@ -35,6 +35,8 @@ PARSER = {"loop_hz": "loop_hz", "allocation": "allocation", "traffic": "traffic"
 CONTROLLER = {"loop_hz": "loop_hz", "allocation": "allocation", "traffic": "traffic", "on_silence": "on_silence"}
 LAUNCH = {"loop_hz": "loop_hz", "allocation": "allocation", "real_time_factor": "real_time_factor",
           "host": "host", "pybullet_timeout_s": "timeout"}
+# The team launch has them all; one robot's part only what a robot node takes; a bag's replay none.
+LAUNCH_PARTS = {"robot.launch": {"loop_hz": "loop_hz", "allocation": "allocation"}, "replay.launch": {}}
 KINEMATIC_SIGNATURE = {"loop_hz": "loop_hz", "allocation": "allocation", "traffic": "traffic", "host": "host",
                        "real_time_factor": "real_time_factor", "robot_speed": "robot_speed",
                        "timeout_s": "timeout", "log_level": "log_level"}
@@ -87,8 +89,8 @@ ENTRY_POINTS: dict[str, tuple[Callable[[], dict[str, Any]], dict[str, str]]] = {
     "experiment.run_kinematic": (lambda: signature_defaults(experiment.run_kinematic), KINEMATIC_SIGNATURE),
     "apps.team.kinematic_run": (lambda: signature_defaults(team.kinematic_run), KINEMATIC_SIGNATURE),
     "experiment.run_pybullet": (lambda: signature_defaults(experiment.run_pybullet), PYBULLET_SIGNATURE),
-    **{f"launch/{path.name}": ((lambda path=path: launch_arg_defaults(path.read_text())), LAUNCH)
-       for path in LAUNCH_FILES},
+    **{f"launch/{path.name}": ((lambda path=path: launch_arg_defaults(path.read_text())),
+                               LAUNCH_PARTS.get(path.name, LAUNCH)) for path in LAUNCH_FILES},
 }
 
 
