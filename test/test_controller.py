@@ -15,6 +15,7 @@ from multi_robot_task_tree.behaviours.base import BehaviourResult
 from multi_robot_task_tree.robot.clocks import FakeClock
 from multi_robot_task_tree.robot.controller import Controller, ControllerParams
 from multi_robot_task_tree.robot.events import Event, EventKind
+from multi_robot_task_tree.robot.local_tree import LocalTree
 from multi_robot_task_tree.tree import activation
 from multi_robot_task_tree.tree.loader import parse_task
 
@@ -91,9 +92,13 @@ class FakeExecutor:
 
 
 class Team:
-    """Robots on one fake net, one wall clock, one team clock."""
+    """Robots on one fake net, one wall clock, one team clock; ``executor(team, robot)`` makes each robot's
+    behaviour executor (default a :class:`FakeExecutor`), ``world`` is the one every robot asks."""
 
-    def __init__(self, task: dict, potentials: dict[str, dict[str, float]], **params):
+    def __init__(self, task: dict, potentials: dict[str, dict[str, float]], *,
+                 executor: Callable[[Team, str], FakeExecutor] | None = None, world=None, **params):
+        self.make_executor = executor or (lambda team, name: FakeExecutor())
+        self.world = world
         self.net = FakeNet()
         self.wall = FakeClock(100.0)
         self.sim = FakeClock(0.0)
@@ -108,12 +113,12 @@ class Team:
     def add(self, name: str, task: dict, potential: dict[str, float], names: list[str], incarnation: int = 1,
             **params) -> Controller:
         tree = parse_task(task)
-        executor = FakeExecutor()
+        executor = self.make_executor(self, name)
         events: list[Event] = []
         controller = Controller(
             name, tree, names, self.net.link(name, names), executor,
             potential=lambda leaf, gripper, p=potential: p.get(leaf.obj, 0.0),
-            place_of=lambda leaf: (0.0, 0.0, 0.65), params=ControllerParams(**params),
+            place_of=lambda leaf: (0.0, 0.0, 0.65), params=ControllerParams(**params), world=self.world,
             on_event=events.append, team_clock=self.sim, wall_clock=self.wall, incarnation=incarnation)
         self.robots[name], self.executors[name], self.events[name] = controller, executor, events
         return controller
@@ -171,21 +176,21 @@ def every_refresh_matches_a_whole_one(monkeypatch):
     """In every test here: the tree a refresh leaves is the one a whole derivation from the claim book
     gives (the controller sets the flags only of the leaves the book changed, and derives the goals
     only above them)."""
-    refresh = Controller._refresh_tree
+    refresh = LocalTree.refresh
 
-    def checked(self: Controller, cycles: int = 0) -> None:
-        refresh(self, cycles)
+    def checked(self: LocalTree, cycles: int = 0, *, free: bool = False) -> None:
+        refresh(self, cycles, free=free)
         book = self.claims
         for leaf in self.tree.leaves:
             done_by, holder = book.done.get(leaf.id), book.holder_of(leaf.id)
             expected = (done_by is not None, holder is not None and done_by is None, done_by or holder or "")
             state = leaf.state
-            assert (state.peer_done, state.peer_active, state.owner) == expected, (self.robot, leaf.label)
+            assert (state.peer_done, state.peer_active, state.owner) == expected, (book.robot, leaf.label)
         goals = [(n.state.peer_done, n.state.peer_active, n.state.active, n.taken) for n in self.tree.nodes]
         activation.refresh_goals(self.tree)
         assert goals == [(n.state.peer_done, n.state.peer_active, n.state.active, n.taken) for n in self.tree.nodes]
 
-    monkeypatch.setattr(Controller, "_refresh_tree", checked)
+    monkeypatch.setattr(LocalTree, "refresh", checked)
 
 
 # --- the basics -----------------------------------------------------------------------------------
@@ -343,7 +348,7 @@ def test_a_free_robot_that_ranks_higher_denies_a_claim_on_its_own_best_step_and_
     team.start()
     pr2, baxter = team.robots["pr2"], team.robots["baxter"]
     for _ in range(3):
-        pr2._refresh_tree(cycles=1)  # pr2's tree warms up (its Cup over the threshold), but it has not claimed yet
+        pr2.local.refresh(cycles=1)  # pr2's tree warms up (its Cup over the threshold), but it has not claimed yet
     baxter.step()  # baxter claims the Cup first: the claim waits in pr2's queue
     assert baxter.claims.own is not None and baxter.claims.own.node == "0.0"
     pr2.handle(pr2.link.poll())
@@ -672,14 +677,8 @@ class WorldExecutor(FakeExecutor):
 
 
 def world_team(task, potentials, **params) -> tuple[Team, FakeWorld]:
-    team = Team(task, {}, **params)
     world = FakeWorld(parse_task(task).objects)
-    names = list(potentials)
-    team.potentials = potentials
-    for name in names:
-        robot = team.add(name, task, potentials[name], names, **params)
-        robot.world = world
-        robot.executor = team.executors[name] = WorldExecutor(world, name)
+    team = Team(task, potentials, executor=lambda team, name: WorldExecutor(world, name), world=world, **params)
     return team, world
 
 
@@ -734,7 +733,7 @@ def test_a_done_the_world_shows_a_moment_later_is_believed_without_a_refusal():
     pr2.executor.result = BehaviourResult(True)  # pr2 finishes without moving the fake world yet
     team.cycle()
     baxter = team.robots["baxter"]
-    assert "0.0" not in baxter.claims.done and "0.0" in baxter._unconfirmed
+    assert "0.0" not in baxter.claims.done and "0.0" in baxter.done_news.unconfirmed
     world.where["Cup"] = "place"
     team.cycle(2)
     assert "0.0" in baxter.claims.done and team.of("baxter", K.PEER_DONE_REFUSED) == []
@@ -808,10 +807,7 @@ class EndingExecutor(TimedExecutor):
 
 
 def timed_team(task: dict, potentials: dict[str, dict[str, float]], length_s: float = 1.0, **params) -> Team:
-    team = Team(task, potentials, **params)
-    for name, robot in team.robots.items():
-        robot.executor = team.executors[name] = EndingExecutor(team.sim, length_s)
-    return team
+    return Team(task, potentials, executor=lambda team, name: EndingExecutor(team.sim, length_s), **params)
 
 
 def test_a_robot_about_to_finish_reserves_its_next_step_and_starts_it_as_the_first_ends():

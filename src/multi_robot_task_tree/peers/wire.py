@@ -7,7 +7,9 @@ before the controller ever sees it, so a peer can at worst send a wrong but well
 which the claim protocol and, with CURVE, authentication deal with.
 
 The table is the single place where message types are defined: adding a type is one line in
-:data:`SCHEMA` (and a bump of :data:`WIRE_VERSION` plus a row in ``docs/wire.md``).
+:data:`SCHEMA`, its builder beside it (one typed function per type, gathered in :data:`BUILDERS`, so a
+sender never writes a message as a dict literal), a bump of :data:`WIRE_VERSION` and a row in
+``docs/wire.md``; the robot's controller then refuses to start until a handler takes the new type.
 
 ``decode`` raises :class:`WireError` and nothing else, whatever the input (the fuzz test checks that);
 ``encode`` runs the same checks, so a robot cannot send what its peers would refuse.
@@ -18,8 +20,10 @@ from __future__ import annotations
 import json
 import math
 import re
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
+
+from ..tree.nodes import NodeState
 
 WIRE_VERSION = 3
 MAX_MESSAGE_BYTES = 64 * 1024
@@ -227,6 +231,77 @@ SCHEMA: dict[str, dict[str, Check]] = {
 }
 
 MESSAGE_TYPES = tuple(SCHEMA)
+
+
+# --- the builders: one per type, the only way a robot writes a message ---------------------------------
+Message = dict[str, Any]
+"""A message as a sender hands it to the transport, which adds the common fields (``v``, ``robot``,
+``seq``, ``time``) and checks it against :data:`SCHEMA` on the way out."""
+
+
+def hello(tree: str, incarnation: int) -> Message:
+    """A robot process has started: teammates answer with their digest."""
+    return {"type": "hello", "tree": tree, "incarnation": incarnation}
+
+
+def heartbeat(tree: str, incarnation: int, *, busy: bool, complete: bool, formed: bool) -> Message:
+    """Periodic liveness, with what a teammate needs to know to begin and to leave together."""
+    return {"type": "heartbeat", "tree": tree, "incarnation": incarnation, "busy": busy, "complete": complete,
+            "formed": formed}
+
+
+def claim(node: str, claim: int, potential: float) -> Message:
+    """The sender asks every teammate for a leaf (docs/claims.md, rule 1)."""
+    return {"type": "claim", "node": node, "claim": claim, "potential": potential}
+
+
+def reserve(node: str, claim: int, potential: float, after: Sequence[str], at: float) -> Message:
+    """A claim on the step the sender takes once the leaves ``after`` are done, chosen for team time ``at``."""
+    return {"type": "reserve", "node": node, "claim": claim, "potential": potential, "after": list(after),
+            "at": at}
+
+
+def grant(node: str, claim: int, to: str) -> Message:
+    return {"type": "grant", "node": node, "claim": claim, "to": to}
+
+
+def deny(node: str, claim: int, to: str, reason: str) -> Message:
+    return {"type": "deny", "node": node, "claim": claim, "to": to, "reason": reason}
+
+
+def release(node: str, claim: int) -> Message:
+    """The claimant gives the leaf up (lost, timed out, failed, or refused by the world)."""
+    return {"type": "release", "node": node, "claim": claim}
+
+
+def done(node: str, claim: int) -> Message:
+    """The sender finished the leaf (or found it done in the world) under this claim id."""
+    return {"type": "done", "node": node, "claim": claim}
+
+
+def digest(tree: str, done: Mapping[str, str], held: Iterable[tuple[str, int]], last_claim: int) -> Message:
+    """What the sender knows is done (leaf -> who did it, sent in leaf order) and the claims it holds."""
+    return {"type": "digest", "tree": tree, "done": [[node, robot] for node, robot in sorted(done.items())],
+            "held": [[node, number] for node, number in held], "last_claim": last_claim}
+
+
+def node_status(node: str, state: NodeState) -> Message:
+    """One node's status in ``states``: its id and its :class:`~multi_robot_task_tree.tree.nodes.NodeState`."""
+    return {"node": node, "level": state.activation_level, "potential": state.activation_potential,
+            "active": state.active, "done": state.done, "owner": state.owner or ""}
+
+
+def states(nodes: list[Message]) -> Message:
+    """Node statuses (:func:`node_status`), the paper's traffic mode."""
+    return {"type": "states", "nodes": nodes}
+
+
+BUILDERS: dict[str, Callable[..., Message]] = {
+    "hello": hello, "heartbeat": heartbeat, "claim": claim, "reserve": reserve, "grant": grant, "deny": deny,
+    "release": release, "done": done, "digest": digest, "states": states,
+}
+"""Message type -> its builder; a test holds it to :data:`SCHEMA`, type for type."""
+
 _WITH_COMMON = {kind: {**COMMON, **fields} for kind, fields in SCHEMA.items()}
 
 

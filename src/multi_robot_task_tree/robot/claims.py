@@ -29,6 +29,36 @@ from dataclasses import dataclass, field
 
 from ..tree.nodes import Behaviour, TaskTree
 
+CLAIMS_PER_INCARNATION = 1000
+
+
+def claim_id(incarnation: int, counter: int) -> int:
+    """The id of a robot's ``counter``-th claim in the life that began at ``incarnation`` (docs/claims.md).
+
+    The incarnation is the process's start time in milliseconds, so ids are unique per robot across
+    restarts as long as one life makes fewer claims than it lives milliseconds; answers are matched to
+    claims by this id, and a digest's ``last_claim`` compares ids of one robot by it.
+    """
+    return incarnation * CLAIMS_PER_INCARNATION + counter
+
+
+class ClaimIds:
+    """This robot's claim ids, issued in order: one for each claim, and one for each 'done' it sends for
+    a step the world showed done (which no claim of its own covered)."""
+
+    def __init__(self, incarnation: int):
+        self.incarnation = incarnation
+        self.counter = 0
+
+    def next(self) -> int:
+        self.counter += 1
+        return claim_id(self.incarnation, self.counter)
+
+    @property
+    def last(self) -> int:
+        """The newest id issued (the incarnation's base before the first): what a digest says."""
+        return claim_id(self.incarnation, self.counter)
+
 
 @dataclass(frozen=True, order=True)
 class Priority:
@@ -136,6 +166,11 @@ class ClaimBook:
             if own.won:
                 held[own.node] = self.robot
         return held
+
+    def granted(self) -> dict[str, str]:
+        """Leaf id -> the teammate this robot granted it to (of two grants on one leaf, the later): what
+        the allocation rule is told teammates hold."""
+        return {hold.node: hold.robot for hold in self.holds.values()}
 
     def holder_of(self, leaf_id: str) -> str | None:
         """The robot holding ``leaf_id``, as :meth:`holders` has it."""

@@ -16,8 +16,12 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import TYPE_CHECKING, Protocol
 
 from ..errors import InputError
+
+if TYPE_CHECKING:
+    from ..tree.nodes import Behaviour
 
 
 class EventKind(StrEnum):
@@ -114,6 +118,14 @@ class Event:
         if isinstance(claim, bool) or not isinstance(claim, int) or claim < 0:
             raise InputError(file, f"{path}.claim", f"expected a non-negative integer, got {claim!r}")
         return cls(float(time), robot, kind, claim=claim, **text)
+
+
+class Emit(Protocol):
+    """How a part of the controller records an event: about ``leaf`` (its id and label), or a ``node``
+    id alone, stamped by the controller with the team clock and its robot's name."""
+
+    def __call__(self, kind: EventKind, leaf: Behaviour | None = None, *, node: str = "", peer: str = "",
+                 claim: int = 0, reason: str = "") -> None: ...
 
 
 def _seconds(stamp: object) -> float:
