@@ -3,7 +3,14 @@
 import itertools
 import random
 
-from multi_robot_task_tree.robot.claims import ClaimBook, ClaimEvents, Priority, conflict_sets
+from multi_robot_task_tree.robot.claims import (
+    ClaimBook,
+    ClaimEvents,
+    ClaimIds,
+    Priority,
+    claim_id,
+    conflict_sets,
+)
 from multi_robot_task_tree.tree.goals import And, Or, Then
 from multi_robot_task_tree.tree.nodes import Behaviour, TaskTree
 
@@ -28,6 +35,15 @@ def test_conflicts_are_self_and_other_or_branches():
     assert c[meat] == ids(tree, "Meat", "Lettuce", "Tomato")
     assert c[lettuce] == ids(tree, "Lettuce", "Meat")  # Tomato is in the same branch: no conflict
     assert c[tree.by_label["PickAndPlace(Left_Bread)"].id] == ids(tree, "Left_Bread")
+
+
+def test_claim_ids_are_unique_per_life_and_a_later_life_issues_larger_ones():
+    assert claim_id(1712345678901, 1) == 1712345678901001
+    ids = ClaimIds(1712345678901)
+    assert ids.last == claim_id(1712345678901, 0)  # what a digest says before the first claim
+    assert [ids.next(), ids.next()] == [claim_id(1712345678901, 1), claim_id(1712345678901, 2)]
+    assert ids.last == claim_id(1712345678901, 2)
+    assert ClaimIds(1712345678902).next() > ids.last  # a restart a millisecond later
 
 
 def test_priority_is_potential_then_smaller_name():

@@ -12,6 +12,7 @@ from collections.abc import Callable
 import pytest
 
 from multi_robot_task_tree.behaviours.base import BehaviourResult
+from multi_robot_task_tree.peers import wire
 from multi_robot_task_tree.robot.clocks import FakeClock
 from multi_robot_task_tree.robot.controller import Controller, ControllerParams
 from multi_robot_task_tree.robot.events import Event, EventKind
@@ -194,6 +195,18 @@ def every_refresh_matches_a_whole_one(monkeypatch):
 
 
 # --- the basics -----------------------------------------------------------------------------------
+def test_every_message_type_has_one_handler_and_every_handler_a_type(monkeypatch):
+    pr2 = Team(ONE_CUP, {"pr2": {"Cup": 1.0}}).robots["pr2"]
+    assert set(pr2.handlers) == set(wire.SCHEMA)
+    monkeypatch.setitem(wire.SCHEMA, "point", {"at": wire.number})  # a type added without its handler
+    with pytest.raises(RuntimeError, match=r"no handler for \['point'\], no message type for none"):
+        Team(ONE_CUP, {"pr2": {"Cup": 1.0}})
+    monkeypatch.delitem(wire.SCHEMA, "point")
+    monkeypatch.delitem(wire.SCHEMA, "states")  # a type dropped, its handler left behind
+    with pytest.raises(RuntimeError, match=r"no handler for none, no message type for \['states'\]"):
+        Team(ONE_CUP, {"pr2": {"Cup": 1.0}})
+
+
 def test_events_follow_a_step_from_claim_to_done_and_done_is_recorded_before_it_is_sent():
     team = Team(ONE_CUP, {"pr2": {"Cup": 2.0}, "baxter": {"Cup": 1.0}})
     team.start()

@@ -48,6 +48,30 @@ def test_every_type_has_an_example():
     assert set(EXAMPLES) == set(SCHEMA)
 
 
+def built(kind: str) -> dict:
+    """EXAMPLES[kind] made by its builder, from the values the example holds."""
+    fields = dict(EXAMPLES[kind])
+    if kind == "digest":
+        fields["done"] = dict(fields["done"])
+        fields["held"] = [tuple(pair) for pair in fields["held"]]
+    if kind == "heartbeat":
+        return wire.heartbeat(fields.pop("tree"), fields.pop("incarnation"), **fields)
+    return wire.BUILDERS[kind](**fields)
+
+
+def test_every_type_has_one_builder_and_its_messages_are_the_schemas():
+    assert list(wire.BUILDERS) == list(SCHEMA)
+    for kind in SCHEMA:
+        msg = built(kind)
+        assert msg == {"type": kind, **EXAMPLES[kind]}, kind
+        assert decode(encode({"v": WIRE_VERSION, "robot": "pr2", "seq": 1, "time": 0.0, **msg}))["type"] == kind
+
+
+def test_a_digest_lists_what_is_done_in_leaf_order():
+    msg = wire.digest(DIGEST, {"0.2": "pr2", "0.1": "baxter"}, [], 0)
+    assert msg["done"] == [["0.1", "baxter"], ["0.2", "pr2"]]
+
+
 @pytest.mark.parametrize("kind", sorted(SCHEMA))
 def test_round_trip(kind):
     msg = message(kind)

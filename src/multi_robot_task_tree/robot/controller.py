@@ -270,12 +270,12 @@ class Controller:
         self._poll_behaviour()
         self.local.refresh(cycles=self.local.due_cycles())
         self.allocator.observe(self.team_clock.now(), self.claims.done, self.claims.granted())
-        self.negotiation.tick(now)
+        self.negotiation.follow_up(now)
         self._start_reserved(now)
         if self.claims.own is None and not self.complete and self.roster.synced:
             if not self.busy:
                 self.negotiation.try_claim(now)
-            elif self.reservations.due() and (reservation := self.reservations.take_up()) is not None:
+            elif self.reservations.due() and (reservation := self.reservations.next_reservation()) is not None:
                 self.negotiation.try_claim(now, *reservation)
         self._announce(now)
 
@@ -399,7 +399,7 @@ class Controller:
         """This robot could take ``leaf``, the tree's order aside: it can do it, has tries left, no claim
         blocks it, and the world does not hold it back."""
         return (self.can_do(leaf) and self.failures.get(leaf.id, 0) < self.params.max_attempts
-                and self.claims.blocked(leaf.id) is None and not self.gate.holds_back(leaf))
+                and self.claims.blocked(leaf.id) is None and not self.gate.held_back(leaf))
 
     def _potential_of(self, leaf: Behaviour) -> float:
         """This robot's potential for an allowed leaf, from where its gripper is; 0 if it may not take it."""
@@ -414,7 +414,7 @@ class Controller:
         if self.local.allows_now(self.leaves[own.node]):
             self._start(own)
             return
-        reason = self.reservations.given_up(own, now)
+        reason = self.reservations.reason_to_give_up(own, now)
         if reason is not None:
             self.negotiation.give_up(self.claims.drop_own(), f"reservation given up: {reason}")
 

@@ -77,7 +77,7 @@ class Negotiation:
             return wire.reserve(own.node, own.claim, own.priority.potential, own.after, at)
         return wire.claim(own.node, own.claim, own.priority.potential)
 
-    def tick(self, now: float) -> None:
+    def follow_up(self, now: float) -> None:
         """A pending claim not granted within ``claim_timeout_s`` is given up; until then, the teammates
         that have not answered are asked again every ``claim_resend_s``."""
         own = self.claims.own

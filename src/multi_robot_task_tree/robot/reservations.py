@@ -150,7 +150,7 @@ class Reservations:
         return ends_at is not None and (
             self.team_clock.wall_for(ends_at - self.team_clock.now()) <= self.params.reserve_lead_s)
 
-    def take_up(self) -> tuple[tuple[str, ...], tuple, float] | None:
+    def next_reservation(self) -> tuple[tuple[str, ...], tuple, float] | None:
         """What to reserve from: the running step (``after``), where it leaves the gripper and when it
         ends; looked for once per running step. None if the executor cannot say."""
         running = self.claims.running
@@ -166,7 +166,7 @@ class Reservations:
         """Wall time after which a won reservation the tree still does not allow is given up."""
         return own.since + self.params.claim_timeout_s + self.params.reserve_lead_s
 
-    def given_up(self, own: OwnClaim, now: float) -> str | None:
+    def reason_to_give_up(self, own: OwnClaim, now: float) -> str | None:
         """Why a won reservation the tree does not allow yet will not come to start, or None while it may:
         a leaf of ``after`` failed (no one finished or holds it), or it outlasted its time."""
         book = self.claims

@@ -57,7 +57,7 @@ class WorldGate:
         self.refresh = refresh
         self.blocked: dict[str, float] = {}  # leaf id -> wall time before which it is not claimed
 
-    def holds_back(self, leaf: Behaviour) -> bool:
+    def held_back(self, leaf: Behaviour) -> bool:
         """The world said no to ``leaf`` less than ``world_retry_s`` ago."""
         return bool(self.blocked) and self.blocked.get(leaf.id, -math.inf) > self.wall_clock()
 
