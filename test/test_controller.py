@@ -14,11 +14,12 @@ import pytest
 from multi_robot_task_tree.behaviours.base import BehaviourResult
 from multi_robot_task_tree.peers import wire
 from multi_robot_task_tree.robot.clocks import FakeClock
-from multi_robot_task_tree.robot.controller import Controller, ControllerParams
+from multi_robot_task_tree.robot.controller import STATES_PER_MESSAGE, Controller, ControllerParams
 from multi_robot_task_tree.robot.events import Event, EventKind
 from multi_robot_task_tree.robot.local_tree import LocalTree
 from multi_robot_task_tree.tree import activation
 from multi_robot_task_tree.tree.loader import parse_task
+from multi_robot_task_tree.tree.nodes import NodeState
 
 K = EventKind
 ONE_CUP = {"name": "one", "root": {"AND": ["PickAndPlace(Cup)"]}}
@@ -195,6 +196,15 @@ def every_refresh_matches_a_whole_one(monkeypatch):
 
 
 # --- the basics -----------------------------------------------------------------------------------
+def test_the_longest_node_statuses_fit_one_states_message():
+    """Paper traffic sends STATES_PER_MESSAGE statuses a message: with the longest ids, owners and numbers
+    the wire allows, that many still fit its size limit."""
+    state = NodeState(-1.2345678901234567e-300, -1.2345678901234567e-300, owner="r" * wire.MAX_ROBOT_CHARS)
+    statuses = [wire.node_status(f"{i:0{wire.MAX_NODE_ID_CHARS}d}", state) for i in range(STATES_PER_MESSAGE)]
+    common = {"v": wire.WIRE_VERSION, "robot": "r" * wire.MAX_ROBOT_CHARS, "seq": wire.MAX_INT, "time": -1e-300}
+    assert len(wire.encode({**common, **wire.states(statuses)})) <= wire.MAX_MESSAGE_BYTES
+
+
 def test_every_message_type_has_one_handler_and_every_handler_a_type(monkeypatch):
     pr2 = Team(ONE_CUP, {"pr2": {"Cup": 1.0}}).robots["pr2"]
     assert set(pr2.handlers) == set(wire.SCHEMA)

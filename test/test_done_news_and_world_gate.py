@@ -115,7 +115,8 @@ def test_a_done_the_world_shows_a_moment_later_is_believed():
 
 def test_states_count_only_the_done_leaves_their_sender_owns():
     p = Parts(None)
-    status = {"active": False, "level": 0.0, "potential": 0.0}
+    status = {"activation_level": 0.0, "activation_potential": 0.0, "active": False, "peer_active": False,
+              "peer_done": True}
     p.news.on_states("baxter", {"nodes": [
         {"node": "0", "done": True, "owner": "", **status},  # a goal: not a leaf
         {"node": p.cup.id, "done": True, "owner": "nao", **status},  # another robot's: not baxter's word

@@ -103,8 +103,9 @@ def valid_messages(draw) -> dict:
     robot = st.from_regex(r"[A-Za-z0-9_-]{1,32}", fullmatch=True)
     finite = st.floats(allow_nan=False, allow_infinity=False)
     count = st.integers(min_value=0, max_value=2**53)
-    status = st.fixed_dictionaries({"node": node, "level": finite, "potential": finite, "active": st.booleans(),
-                                    "done": st.booleans(), "owner": st.just("") | robot})
+    status = st.fixed_dictionaries({"node": node, "activation_level": finite, "activation_potential": finite,
+                                    "active": st.booleans(), "done": st.booleans(), "peer_active": st.booleans(),
+                                    "peer_done": st.booleans(), "owner": st.just("") | robot})
     digest = st.from_regex(r"[0-9a-f]{1,128}", fullmatch=True)
     fields = {
         "hello": {"tree": digest, "incarnation": count},

@@ -17,10 +17,12 @@ import zmq
 from test_peers_wire import EXAMPLES
 
 from multi_robot_task_tree.errors import InputError
+from multi_robot_task_tree.peers import wire
 from multi_robot_task_tree.peers.faults import FaultConfig
 from multi_robot_task_tree.peers.team import curve_for, load_key_pair, load_team, write_team
 from multi_robot_task_tree.peers.transport import Endpoint, PeerTransport, TransportError, free_ports
 from multi_robot_task_tree.peers.wire import WIRE_VERSION, WireError, encode
+from multi_robot_task_tree.tree.nodes import NodeState
 
 pytestmark = pytest.mark.slow  # real ZeroMQ sockets and timeouts
 
@@ -328,8 +330,7 @@ def test_send_never_blocks_on_a_peer_that_does_not_read():
         pr2 = PeerTransport(me, [stuck], send_hwm=10)
         try:
             assert pr2.wait_connected(LINK_UP_S)
-            big = {"type": "states", "nodes": [{"node": f"0.{i}", "level": 0.1, "potential": 0.2,
-                                                "active": False, "done": False, "owner": ""} for i in range(500)]}
+            big = wire.states([wire.node_status(f"0.{i}", NodeState(0.1, 0.2)) for i in range(400)])
             assert 30_000 < len(encode({"v": WIRE_VERSION, "robot": "pr2", "seq": 0, "time": 0.0, **big})) < 65536
             for _ in range(1000):  # ~40 MB: far more than the queues and socket buffers hold
                 pr2.send(big)

@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import json
+from types import SimpleNamespace
 
 import pytest
 
 from multi_robot_task_tree.peers import wire
 from multi_robot_task_tree.peers.wire import SCHEMA, WIRE_VERSION, WireError, decode, encode
+from multi_robot_task_tree.tree.nodes import STATE_FIELDS, NodeState, state_fields
 
 DIGEST = "ab" * 32
-STATUS = {"node": "0.1", "level": 0.5, "potential": 2.0, "active": True, "done": False, "owner": "pr2"}
+STATUS = {"node": "0.1", "activation_level": 0.5, "activation_potential": 2.0, "active": True, "done": False,
+          "peer_active": True, "peer_done": False, "owner": "pr2"}
 
 # One valid example of every message type (the test below fails when a type is added without one).
 EXAMPLES: dict[str, dict] = {
@@ -83,17 +86,26 @@ def test_round_trip(kind):
 def test_ints_in_float_fields_come_back_as_floats():
     out = decode(raw(message("claim", potential=0, time=3)))
     assert type(out["potential"]) is float and type(out["time"]) is float
-    out = decode(raw(message("states", nodes=[{**STATUS, "level": 1}])))
-    assert type(out["nodes"][0]["level"]) is float
+    out = decode(raw(message("states", nodes=[{**STATUS, "activation_level": 1}])))
+    assert type(out["nodes"][0]["activation_level"]) is float
 
 
 def test_common_fields_come_first():
     assert list(decode(raw(message("claim"))))[:5] == ["v", "type", "robot", "seq", "time"]
 
 
+def test_a_node_status_is_its_node_state_under_its_own_names():
+    assert tuple(wire.NODE_STATUS) == ("node", *STATE_FIELDS)
+    state = NodeState(0.25, 3.0, active=True, peer_done=True, owner="baxter")
+    assert wire.node_status("0.1", state) == {"node": "0.1", **state_fields(state)}
+    msg = wire.states([wire.node_status("0.1", state), wire.node_status("0.2", NodeState())])
+    (back, empty) = decode(encode({"v": WIRE_VERSION, "robot": "pr2", "seq": 1, "time": 0.0, **msg}))["nodes"]
+    assert NodeState.from_fields(SimpleNamespace(**back)) == state and empty["owner"] == ""
+
+
 def test_node_status_is_small():
     # The published implementation pickled 216 bytes per node's state; one more node must cost less.
-    status = {**STATUS, "node": "0.1.2", "level": 0.123456789, "potential": 1 / 3}
+    status = {**STATUS, "node": "0.1.2", "activation_level": 0.123456789, "activation_potential": 1 / 3}
     one, two = (len(encode(message("states", nodes=[status] * n))) for n in (1, 2))
     assert two - one < 216
 
@@ -131,7 +143,7 @@ def test_malformed_bytes(data, reason):
         ("claim", {"seq": True}, "claim.seq: expected a non-negative int, got bool"),
         ("claim", {"seq": 2**60}, "claim.seq"),
         ("claim", {"time": "now"}, "claim.time: expected a number"),
-        ("states", {"nodes": [{**STATUS, "level": None}]}, "states.nodes[0].level: expected a number"),
+        ("states", {"nodes": [{**STATUS, "activation_level": None}]}, "states.nodes[0].activation_level: expected a number"),
         ("states", {"nodes": [{**STATUS, "active": 1}]}, "states.nodes[0].active: expected true or false"),
         ("states", {"nodes": [{**STATUS, "node": "x" * 65}]}, "states.nodes[0].node: expected a node id of 1-64"),
         ("states", {"nodes": [{**STATUS, "node": ""}]}, "states.nodes[0].node"),
@@ -151,8 +163,8 @@ def test_malformed_bytes(data, reason):
         ("digest", {"last_claim": -1}, "digest.last_claim"),
         ("digest", {"held": [["0.1"]]}, "digest.held[0]: expected a [node id, claim id] pair"),
         ("digest", {"held": [["0.1", -1]]}, "digest.held[0][1]"),
-        ("states", {"nodes": [{**STATUS, "level": "high"}]}, "states.nodes[0].level: expected a number"),
-        ("states", {"nodes": [{"node": "0.1"}]}, "states.nodes[0]: missing fields level"),
+        ("states", {"nodes": [{**STATUS, "activation_level": "high"}]}, "states.nodes[0].activation_level: expected a number"),
+        ("states", {"nodes": [{"node": "0.1"}]}, "states.nodes[0]: missing fields activation_level, activation_potential, active, done, peer_active"),
         ("states", {"nodes": [5]}, "states.nodes[0]: expected a node status object"),
     ],
 )
@@ -173,15 +185,15 @@ def test_missing_each_field(kind):
 
 @pytest.mark.parametrize("constant", [b"NaN", b"Infinity", b"-Infinity"])
 def test_non_finite_numbers(constant):
-    data = raw(message("states")).replace(b'"level": 0.5', b'"level": ' + constant)
-    assert b"level" in data and constant in data
+    data = raw(message("states")).replace(b'"activation_level": 0.5', b'"activation_level": ' + constant)
+    assert b"activation_level" in data and constant in data
     assert "not a valid number" in refused(data)
     with pytest.raises(WireError, match="finite"):
-        encode(message("states", nodes=[{**STATUS, "level": float(constant.decode().replace("Infinity", "inf"))}]))
+        encode(message("states", nodes=[{**STATUS, "activation_level": float(constant.decode().replace("Infinity", "inf"))}]))
 
 
 def test_overflowing_float_is_refused():
-    data = raw(message("states")).replace(b'"level": 0.5', b'"level": 1e999')
+    data = raw(message("states")).replace(b'"activation_level": 0.5', b'"activation_level": 1e999')
     assert "finite" in refused(data)
 
 
@@ -192,8 +204,8 @@ def test_oversize_encode_is_refused():
 
 
 def test_lone_surrogate_in_text():
-    assert "UTF-8" in refused(b'{"v":3,"type":"deny","robot":"pr2","seq":1,"time":0,"node":"0","claim":1,'
-                              b'"to":"baxter","reason":"\\ud800"}')
+    assert "UTF-8" in refused(b'{"v":%d,"type":"deny","robot":"pr2","seq":1,"time":0,"node":"0","claim":1,'
+                              b'"to":"baxter","reason":"\\ud800"}' % WIRE_VERSION)
 
 
 def test_non_ascii_reason_is_fine():

@@ -16,6 +16,8 @@ import zmq
 
 from ..errors import InputError, exit_on_input_error
 from ..tree.loader import load_task
+from ..tree.nodes import NodeState
+from . import wire
 from .curve import CurveConfig
 from .transport import Endpoint, PeerTransport, ReceiveLimits, free_ports
 from .wire import WIRE_VERSION, encode
@@ -24,8 +26,7 @@ TASK = "config/tasks/tea_time.yaml"
 
 
 def node_status(node_id: str) -> dict:
-    return {"node": node_id, "level": 0.123456789, "potential": 1 / 3, "active": False, "done": False,
-            "owner": "baxter"}
+    return wire.node_status(node_id, NodeState(0.123456789, 1 / 3, owner="baxter"))
 
 
 def message_sizes(node_ids: list[str], digest: str) -> dict[str, int]:

@@ -23,9 +23,9 @@ import re
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
-from ..tree.nodes import NodeState
+from ..tree.nodes import NodeState, state_fields
 
-WIRE_VERSION = 3
+WIRE_VERSION = 4
 MAX_MESSAGE_BYTES = 64 * 1024
 MAX_NODE_ID_CHARS = 64
 MAX_ROBOT_CHARS = 32
@@ -192,13 +192,16 @@ def record(fields: Mapping[str, Check], what: str) -> Check:
     return check
 
 
-# One node's status (the same encoding as a status message inside a robot).
+# One node's status: its id and its NodeState, field for field under NodeState's own names (tree/nodes.py
+# STATE_FIELDS; the NodeState message and the analysis use the same), so no one renames them on the way.
 NODE_STATUS: dict[str, Check] = {
     "node": node_id,
-    "level": number,
-    "potential": number,
+    "activation_level": number,
+    "activation_potential": number,
     "active": flag,
     "done": flag,
+    "peer_active": flag,
+    "peer_done": flag,
     "owner": owner,
 }
 
@@ -287,8 +290,7 @@ def digest(tree: str, done: Mapping[str, str], held: Iterable[tuple[str, int]], 
 
 def node_status(node: str, state: NodeState) -> Message:
     """One node's status in ``states``: its id and its :class:`~multi_robot_task_tree.tree.nodes.NodeState`."""
-    return {"node": node, "level": state.activation_level, "potential": state.activation_potential,
-            "active": state.active, "done": state.done, "owner": state.owner or ""}
+    return {"node": node, **state_fields(state)}
 
 
 def states(nodes: list[Message]) -> Message:

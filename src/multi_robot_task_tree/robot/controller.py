@@ -67,7 +67,7 @@ __all__ = ["Controller", "ControllerParams", "Link", "SILENCE_POLICIES", "TRAFFI
 
 log = logging.getLogger("multi_robot_task_tree.robot")
 
-STATES_PER_MESSAGE = 200  # a node's status is ~110 bytes of JSON: 200 stay well under the 64 KiB limit
+STATES_PER_MESSAGE = 200  # a node's status is ~150 bytes of JSON, ~275 at most: 200 stay under the 64 KiB limit
 # Messages after which a free robot decides at once, not at the next tick: they can open a step (a
 # denied claim, a released or finished leaf, a digest's dones). Not 'states' or 'claim': a cycle sends
 # them, so waking on them would set two robots cycling each other as fast as they can.
