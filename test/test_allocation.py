@@ -171,7 +171,7 @@ def test_the_allocation_mode_is_checked():
     link = PeerTransport(Endpoint("r0", "127.0.0.1", port), [])
     try:
         tree = task({"AND": ["PickAndPlace(A)"]})
-        with pytest.raises(ValueError, match="allocator given is 'paper'"):
+        with pytest.raises(ValueError, match="'lookahead' needs its allocator"):
             Controller("r0", tree, ["r0"], link, executor=None, potential=lambda leaf, g: 1.0,
                        place_of=lambda leaf: (0.0, 0.0, 0.0), params=ControllerParams(allocation="lookahead"),
                        team_clock=FakeClock())

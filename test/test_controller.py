@@ -12,7 +12,9 @@ from collections.abc import Callable
 import pytest
 
 from multi_robot_task_tree.behaviours.base import BehaviourResult
+from multi_robot_task_tree.defaults import RUN
 from multi_robot_task_tree.peers import wire
+from multi_robot_task_tree.robot import allocation
 from multi_robot_task_tree.robot.clocks import FakeClock
 from multi_robot_task_tree.robot.controller import STATES_PER_MESSAGE, Controller, ControllerParams
 from multi_robot_task_tree.robot.events import Event, EventKind
@@ -120,7 +122,7 @@ class Team:
         controller = Controller(
             name, tree, names, self.net.link(name, names), executor,
             potential=lambda leaf, gripper, p=potential: p.get(leaf.obj, 0.0),
-            place_of=lambda leaf: (0.0, 0.0, 0.65), params=ControllerParams(**params), world=self.world,
+            place_of=lambda leaf: (0.0, 0.0, 0.65), params=ControllerParams(**{"allocation": "paper", **params}), world=self.world,
             on_event=events.append, team_clock=self.sim, wall_clock=self.wall, incarnation=incarnation)
         self.robots[name], self.executors[name], self.events[name] = controller, executor, events
         return controller
@@ -329,6 +331,31 @@ def test_after_max_attempts_failures_the_robot_leaves_the_step_to_its_teammates(
 def test_max_attempts_must_be_at_least_one():
     with pytest.raises(ValueError, match="max_attempts"):
         ControllerParams(max_attempts=0)
+
+
+def test_what_a_run_chooses_defaults_to_the_run_defaults():
+    params = ControllerParams()
+    assert (params.loop_hz, params.traffic, params.on_silence, params.allocation) == (
+        RUN.loop_hz, RUN.traffic, RUN.on_silence, RUN.allocation)
+
+
+def test_a_controller_runs_the_allocator_it_is_given_and_builds_only_the_papers_rule_itself():
+    tree = parse_task(ONE_CUP)
+    net = FakeNet()
+
+    def build(params: ControllerParams, allocator=None) -> Controller:
+        return Controller("pr2", tree, ["pr2"], net.link("pr2", ["pr2"]), FakeExecutor(),
+                          potential=lambda leaf, gripper: 1.0, place_of=lambda leaf: (0.0, 0.0, 0.65),
+                          params=params, team_clock=FakeClock(), allocator=allocator)
+
+    with pytest.raises(ValueError, match=r"'lookahead' needs its allocator, built from the team's model"):
+        build(ControllerParams())  # the run's default rule, without the team's model
+    assert isinstance(build(ControllerParams(allocation="paper")).allocator, allocation.NearestFirst)
+    look_ahead = allocation.LookAhead("pr2", tree, allocation.KinematicSteps({"Cup": (0.0, 0.1, 0.65)},
+                                      {"Cup": (0.2, 0.1, 0.65)}), {"pr2": (0.0, 0.0, 0.8)})
+    assert build(ControllerParams(), look_ahead).allocator is look_ahead
+    with pytest.raises(ValueError, match="'paper' asked for, but the allocator given is 'lookahead'"):
+        build(ControllerParams(allocation="paper"), look_ahead)
 
 
 # --- claims: resend, timeout, the 'closer' deny -------------------------------------------------------
@@ -638,7 +665,7 @@ def test_a_busy_robot_sleeps_until_its_behaviour_ends_and_decides_at_that_moment
     events: list[Event] = []
     controller = Controller("pr2", parse_task(CHAIN), ["pr2"], link, executor,
                             potential=lambda leaf, gripper: 1.0, place_of=lambda leaf: (0.0, 0.0, 0.65),
-                            params=ControllerParams(loop_hz=200.0), on_event=events.append,
+                            params=ControllerParams(loop_hz=200.0, allocation="paper"), on_event=events.append,
                             team_clock=sim, wall_clock=wall)
     controller.run(lambda: sim.now() > 6.0)
     done = [e for e in events if e.kind is K.DONE]

@@ -58,7 +58,7 @@ def make_team(task_doc, grippers, objects):
         controllers.append(Controller(
             me.robot, tree, names, link, executor,
             potential=lambda leaf, g, ex=executor: inverse_horizontal_distance(g, ex.object_position(leaf.obj)),
-            place_of=lambda leaf: (0.0, 0.0, 0.65), params=ControllerParams(loop_hz=50), team_clock=clock))
+            place_of=lambda leaf: (0.0, 0.0, 0.65), params=ControllerParams(loop_hz=50, allocation="paper"), team_clock=clock))
         controllers[-1].events = []
         controllers[-1].on_event = controllers[-1].events.append
     for c in controllers:

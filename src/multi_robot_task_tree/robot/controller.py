@@ -89,9 +89,14 @@ def check_handlers(handlers: Mapping[str, Handler]) -> None:
 
 def allocator_for(params: ControllerParams, allocator: Allocator | None) -> Allocator:
     """The allocator the controller runs: the one given, which must be the rule ``params.allocation``
-    names; without one, the paper's rule (a look-ahead is built from the team's model, which the
-    controller does not have)."""
+    names; without one, the paper's rule if that is the one named. A look-ahead is built from the team's
+    model (every robot's start, the steps' durations), which the controller does not have."""
     if allocator is None:
+        if params.allocation != allocation.NearestFirst.mode:
+            raise ValueError(f"allocation {params.allocation!r} needs its allocator, built from the team's "
+                             f"model, which the controller does not have: pass allocator=allocation.LookAhead(...) "
+                             f"(apps/assembly.make_allocator builds it), or ask for ControllerParams(allocation="
+                             f"{allocation.NearestFirst.mode!r})")
         allocator = allocation.NearestFirst()
     if allocator.mode != params.allocation:
         raise ValueError(f"allocation {params.allocation!r} asked for, but the allocator given is "

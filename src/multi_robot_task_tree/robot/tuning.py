@@ -1,13 +1,16 @@
 """The tuning of one robot's loop and protocol: :class:`ControllerParams`.
 
 Every part of the controller reads the one instance it was built with, so a value is set in one place
-and every part sees it alike.
+and every part sees it alike. What a run chooses (the loop rate, the traffic mode, the silence policy,
+the allocation rule) defaults to the run defaults' table (:data:`~multi_robot_task_tree.defaults.RUN`),
+as every entry point's does; the protocol's own timings are set here.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from ..defaults import RUN
 from ..tree.activation import ActivationParams
 from . import allocation
 
@@ -23,7 +26,7 @@ class ControllerParams:
     """
 
     activation: ActivationParams = field(default_factory=ActivationParams)
-    loop_hz: float = 20.0  # the published implementation's loop rate
+    loop_hz: float = RUN.loop_hz  # cycles per simulated second (the published implementation's rate)
     heartbeat_s: float = 0.25  # how often a robot says it is alive
     # A teammate silent this long is presumed gone and its claims are released. Well above the longest
     # pause a healthy process has on a loaded 2-core machine (safety rests on it: docs/claims.md).
@@ -37,16 +40,17 @@ class ControllerParams:
     # A teammate's 'done' the world does not show yet is checked again for this long before it is refused
     # (the world's view may lag the teammate's by a pose message).
     done_grace_s: float = 1.0
-    traffic: str = "changes"  # "changes": send on change; "paper": every node to every peer every cycle
+    traffic: str = RUN.traffic  # "changes": send on change; "paper": every node to every peer every cycle
     # What a silent teammate's claims become after the lease (docs/claims.md, "Assumptions"):
     # "takeover": released, the team carries on (a cut-off robot that still works may be duplicated);
     # "wait": kept, and its grant still awaited (never a duplicate; a dead robot stalls its part).
-    on_silence: str = "takeover"
+    on_silence: str = RUN.on_silence
     # Which free step a robot claims (robot/allocation.py): "paper", the published nearest-first rule;
-    # "lookahead", every robot plans the team's remaining work and claims its own part. The look-ahead
-    # needs a model of the team (where each robot starts, how long steps take), so the Controller is
-    # given the allocator built from it; without one only "paper" can be chosen here.
-    allocation: str = "paper"
+    # "lookahead" (the default), every robot plans the team's remaining work and claims its own part.
+    # The look-ahead needs a model of the team (where each robot starts, how long steps take), which the
+    # Controller does not have: it is given the allocator built from it (apps/assembly.make_allocator),
+    # and refuses to start without one. Only "paper" it can build itself.
+    allocation: str = RUN.allocation
     # A robot whose running step ends within this many wall seconds (when the executor can say when:
     # ``ends_at``) claims the step it will take next, as it would choose once free; 0: never. So the
     # claim's round trip to every teammate overlaps the end of the work instead of following it.
