@@ -304,6 +304,18 @@ BUILDERS: dict[str, Callable[..., Message]] = {
 }
 """Message type -> its builder; a test holds it to :data:`SCHEMA`, type for type."""
 
+
+def check_handlers(handlers: Mapping[str, object]) -> None:
+    """Every message type has a handler in ``handlers`` (type -> handler), and every handler a type.
+
+    A receiver calls it on its dispatch table when it starts, so a type added here without a handler
+    stops it at once (RuntimeError) instead of being dropped, unnoticed, whenever it arrives.
+    """
+    missing, extra = sorted(set(SCHEMA) - set(handlers)), sorted(set(handlers) - set(SCHEMA))
+    if missing or extra:
+        raise RuntimeError(f"the handlers do not match the wire format: no handler for {missing or 'none'}, "
+                           f"no message type for {extra or 'none'}")
+
 _WITH_COMMON = {kind: {**COMMON, **fields} for kind, fields in SCHEMA.items()}
 
 

@@ -45,7 +45,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 
 from ..behaviours.base import BehaviourExecutor, Point
 from ..peers import wire
@@ -77,14 +77,6 @@ STATS = ("claims", "won", "lost", "timeouts", "rejected_tree", "closer", "ticks"
 
 Handler = Callable[[str, dict], None]
 """A message handler: ``(sender, message)``, the message checked by the wire format already."""
-
-
-def check_handlers(handlers: Mapping[str, Handler]) -> None:
-    """Every message type of the wire format has a handler, and every handler a type (RuntimeError)."""
-    missing, extra = sorted(set(wire.SCHEMA) - set(handlers)), sorted(set(handlers) - set(wire.SCHEMA))
-    if missing or extra:
-        raise RuntimeError(f"the controller's handlers do not match the wire format: no handler for "
-                           f"{missing or 'none'}, no message type for {extra or 'none'}")
 
 
 def allocator_for(params: ControllerParams, allocator: Allocator | None) -> Allocator:
@@ -159,7 +151,7 @@ class Controller:
             "release": self.negotiation.on_release, "done": self.done_news.on_done,
             "states": self.done_news.on_states,
         }
-        check_handlers(self.handlers)
+        wire.check_handlers(self.handlers)
         self.link.send(self.roster.hello())
 
     def _build_parts(self, teammates: list[str], work: Callable[[Behaviour], float] | None) -> None:
