@@ -23,9 +23,8 @@ Each of those is one part's job, and the controller holds the parts together:
 * :class:`~.done_news.DoneNews`: teammates' 'done's, believed as the world shows them;
 * :class:`~.world_gate.WorldGate`: the world asked before a step starts.
 
-Each message type of the wire format (:data:`~multi_robot_task_tree.peers.wire.SCHEMA`) has exactly
-one handler in :attr:`Controller.handlers`; a controller whose table misses a type, or names one the
-format does not have, refuses to start.
+Each message type of the wire format has exactly one handler in :attr:`Controller.handlers`, checked
+against :data:`~multi_robot_task_tree.peers.wire.SCHEMA` when the controller starts.
 
 The controller knows nothing of ROS or sockets: it talks through a ``link`` with ``send(msg, to=None)``
 and ``poll(timeout_s) -> list[dict]`` (a :class:`~multi_robot_task_tree.peers.transport.PeerTransport`
@@ -50,7 +49,6 @@ from collections.abc import Callable
 from ..behaviours.base import BehaviourExecutor, Point
 from ..peers import wire
 from ..tree.nodes import Behaviour, TaskTree
-from . import allocation
 from .allocation import Allocator
 from .claims import ClaimBook, ClaimIds, OwnClaim
 from .clocks import TeamClock
@@ -77,24 +75,6 @@ STATS = ("claims", "won", "lost", "timeouts", "rejected_tree", "closer", "ticks"
 
 Handler = Callable[[str, dict], None]
 """A message handler: ``(sender, message)``, the message checked by the wire format already."""
-
-
-def allocator_for(params: ControllerParams, allocator: Allocator | None) -> Allocator:
-    """The allocator the controller runs: the one given, which must be the rule ``params.allocation``
-    names; without one, the paper's rule if that is the one named. A look-ahead is built from the team's
-    model (every robot's start, the steps' durations), which the controller does not have."""
-    if allocator is None:
-        if params.allocation != allocation.NearestFirst.mode:
-            raise ValueError(f"allocation {params.allocation!r} needs its allocator, built from the team's "
-                             f"model, which the controller does not have: pass allocator=allocation.LookAhead(...) "
-                             f"(apps/assembly.make_allocator builds it), or ask for ControllerParams(allocation="
-                             f"{allocation.NearestFirst.mode!r})")
-        allocator = allocation.NearestFirst()
-    if allocator.mode != params.allocation:
-        raise ValueError(f"allocation {params.allocation!r} asked for, but the allocator given is "
-                         f"{allocator.mode!r} (a look-ahead is built from the team's model: "
-                         f"allocation.LookAhead)")
-    return allocator
 
 
 class Controller:
@@ -130,10 +110,10 @@ class Controller:
         incarnation: int | None = None,
         allocator: Allocator | None = None,
     ):
-        self.robot, self.tree, self.link, self.executor = robot, tree, link, executor
-        self.potential, self.place_of, self.can_do, self.world = potential, place_of, can_do, world
+        self.robot, self.tree, self.link, self._executor, self._world = robot, tree, link, executor, world
+        self.potential, self.place_of, self.can_do = potential, place_of, can_do
         self.params = params or ControllerParams()
-        self.allocator = allocator_for(self.params, allocator)
+        self.allocator = self.params.allocator_for(allocator)
         self.on_event = on_event
         self.team_clock, self.wall_clock = team_clock, wall_clock
         self.incarnation = incarnation if incarnation is not None else int(time.time() * 1000)
@@ -163,18 +143,26 @@ class Controller:
         self.local = LocalTree(self.tree, self.claims, self.params, self.team_clock,
                                potential_of=self._potential_of, work=work)
         self.leaves = self.local.leaves
-        self.gate = WorldGate(self.robot, self.world, self.claims, self.ids, self.leaves, link=self.link,
+        self.gate = WorldGate(self.robot, self._world, self.claims, self.ids, self.leaves, link=self.link,
                               refresh=self.local.refresh, **common)
         self.reservations = Reservations(self.robot, self.local, self.claims, self.allocator, self.roster,
-                                         self.params, self.executor, self.team_clock, self.wall_clock,
+                                         self.params, self._executor, self.team_clock, self.wall_clock,
                                          may_take=self._may_take)
         self.negotiation = Negotiation(self.robot, self.claims, self.ids, self.local, choice=self.reservations,
                                        gate=self.gate, roster=self.roster, link=self.link,
                                        team_clock=self.team_clock, on_won=self._start, **common)
-        self.done_news = DoneNews(self.robot, self.claims, self.leaves, self.world,
+        self.done_news = DoneNews(self.robot, self.claims, self.leaves, self._world,
                                   apply=self.negotiation.apply, **common)
 
     # --- what the robot is ----------------------------------------------------------------------
+    @property
+    def executor(self) -> BehaviourExecutor:  # given at construction (the parts hold it too): read-only
+        return self._executor
+
+    @property
+    def world(self) -> WorldCheck | None:  # given at construction (the parts hold it too): read-only
+        return self._world
+
     @property
     def complete(self) -> bool:
         """The whole task is done on the team, as far as this robot knows."""
@@ -291,7 +279,7 @@ class Controller:
         """
         self.begin()
         clock = self.team_clock
-        period = 1.0 / self.params.loop_hz
+        period = self.params.period
         start = clock.now()
         self.handle(self.link.poll(0.0))
         while not should_stop():
@@ -315,7 +303,7 @@ class Controller:
         """
         clock = self.team_clock
         while not should_stop():
-            ends = getattr(self.executor, "ends_at", None) if self.busy else None
+            ends = getattr(self._executor, "ends_at", None) if self.busy else None
             ends_at = ends() if ends is not None else None
             due = [t for t in (tick, ends_at) if t is not None]
             team_left = min(due) - clock.now() if due else math.inf
@@ -343,7 +331,7 @@ class Controller:
         if self.params.traffic == "paper":
             return True  # its 'states' every cycle are the published scheme's defining cost
         if self.busy:
-            return getattr(self.executor, "ends_at", None) is None  # only polling shows when it ends
+            return getattr(self._executor, "ends_at", None) is None  # only polling shows when it ends
         if self.claims.own is not None or self.complete or not self.roster.synced:
             return False  # answers, dones and digests arrive as messages (a reservation: the 'done')
         # Free, and nothing over the threshold (else it would have claimed): a leaf it may take is
@@ -360,7 +348,7 @@ class Controller:
         now = self.wall_clock()
         due += self.gate.deadlines(now)
         if self.done_news.unconfirmed:
-            due.append(now + 1.0 / self.params.loop_hz)  # look each period
+            due.append(now + self.params.period)  # look each period
         return min(due)
 
     def _announce(self, now: float) -> None:
@@ -400,7 +388,7 @@ class Controller:
 
     def _potential_of(self, leaf: Behaviour) -> float:
         """This robot's potential for an allowed leaf, from where its gripper is; 0 if it may not take it."""
-        return self.potential(leaf, self.executor.gripper_position()) if self._may_take(leaf) else 0.0
+        return self.potential(leaf, self._executor.gripper_position()) if self._may_take(leaf) else 0.0
 
     def _start_reserved(self, now: float) -> None:
         """Start a won reservation once the robot is free and the tree allows its leaf; give it up if what
@@ -426,7 +414,7 @@ class Controller:
                 self.link.send(wire.release(own.node, own.claim))
             self._emit(EventKind.LOST, leaf, claim=own.claim, reason="the world says it may not start")
             return
-        refusal = self.executor.start(leaf, self.place_of(leaf))
+        refusal = self._executor.start(leaf, self.place_of(leaf))
         if refusal:  # the world's own arbitration (two robots on one object at one instant): nothing moved
             # Counted, so a refusal the precondition cannot foresee (out of reach, say) ends after
             # max_attempts like a failure; not an execution on record, since no arm moved.
@@ -450,7 +438,7 @@ class Controller:
         own = self.claims.running
         if own is None:
             return
-        result = self.executor.poll()
+        result = self._executor.poll()
         if result is None:
             return
         leaf = self.leaves[own.node]

@@ -82,7 +82,7 @@ class LocalTree:
 
     def begin(self) -> None:
         """Start spreading: the first refresh with :meth:`due_cycles` spreads one period."""
-        self.spread_at = self.team_clock.now() - 1.0 / self.params.loop_hz
+        self.spread_at = self.team_clock.now() - self.params.period
 
     def due_cycles(self) -> int:
         """Loop periods of team time since activation last spread: what this step must spread.
@@ -91,7 +91,7 @@ class LocalTree:
         machine, a sim running many times faster than real time) spreads the periods it missed, and
         one woken early spreads none, so the curves per simulated second do not depend on the pace.
         """
-        period = 1.0 / self.params.loop_hz
+        period = self.params.period
         now = self.team_clock.now()
         if self.spread_at is None:
             self.spread_at = now - period
@@ -183,7 +183,7 @@ class LocalTree:
         """
         if self.spread_at is None or self.spread_at > self.team_clock.now():
             return 0
-        self.spread_at += 1.0 / self.params.loop_hz
+        self.spread_at += self.params.period
         return 1
 
     def _spread(self, cycles: int) -> None:

@@ -76,3 +76,20 @@ class ControllerParams:
     def period(self) -> float:
         """One loop period of team time, in simulated seconds."""
         return 1.0 / self.loop_hz
+
+    def allocator_for(self, given: allocation.Allocator | None) -> allocation.Allocator:
+        """The allocator a controller runs: the one ``given``, which must be the rule :attr:`allocation`
+        names; without one, the paper's rule if that is the one named. A look-ahead is built from the
+        team's model (every robot's start, the steps' durations), which the controller does not have."""
+        if given is None:
+            if self.allocation != allocation.NearestFirst.mode:
+                raise ValueError(f"allocation {self.allocation!r} needs its allocator, built from the team's "
+                                 f"model, which the controller does not have: pass allocator=allocation.LookAhead"
+                                 f"(...) (apps/assembly.make_allocator builds it), or ask for ControllerParams("
+                                 f"allocation={allocation.NearestFirst.mode!r})")
+            given = allocation.NearestFirst()
+        if given.mode != self.allocation:
+            raise ValueError(f"allocation {self.allocation!r} asked for, but the allocator given is "
+                             f"{given.mode!r} (a look-ahead is built from the team's model: "
+                             f"allocation.LookAhead)")
+        return given
