@@ -46,7 +46,8 @@ class Parts:
         self.cup, self.tea = self.tree.leaves
         self.leaves = {leaf.id: leaf for leaf in self.tree.leaves}
         self.world, self.wall, self.link, self.emitted = world, FakeClock(100.0), SentLink(), Emitted()
-        self.claims, self.params, self.refreshed, self.applied = ClaimBook("pr2", self.tree), ControllerParams(**params), [], []
+        self.claims, self.params = ClaimBook("pr2", self.tree), ControllerParams(**params)
+        self.refreshed, self.applied = [], []
         self.stats = {"world_blocked": 0, "world_done": 0, "done_refused": 0}
         common = {"params": self.params, "emit": self.emitted, "stats": self.stats, "wall_clock": self.wall}
         self.gate = WorldGate("pr2", world, self.claims, ClaimIds(4), self.leaves, link=self.link,

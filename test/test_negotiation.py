@@ -30,7 +30,8 @@ def robot(potentials=None, begin=True, **params) -> tuple[Controller, SentLink, 
     potentials = potentials or {"Cup": 0.0, "Tea": 0.0}
     c = Controller("pr2", parse_task(TWO), ["pr2", "baxter", "nao"], link, Executor(),
                    potential=lambda leaf, g: potentials[leaf.obj], place_of=lambda leaf: (0.0, 0.0, 0.65),
-                   params=ControllerParams(allocation="paper", **params), team_clock=sim, wall_clock=wall, incarnation=3)
+                   params=ControllerParams(allocation="paper", **params), team_clock=sim, wall_clock=wall,
+                   incarnation=3)
     c.on_event = lambda event: emitted(event.kind, node=event.node, peer=event.peer, claim=event.claim,
                                        reason=event.reason)
     for mate in ("baxter", "nao"):

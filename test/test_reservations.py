@@ -62,7 +62,8 @@ class Harness:
         self.params = ControllerParams(**params)
         tree = parse_task(doc)
         self.claims, self.executor, self.allocator = ClaimBook("pr2", tree), Executor(), Recording()
-        self.local = LocalTree(tree, self.claims, self.params, self.sim, potential_of=lambda leaf: potentials[leaf.obj])
+        self.local = LocalTree(tree, self.claims, self.params, self.sim,
+                               potential_of=lambda leaf: potentials[leaf.obj])
         self.roster = Roster("pr2", ["pr2", "baxter"], link=SentLink(), params=self.params,
                              tree_digest=tree.digest(), ids=ClaimIds(1), claims=self.claims, status=Status(),
                              emit=Emitted(), stats={}, wall_clock=self.wall, on_gone=lambda name: None)

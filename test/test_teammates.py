@@ -161,7 +161,8 @@ def test_heartbeats_and_digests_go_out_when_due_and_a_complete_robot_tells_whoev
     h.roster.on_heartbeat("nao", {"complete": True})
     h.link.sent.clear()
     h.roster.announce(h.wall())
-    assert [(to, m["type"]) for to, m in h.link.sent] == [(None, "heartbeat"), ("baxter", "digest"), (None, "digest")]
+    assert [(to, m["type"]) for to, m in h.link.sent] == [
+        (None, "heartbeat"), ("baxter", "digest"), (None, "digest")]
     assert min(h.roster.deadlines()) == pytest.approx(h.wall() + p.heartbeat_s)
 
 

@@ -29,7 +29,8 @@ from .tuning import ControllerParams
 
 # Periods of spreading done one by one; beyond this many, in closed form (the same levels, in one pass).
 SPREAD_ONE_BY_ONE = 3
-_UNFLAGGED = (False, False, "")  # a leaf's team flags when no one has finished or holds it: peer_done, peer_active, owner
+# A leaf's team flags (peer_done, peer_active, owner) when no one has finished or holds it.
+_UNFLAGGED = (False, False, "")
 
 
 class LocalTree:

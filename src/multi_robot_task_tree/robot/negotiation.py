@@ -44,7 +44,8 @@ class Negotiation:
                  on_won: Callable[[OwnClaim], None]):
         self.robot, self.claims, self.ids, self.tree = robot, claims, ids, tree
         self.choice, self.gate, self.roster, self.link, self.params = choice, gate, roster, link, params
-        self.emit, self.stats, self.team_clock, self.wall_clock, self.on_won = emit, stats, team_clock, wall_clock, on_won
+        self.emit, self.stats, self.on_won = emit, stats, on_won
+        self.team_clock, self.wall_clock = team_clock, wall_clock
         self._sent_at = -1e9  # wall time this robot's pending claim last went out
         self._denied: set[tuple[str, int]] = set()  # (claimant, claim) already denied: one DENY event each
         self._before_begin: list[tuple[str, dict]] = []  # teammates' claims that came while formed
