@@ -12,11 +12,16 @@ from collections.abc import Callable
 import pytest
 
 from multi_robot_task_tree.behaviours.base import BehaviourResult
+from multi_robot_task_tree.defaults import RUN
+from multi_robot_task_tree.peers import wire
+from multi_robot_task_tree.robot import allocation
 from multi_robot_task_tree.robot.clocks import FakeClock
-from multi_robot_task_tree.robot.controller import Controller, ControllerParams
+from multi_robot_task_tree.robot.controller import STATES_PER_MESSAGE, Controller, ControllerParams
 from multi_robot_task_tree.robot.events import Event, EventKind
+from multi_robot_task_tree.robot.local_tree import LocalTree
 from multi_robot_task_tree.tree import activation
 from multi_robot_task_tree.tree.loader import parse_task
+from multi_robot_task_tree.tree.nodes import NodeState
 
 K = EventKind
 ONE_CUP = {"name": "one", "root": {"AND": ["PickAndPlace(Cup)"]}}
@@ -91,9 +96,13 @@ class FakeExecutor:
 
 
 class Team:
-    """Robots on one fake net, one wall clock, one team clock."""
+    """Robots on one fake net, one wall clock, one team clock; ``executor(team, robot)`` makes each robot's
+    behaviour executor (default a :class:`FakeExecutor`), ``world`` is the one every robot asks."""
 
-    def __init__(self, task: dict, potentials: dict[str, dict[str, float]], **params):
+    def __init__(self, task: dict, potentials: dict[str, dict[str, float]], *,
+                 executor: Callable[[Team, str], FakeExecutor] | None = None, world=None, **params):
+        self.make_executor = executor or (lambda team, name: FakeExecutor())
+        self.world = world
         self.net = FakeNet()
         self.wall = FakeClock(100.0)
         self.sim = FakeClock(0.0)
@@ -108,12 +117,12 @@ class Team:
     def add(self, name: str, task: dict, potential: dict[str, float], names: list[str], incarnation: int = 1,
             **params) -> Controller:
         tree = parse_task(task)
-        executor = FakeExecutor()
+        executor = self.make_executor(self, name)
         events: list[Event] = []
         controller = Controller(
             name, tree, names, self.net.link(name, names), executor,
             potential=lambda leaf, gripper, p=potential: p.get(leaf.obj, 0.0),
-            place_of=lambda leaf: (0.0, 0.0, 0.65), params=ControllerParams(**params),
+            place_of=lambda leaf: (0.0, 0.0, 0.65), params=ControllerParams(**{"allocation": "paper", **params}), world=self.world,
             on_event=events.append, team_clock=self.sim, wall_clock=self.wall, incarnation=incarnation)
         self.robots[name], self.executors[name], self.events[name] = controller, executor, events
         return controller
@@ -171,24 +180,45 @@ def every_refresh_matches_a_whole_one(monkeypatch):
     """In every test here: the tree a refresh leaves is the one a whole derivation from the claim book
     gives (the controller sets the flags only of the leaves the book changed, and derives the goals
     only above them)."""
-    refresh = Controller._refresh_tree
+    refresh = LocalTree.refresh
 
-    def checked(self: Controller, cycles: int = 0) -> None:
-        refresh(self, cycles)
+    def checked(self: LocalTree, cycles: int = 0, *, free: bool = False) -> None:
+        refresh(self, cycles, free=free)
         book = self.claims
         for leaf in self.tree.leaves:
             done_by, holder = book.done.get(leaf.id), book.holder_of(leaf.id)
             expected = (done_by is not None, holder is not None and done_by is None, done_by or holder or "")
             state = leaf.state
-            assert (state.peer_done, state.peer_active, state.owner) == expected, (self.robot, leaf.label)
+            assert (state.peer_done, state.peer_active, state.owner) == expected, (book.robot, leaf.label)
         goals = [(n.state.peer_done, n.state.peer_active, n.state.active, n.taken) for n in self.tree.nodes]
         activation.refresh_goals(self.tree)
         assert goals == [(n.state.peer_done, n.state.peer_active, n.state.active, n.taken) for n in self.tree.nodes]
 
-    monkeypatch.setattr(Controller, "_refresh_tree", checked)
+    monkeypatch.setattr(LocalTree, "refresh", checked)
 
 
 # --- the basics -----------------------------------------------------------------------------------
+def test_the_longest_node_statuses_fit_one_states_message():
+    """Paper traffic sends STATES_PER_MESSAGE statuses a message: with the longest ids, owners and numbers
+    the wire allows, that many still fit its size limit."""
+    state = NodeState(-1.2345678901234567e-300, -1.2345678901234567e-300, owner="r" * wire.MAX_ROBOT_CHARS)
+    statuses = [wire.node_status(f"{i:0{wire.MAX_NODE_ID_CHARS}d}", state) for i in range(STATES_PER_MESSAGE)]
+    common = {"v": wire.WIRE_VERSION, "robot": "r" * wire.MAX_ROBOT_CHARS, "seq": wire.MAX_INT, "time": -1e-300}
+    assert len(wire.encode({**common, **wire.states(statuses)})) <= wire.MAX_MESSAGE_BYTES
+
+
+def test_every_message_type_has_one_handler_and_every_handler_a_type(monkeypatch):
+    pr2 = Team(ONE_CUP, {"pr2": {"Cup": 1.0}}).robots["pr2"]
+    assert set(pr2.handlers) == set(wire.SCHEMA)
+    monkeypatch.setitem(wire.SCHEMA, "point", {"at": wire.number})  # a type added without its handler
+    with pytest.raises(RuntimeError, match=r"no handler for \['point'\], no message type for none"):
+        Team(ONE_CUP, {"pr2": {"Cup": 1.0}})
+    monkeypatch.delitem(wire.SCHEMA, "point")
+    monkeypatch.delitem(wire.SCHEMA, "states")  # a type dropped, its handler left behind
+    with pytest.raises(RuntimeError, match=r"no handler for none, no message type for \['states'\]"):
+        Team(ONE_CUP, {"pr2": {"Cup": 1.0}})
+
+
 def test_events_follow_a_step_from_claim_to_done_and_done_is_recorded_before_it_is_sent():
     team = Team(ONE_CUP, {"pr2": {"Cup": 2.0}, "baxter": {"Cup": 1.0}})
     team.start()
@@ -303,6 +333,31 @@ def test_max_attempts_must_be_at_least_one():
         ControllerParams(max_attempts=0)
 
 
+def test_what_a_run_chooses_defaults_to_the_run_defaults():
+    params = ControllerParams()
+    assert (params.loop_hz, params.traffic, params.on_silence, params.allocation) == (
+        RUN.loop_hz, RUN.traffic, RUN.on_silence, RUN.allocation)
+
+
+def test_a_controller_runs_the_allocator_it_is_given_and_builds_only_the_papers_rule_itself():
+    tree = parse_task(ONE_CUP)
+    net = FakeNet()
+
+    def build(params: ControllerParams, allocator=None) -> Controller:
+        return Controller("pr2", tree, ["pr2"], net.link("pr2", ["pr2"]), FakeExecutor(),
+                          potential=lambda leaf, gripper: 1.0, place_of=lambda leaf: (0.0, 0.0, 0.65),
+                          params=params, team_clock=FakeClock(), allocator=allocator)
+
+    with pytest.raises(ValueError, match=r"'lookahead' needs its allocator, built from the team's model"):
+        build(ControllerParams())  # the run's default rule, without the team's model
+    assert isinstance(build(ControllerParams(allocation="paper")).allocator, allocation.NearestFirst)
+    look_ahead = allocation.LookAhead("pr2", tree, allocation.KinematicSteps({"Cup": (0.0, 0.1, 0.65)},
+                                      {"Cup": (0.2, 0.1, 0.65)}), {"pr2": (0.0, 0.0, 0.8)})
+    assert build(ControllerParams(), look_ahead).allocator is look_ahead
+    with pytest.raises(ValueError, match="'paper' asked for, but the allocator given is 'lookahead'"):
+        build(ControllerParams(allocation="paper"), look_ahead)
+
+
 # --- claims: resend, timeout, the 'closer' deny -------------------------------------------------------
 def test_a_lost_grant_is_answered_again_on_resend_and_granted_only_once():
     team = Team(ONE_CUP, {"pr2": {"Cup": 2.0}, "baxter": {"Cup": 0.0}})
@@ -343,7 +398,7 @@ def test_a_free_robot_that_ranks_higher_denies_a_claim_on_its_own_best_step_and_
     team.start()
     pr2, baxter = team.robots["pr2"], team.robots["baxter"]
     for _ in range(3):
-        pr2._refresh_tree(cycles=1)  # pr2's tree warms up (its Cup over the threshold), but it has not claimed yet
+        pr2.local.refresh(cycles=1)  # pr2's tree warms up (its Cup over the threshold), but it has not claimed yet
     baxter.step()  # baxter claims the Cup first: the claim waits in pr2's queue
     assert baxter.claims.own is not None and baxter.claims.own.node == "0.0"
     pr2.handle(pr2.link.poll())
@@ -610,7 +665,7 @@ def test_a_busy_robot_sleeps_until_its_behaviour_ends_and_decides_at_that_moment
     events: list[Event] = []
     controller = Controller("pr2", parse_task(CHAIN), ["pr2"], link, executor,
                             potential=lambda leaf, gripper: 1.0, place_of=lambda leaf: (0.0, 0.0, 0.65),
-                            params=ControllerParams(loop_hz=200.0), on_event=events.append,
+                            params=ControllerParams(loop_hz=200.0, allocation="paper"), on_event=events.append,
                             team_clock=sim, wall_clock=wall)
     controller.run(lambda: sim.now() > 6.0)
     done = [e for e in events if e.kind is K.DONE]
@@ -672,14 +727,8 @@ class WorldExecutor(FakeExecutor):
 
 
 def world_team(task, potentials, **params) -> tuple[Team, FakeWorld]:
-    team = Team(task, {}, **params)
     world = FakeWorld(parse_task(task).objects)
-    names = list(potentials)
-    team.potentials = potentials
-    for name in names:
-        robot = team.add(name, task, potentials[name], names, **params)
-        robot.world = world
-        robot.executor = team.executors[name] = WorldExecutor(world, name)
+    team = Team(task, potentials, executor=lambda team, name: WorldExecutor(world, name), world=world, **params)
     return team, world
 
 
@@ -734,7 +783,7 @@ def test_a_done_the_world_shows_a_moment_later_is_believed_without_a_refusal():
     pr2.executor.result = BehaviourResult(True)  # pr2 finishes without moving the fake world yet
     team.cycle()
     baxter = team.robots["baxter"]
-    assert "0.0" not in baxter.claims.done and "0.0" in baxter._unconfirmed
+    assert "0.0" not in baxter.claims.done and "0.0" in baxter.done_news.unconfirmed
     world.where["Cup"] = "place"
     team.cycle(2)
     assert "0.0" in baxter.claims.done and team.of("baxter", K.PEER_DONE_REFUSED) == []
@@ -808,10 +857,7 @@ class EndingExecutor(TimedExecutor):
 
 
 def timed_team(task: dict, potentials: dict[str, dict[str, float]], length_s: float = 1.0, **params) -> Team:
-    team = Team(task, potentials, **params)
-    for name, robot in team.robots.items():
-        robot.executor = team.executors[name] = EndingExecutor(team.sim, length_s)
-    return team
+    return Team(task, potentials, executor=lambda team, name: EndingExecutor(team.sim, length_s), **params)
 
 
 def test_a_robot_about_to_finish_reserves_its_next_step_and_starts_it_as_the_first_ends():
